@@ -1,0 +1,287 @@
+"""Validated configuration of a simulated world (pydantic sections, loadable from YAML).
+
+Each section is unpacked by a small factory (``Terrain.from_config``, ``Lidar.from_config``,
+...) into classes with plain typed arguments, so the components never see this tree.
+All lengths are metres, angles degrees only where the field name says ``_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Probability = Annotated[float, Field(ge=0.0, le=1.0)]
+XY = tuple[Finite, Finite]
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors, values are validated."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class HillsConfig(Section):
+    """Fractal (multi-octave value-noise) hills."""
+
+    amplitude: NonNegFloat = 1.5
+    """Peak-to-mean height of the largest octave, metres."""
+    wavelength: PositiveFloat = 25.0
+    """Wavelength of the largest octave, metres."""
+    octaves: Annotated[int, Field(ge=1, le=8)] = 4
+    persistence: Annotated[float, Field(gt=0.0, le=1.0)] = 0.45
+    """Amplitude ratio between successive octaves."""
+
+
+class RampConfig(Section):
+    """A planar ramp rising along ``yaw`` at ``grade_deg`` and then a plateau of ``top_length``."""
+
+    center: XY
+    yaw: Finite = 0.0
+    """Direction of ascent, radians from world x."""
+    length: PositiveFloat = 10.0
+    """Horizontal length of the sloped part, metres."""
+    width: PositiveFloat = 6.0
+    grade_deg: Annotated[float, Field(gt=0.0, lt=60.0)] = 15.0
+    top_length: NonNegFloat = 4.0
+
+
+class DitchConfig(Section):
+    """A straight ditch from ``start`` to ``end`` with a smooth (cosine) cross-section."""
+
+    start: XY
+    end: XY
+    width: PositiveFloat = 2.0
+    depth: PositiveFloat = 0.6
+
+
+class StepConfig(Section):
+    """A raised rectangular ledge with vertical edges."""
+
+    center: XY
+    yaw: Finite = 0.0
+    length: PositiveFloat = 4.0
+    width: PositiveFloat = 4.0
+    height: Annotated[float, Field(allow_inf_nan=False)] = 0.25
+    """Signed ledge height, metres (negative digs a pit)."""
+
+
+class RoughConfig(Section):
+    """A disc of white height noise."""
+
+    center: XY
+    radius: PositiveFloat = 5.0
+    sigma: NonNegFloat = 0.05
+    """Standard deviation of the height noise, metres."""
+
+
+class PatchConfig(Section):
+    """A disc of drivable surface with its own label (mud or water)."""
+
+    kind: Literal["mud", "water"]
+    center: XY
+    radius: PositiveFloat = 3.0
+    depth: NonNegFloat = 0.0
+    """How far the patch is sunk below the surrounding terrain, metres."""
+
+
+class TerrainConfig(Section):
+    """Heightfield terrain: base hills plus explicit and seeded random features."""
+
+    size: PositiveFloat = 100.0
+    """Edge length of the square terrain, metres; centred on the world origin."""
+    resolution: PositiveFloat = 0.2
+    """Sample spacing, metres."""
+    hills: HillsConfig = HillsConfig()
+    ramps: list[RampConfig] = []
+    ditches: list[DitchConfig] = []
+    steps: list[StepConfig] = []
+    rough: list[RoughConfig] = []
+    patches: list[PatchConfig] = []
+    random_ramps: Annotated[int, Field(ge=0, le=50)] = 2
+    random_ditches: Annotated[int, Field(ge=0, le=50)] = 1
+    random_steps: Annotated[int, Field(ge=0, le=50)] = 2
+    random_rough: Annotated[int, Field(ge=0, le=50)] = 3
+    random_mud: Annotated[int, Field(ge=0, le=50)] = 3
+    random_water: Annotated[int, Field(ge=0, le=50)] = 2
+    pad_radius: PositiveFloat = 3.0
+    """Radius of the flat pads at the start and the goal, metres."""
+
+    @model_validator(mode="after")
+    def _check(self) -> TerrainConfig:
+        n = self.size / self.resolution
+        if abs(n - round(n)) > 1e-6:
+            raise ValueError(
+                f"terrain.size ({self.size}) must be a whole multiple of "
+                f"terrain.resolution ({self.resolution})"
+            )
+        if round(n) + 1 > 4097:
+            raise ValueError(f"terrain.size/resolution gives {round(n) + 1} samples (max 4097)")
+        half = self.size / 2
+        for name in ("ramps", "steps", "rough", "patches"):
+            for i, feat in enumerate(getattr(self, name)):
+                if max(abs(feat.center[0]), abs(feat.center[1])) > half:
+                    raise ValueError(
+                        f"terrain.{name}[{i}].center {feat.center} is outside the terrain "
+                        f"(±{half} m)"
+                    )
+        for i, ramp in enumerate(self.ramps):
+            rise = ramp.length * math.tan(math.radians(ramp.grade_deg))
+            if rise > 20.0:
+                raise ValueError(
+                    f"terrain.ramps[{i}] rises {rise:.1f} m (grade_deg={ramp.grade_deg}, "
+                    f"length={ramp.length}); at most 20 m is supported"
+                )
+        return self
+
+
+class RockFieldConfig(Section):
+    count: Annotated[int, Field(ge=0, le=5000)] = 120
+    size_min: PositiveFloat = 0.2
+    size_max: PositiveFloat = 2.0
+    """Rock diameters are drawn log-uniformly in [size_min, size_max], metres."""
+
+    @model_validator(mode="after")
+    def _check(self) -> RockFieldConfig:
+        if self.size_max < self.size_min:
+            raise ValueError(
+                f"rocks.size_max ({self.size_max}) must be >= rocks.size_min ({self.size_min})"
+            )
+        return self
+
+
+class BushFieldConfig(Section):
+    count: Annotated[int, Field(ge=0, le=5000)] = 80
+    size_min: PositiveFloat = 0.6
+    size_max: PositiveFloat = 1.8
+
+    @model_validator(mode="after")
+    def _check(self) -> BushFieldConfig:
+        if self.size_max < self.size_min:
+            raise ValueError(
+                f"bushes.size_max ({self.size_max}) must be >= bushes.size_min ({self.size_min})"
+            )
+        return self
+
+
+class TreeFieldConfig(Section):
+    count: Annotated[int, Field(ge=0, le=2000)] = 30
+    trunk_radius_min: PositiveFloat = 0.12
+    trunk_radius_max: PositiveFloat = 0.3
+    canopy_base: PositiveFloat = 2.2
+    """Height of the canopy's lowest point above the ground, metres (robot passes below)."""
+    canopy_radius_min: PositiveFloat = 1.5
+    canopy_radius_max: PositiveFloat = 3.0
+
+
+class PlacedObject(Section):
+    """An explicitly placed object."""
+
+    kind: Literal["rock", "bush", "tree"]
+    position: XY
+    size: PositiveFloat = 1.0
+    """Rock/bush diameter or tree trunk diameter, metres."""
+    yaw: Finite = 0.0
+
+
+class ObjectsConfig(Section):
+    rocks: RockFieldConfig = RockFieldConfig()
+    bushes: BushFieldConfig = BushFieldConfig()
+    trees: TreeFieldConfig = TreeFieldConfig()
+    placed: list[PlacedObject] = []
+    min_spacing: NonNegFloat = 0.5
+    """Minimum clearance between random objects' footprints, metres."""
+    region: tuple[Finite, Finite, Finite, Finite] | None = None
+    """Optional ``(xmin, ymin, xmax, ymax)`` box for the random fields, metres."""
+
+
+class RobotConfig(Section):
+    max_speed: PositiveFloat = 1.0
+    """Top forward speed, m/s."""
+    max_yaw_rate: PositiveFloat = 2.0
+    """Top yaw rate, rad/s."""
+    rollover_limit_deg: Annotated[float, Field(gt=0.0, lt=90.0)] = 50.0
+    """|roll| or |pitch| beyond this counts as rolled over, degrees."""
+
+
+class LidarConfig(Section):
+    preset: Literal["vlp16", "hdl32", "os1_64", "planar"] = "vlp16"
+    channels: Annotated[int, Field(ge=1, le=512)] | None = None
+    """Custom pattern: override the preset's vertical channel count."""
+    columns: Annotated[int, Field(ge=1, le=8192)] | None = None
+    elevation_min_deg: Annotated[float, Field(ge=-90, le=90)] | None = None
+    elevation_max_deg: Annotated[float, Field(ge=-90, le=90)] | None = None
+    max_range: PositiveFloat | None = None
+    min_range: NonNegFloat = 0.3
+    range_noise: NonNegFloat = 0.02
+    """Gaussian range noise sigma, metres."""
+    dropout: Probability = 0.0
+    """Probability that a beam returns nothing."""
+    bush_porosity: Probability = 0.5
+    """Probability that a beam passes through a bush (and a canopy) it meets."""
+    mount_height: Finite = 0.45
+    """Sensor height above the robot base origin, metres."""
+    backend: Literal["embree", "mujoco"] = "embree"
+
+
+class MissionConfig(Section):
+    start: tuple[Finite, Finite, Finite] = (-20.0, -20.0, 0.785)
+    """Robot start ``(x, y, yaw)``: metres, metres, radians."""
+    goal: XY = (20.0, 20.0)
+
+
+class PhysicsConfig(Section):
+    timestep: Annotated[float, Field(gt=0.0, le=0.02)] = 0.005
+
+
+class WorldConfig(Section):
+    """Everything needed to build a world. The same config and seed give the same world."""
+
+    seed: Annotated[int, Field(ge=0)] = 0
+    terrain: TerrainConfig = TerrainConfig()
+    objects: ObjectsConfig = ObjectsConfig()
+    robot: RobotConfig = RobotConfig()
+    lidar: LidarConfig = LidarConfig()
+    mission: MissionConfig = MissionConfig()
+    physics: PhysicsConfig = PhysicsConfig()
+
+    @model_validator(mode="after")
+    def _check(self) -> WorldConfig:
+        half = self.terrain.size / 2 - 1.0
+        for name, pt in (
+            ("mission.start", self.mission.start),
+            ("mission.goal", self.mission.goal),
+        ):
+            if max(abs(pt[0]), abs(pt[1])) > half:
+                raise ValueError(
+                    f"{name} ({pt[0]}, {pt[1]}) is off the map: it must lie within ±{half} m"
+                )
+        return self
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> WorldConfig:
+        """Load and validate a YAML file; errors name the file and the key path."""
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            raise ValueError(f"{path}: {format_validation_error(exc)}") from exc
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    """One line per error: ``key.path: message (got value)``."""
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "<root>"
+        lines.append(f"{loc}: {err['msg']} (got {err.get('input')!r})")
+    return "; ".join(lines)

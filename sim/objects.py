@@ -1,0 +1,296 @@
+"""Scene objects: rocks, porous bushes and trees, placed on the terrain.
+
+Every object is a set of :class:`Part` s: one convex triangle mesh (world frame) with a
+semantic label. The same triangles go into MuJoCo (as mesh geoms, or a cylinder for
+trunks) and into the fast ray caster, so both see identical geometry.
+
+Geom groups (MuJoCo has six):
+
+| group | contents |
+|---|---|
+| 0 | terrain heightfield |
+| 1 | colliding objects: rocks, tree trunks |
+| 2 | LiDAR-visible, non-colliding objects: bushes, canopies |
+| 3 | the robot (masked out of every LiDAR scan) |
+| 4 | visual-only decals (mud and water) |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import trimesh
+
+from sim.config import ObjectsConfig, PlacedObject
+from sim.semantics import CLASS_TABLE, SemanticClass
+from sim.terrain import Terrain
+
+GROUP_TERRAIN = 0
+GROUP_SOLID = 1
+GROUP_SOFT = 2
+GROUP_ROBOT = 3
+GROUP_DECAL = 4
+LIDAR_GEOMGROUP = np.array([1, 1, 1, 0, 0, 0], dtype=np.uint8)
+"""``geomgroup`` mask for MuJoCo ray casts: terrain and objects, never the robot."""
+
+TRUNK_SECTIONS = 64
+
+
+@dataclass
+class Part:
+    """One geom of an object.
+
+    Attributes:
+        name: Unique geom name.
+        label: Semantic class.
+        vertices_world: ``[V, 3]`` float64 mesh vertices, metres, world frame.
+        faces: ``[F, 3]`` int triangle indices (outward winding).
+        collides: Whether the robot makes contact with it.
+        cylinder: ``(radius, half_height, cx, cy, cz)`` when MuJoCo models it as a cylinder.
+        geom: The MuJoCo spec geom, once added.
+    """
+
+    name: str
+    label: SemanticClass
+    vertices_world: np.ndarray
+    faces: np.ndarray
+    collides: bool
+    cylinder: tuple[float, float, float, float, float] | None = None
+    geom: object = None
+
+    @property
+    def footprint_radius(self) -> float:
+        c = self.vertices_world[:, :2].mean(axis=0)
+        return float(np.max(np.linalg.norm(self.vertices_world[:, :2] - c, axis=1)))
+
+
+@dataclass
+class SceneObject:
+    """A rock, a bush or a tree (trunk + canopy)."""
+
+    kind: str
+    position: tuple[float, float]
+    parts: list[Part] = field(default_factory=list)
+
+    @property
+    def radius(self) -> float:
+        """Footprint radius, metres (canopies excluded: the robot passes under them)."""
+        return max(p.footprint_radius for p in self.parts if p.label != SemanticClass.TREE_CANOPY)
+
+
+def _convex(points: np.ndarray) -> trimesh.Trimesh:
+    hull = trimesh.convex.convex_hull(points)
+    hull.fix_normals()
+    return hull
+
+
+def _rotz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def make_rock(name, x, y, diameter, yaw, terrain: Terrain, rng) -> SceneObject:
+    """A random convex rock of about ``diameter`` metres, resting (slightly sunk) on the terrain."""
+    axes = diameter / 2 * np.array([1.0, rng.uniform(0.6, 1.0), rng.uniform(0.4, 0.8)])
+    dirs = rng.normal(size=(48, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    pts = dirs * axes * rng.uniform(0.75, 1.0, (48, 1))
+    mesh = _convex(pts)
+    v = mesh.vertices @ _rotz(yaw).T
+    ground = terrain.height_at(x + v[:, 0], y + v[:, 1])
+    sink = 0.2 * (v[:, 2].max() - v[:, 2].min())
+    z = float(np.max(ground)) - float(v[:, 2].min()) - sink
+    part = Part(name, SemanticClass.ROCK, v + [x, y, z], mesh.faces.copy(), collides=True)
+    return SceneObject("rock", (x, y), [part])
+
+
+def make_bush(name, x, y, diameter, yaw, terrain: Terrain, rng) -> SceneObject:
+    """A convex, LiDAR-visible but non-colliding bush."""
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    axes = diameter / 2 * np.array([1.0, rng.uniform(0.8, 1.0), rng.uniform(0.5, 0.8)])
+    pts = sphere.vertices * axes * rng.uniform(0.85, 1.0, (len(sphere.vertices), 1))
+    mesh = _convex(pts)
+    v = mesh.vertices @ _rotz(yaw).T
+    ground = float(terrain.height_at(x, y))
+    z = ground - float(v[:, 2].min()) - 0.05
+    part = Part(name, SemanticClass.BUSH, v + [x, y, z], mesh.faces.copy(), collides=False)
+    return SceneObject("bush", (x, y), [part])
+
+
+def make_tree(name, x, y, trunk_radius, canopy_radius, canopy_base, terrain, rng) -> SceneObject:
+    """A tree: a colliding cylindrical trunk and a non-colliding ellipsoidal canopy."""
+    ground = float(terrain.height_at(x, y))
+    canopy_half_h = 0.7 * canopy_radius
+    trunk_top = canopy_base + canopy_half_h
+    trunk_bottom = -0.3
+    height = trunk_top - trunk_bottom
+    cyl = trimesh.creation.cylinder(radius=trunk_radius, height=height, sections=TRUNK_SECTIONS)
+    cz = ground + trunk_bottom + height / 2
+    trunk = Part(
+        f"{name}_trunk",
+        SemanticClass.TREE_TRUNK,
+        cyl.vertices + [x, y, cz],
+        cyl.faces.copy(),
+        collides=True,
+        cylinder=(trunk_radius, height / 2, x, y, cz),
+    )
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    axes = np.array([canopy_radius, canopy_radius * rng.uniform(0.8, 1.0), canopy_half_h])
+    mesh = _convex(sphere.vertices * axes * rng.uniform(0.9, 1.0, (len(sphere.vertices), 1)))
+    v = mesh.vertices
+    v = v + [x, y, ground + canopy_base - v[:, 2].min()]
+    canopy = Part(f"{name}_canopy", SemanticClass.TREE_CANOPY, v, mesh.faces.copy(), collides=False)
+    return SceneObject("tree", (x, y), [trunk, canopy])
+
+
+class ObjectField:
+    """All scene objects of a world, generated from an :class:`ObjectsConfig`."""
+
+    def __init__(self, objects: list[SceneObject]) -> None:
+        self.objects = objects
+
+    @property
+    def parts(self) -> list[Part]:
+        return [p for o in self.objects for p in o.parts]
+
+    @classmethod
+    def from_config(
+        cls,
+        config: ObjectsConfig,
+        terrain: Terrain,
+        rng: np.random.Generator,
+        keep_clear: list[tuple[float, float, float]],
+    ) -> ObjectField:
+        """Seeded placement with a minimum spacing, clear of the ``(x, y, r)`` discs given."""
+        placed: list[SceneObject] = []
+        for i, spec in enumerate(config.placed):
+            placed.append(_make_placed(i, spec, terrain, config, rng))
+        occupied = [(o.position[0], o.position[1], o.radius) for o in placed]
+        clear = list(keep_clear)
+        xmin, ymin, xmax, ymax = terrain.bounds
+        margin = 2.0
+        if config.region is not None:
+            rx0, ry0, rx1, ry1 = config.region
+            xmin, ymin = max(xmin, rx0), max(ymin, ry0)
+            xmax, ymax = min(xmax, rx1), min(ymax, ry1)
+            margin = 0.0
+        if xmax - xmin <= 2 * margin or ymax - ymin <= 2 * margin:
+            raise ValueError(f"objects.region {config.region} leaves no room to place objects")
+
+        def free(x, y, r):
+            for cx, cy, cr in clear:
+                if math.hypot(x - cx, y - cy) < cr + r:
+                    return False
+            for ox, oy, orad in occupied:
+                if math.hypot(x - ox, y - oy) < orad + r + config.min_spacing:
+                    return False
+            return True
+
+        def scatter(kind, count, make):
+            n_made = 0
+            for _ in range(count):
+                for _attempt in range(30):
+                    x = float(rng.uniform(xmin + margin, xmax - margin))
+                    y = float(rng.uniform(ymin + margin, ymax - margin))
+                    obj = make(f"{kind}_{n_made}", x, y)
+                    if free(x, y, obj.radius):
+                        placed.append(obj)
+                        occupied.append((x, y, obj.radius))
+                        n_made += 1
+                        break
+
+        rocks, bushes, trees = config.rocks, config.bushes, config.trees
+        log_uniform = lambda lo, hi: float(math.exp(rng.uniform(math.log(lo), math.log(hi))))  # noqa: E731
+        scatter(
+            "tree",
+            trees.count,
+            lambda name, x, y: make_tree(
+                name,
+                x,
+                y,
+                float(rng.uniform(trees.trunk_radius_min, trees.trunk_radius_max)),
+                float(rng.uniform(trees.canopy_radius_min, trees.canopy_radius_max)),
+                trees.canopy_base,
+                terrain,
+                rng,
+            ),
+        )
+        scatter(
+            "rock",
+            rocks.count,
+            lambda name, x, y: make_rock(
+                name,
+                x,
+                y,
+                log_uniform(rocks.size_min, rocks.size_max),
+                float(rng.uniform(-math.pi, math.pi)),
+                terrain,
+                rng,
+            ),
+        )
+        scatter(
+            "bush",
+            bushes.count,
+            lambda name, x, y: make_bush(
+                name,
+                x,
+                y,
+                log_uniform(bushes.size_min, bushes.size_max),
+                float(rng.uniform(-math.pi, math.pi)),
+                terrain,
+                rng,
+            ),
+        )
+        return cls(placed)
+
+    def add_to_spec(self, spec: mujoco.MjSpec) -> None:
+        """Add every part as a static world geom; keeps the geom handle on each part."""
+        for part in self.parts:
+            rgba = [*(np.array(CLASS_TABLE[part.label].color) / 255.0), 1.0]
+            geom = spec.worldbody.add_geom()
+            geom.name = part.name
+            if part.cylinder is not None:
+                radius, half_h, cx, cy, cz = part.cylinder
+                geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+                geom.size = [radius, half_h, 0.0]
+                geom.pos = [cx, cy, cz]
+            else:
+                mesh = spec.add_mesh()
+                mesh.name = f"{part.name}_mesh"
+                mesh.uservert = part.vertices_world.astype(np.float32).ravel().tolist()
+                mesh.userface = part.faces.astype(np.int32).ravel().tolist()
+                geom.type = mujoco.mjtGeom.mjGEOM_MESH
+                geom.meshname = mesh.name
+            geom.rgba = rgba
+            if part.collides:
+                geom.group = GROUP_SOLID
+                geom.contype = 1
+                geom.conaffinity = 1
+            else:
+                geom.group = GROUP_SOFT
+                geom.contype = 0
+                geom.conaffinity = 0
+            part.geom = geom
+
+
+def _make_placed(i: int, spec: PlacedObject, terrain, config: ObjectsConfig, rng) -> SceneObject:
+    x, y = spec.position
+    name = f"placed_{spec.kind}_{i}"
+    if spec.kind == "rock":
+        return make_rock(name, x, y, spec.size, spec.yaw, terrain, rng)
+    if spec.kind == "bush":
+        return make_bush(name, x, y, spec.size, spec.yaw, terrain, rng)
+    trees = config.trees
+    return make_tree(
+        name,
+        x,
+        y,
+        spec.size / 2,
+        0.5 * (trees.canopy_radius_min + trees.canopy_radius_max),
+        trees.canopy_base,
+        terrain,
+        rng,
+    )

@@ -1,0 +1,200 @@
+"""The skid-steer robot: loads its MJCF, attaches it to a world spec, maps ``(v, omega)``
+commands to wheel velocity actuators and reports its state.
+
+Frames follow REP 103: the base frame is FLU (x forward, y left, z up); world is ENU.
+Quaternions are wxyz, as MuJoCo stores them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from assets import asset_path
+from sim.config import RobotConfig
+
+WHEELS = ("wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
+LEFT = np.array([1.0, 0.0, 1.0, 0.0])
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """Pose and velocity of the robot base.
+
+    Attributes:
+        position: ``(x, y, z)`` world, metres.
+        quat: Orientation, wxyz, world from base.
+        rpy: ``(roll, pitch, yaw)``, radians (ZYX Euler).
+        linear_velocity: Base-frame (FLU) linear velocity, m/s.
+        angular_velocity: Base-frame (FLU) angular velocity, rad/s.
+        rolled_over: ``|roll|`` or ``|pitch|`` beyond the configured limit.
+        touching_obstacle: In contact with a non-traversable object (rock, trunk).
+    """
+
+    position: np.ndarray
+    quat: np.ndarray
+    rpy: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    rolled_over: bool
+    touching_obstacle: bool
+
+    @property
+    def pose(self) -> np.ndarray:
+        """``(x, y, z, roll, pitch, yaw)``: metres and radians."""
+        return np.concatenate([self.position, self.rpy])
+
+    @property
+    def pose2d(self) -> np.ndarray:
+        """``(x, y, yaw)``: metres and radians."""
+        return np.array([self.position[0], self.position[1], self.rpy[2]])
+
+
+def quat_to_rpy(q: np.ndarray) -> np.ndarray:
+    """wxyz quaternion -> ``(roll, pitch, yaw)`` radians (ZYX convention)."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.array([roll, pitch, yaw])
+
+
+def yaw_quat(yaw: float) -> np.ndarray:
+    """wxyz quaternion of a rotation by ``yaw`` radians about world z."""
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+class Robot:
+    """A Husky-sized 4-wheel skid-steer UGV.
+
+    | quantity | value | unit |
+    |---|---|---|
+    | footprint | 0.99 x 0.67 | m |
+    | mass | 50 | kg |
+    | wheel radius | 0.165 | m |
+    | track (wheel centres) | 0.555 | m |
+    | top speed | ``max_speed`` (1.0) | m/s |
+
+    Args:
+        max_speed: Top forward speed, m/s.
+        max_yaw_rate: Top yaw rate, rad/s.
+        rollover_limit: ``|roll|`` or ``|pitch|`` that counts as rolled over, radians.
+        lidar_height: LiDAR site height above the base origin, metres.
+        prefix: Name prefix of every robot element in the world model.
+    """
+
+    WHEEL_RADIUS = 0.165
+    TRACK = 0.555
+    SKID_FACTOR = 2.0
+    """Effective-track multiplier of skid steering (wheels slip laterally when turning)."""
+    YAW_KP = 1.5
+    YAW_KI = 4.0
+    """Gains of the low-level yaw-rate loop (gyro feedback), 1 and 1/s."""
+    CONTROL_DT = 0.02
+    """Period of the low-level wheel controller, seconds (50 Hz)."""
+
+    def __init__(
+        self,
+        *,
+        max_speed: float = 1.0,
+        max_yaw_rate: float = 2.0,
+        rollover_limit: float = math.radians(50.0),
+        lidar_height: float = 0.45,
+        prefix: str = "robot/",
+    ) -> None:
+        self.max_speed = float(max_speed)
+        self.max_yaw_rate = float(max_yaw_rate)
+        self.rollover_limit = float(rollover_limit)
+        self.lidar_height = float(lidar_height)
+        self.prefix = prefix
+        self.spec = mujoco.MjSpec.from_file(str(asset_path("husky.xml")))
+        self.spec.site("lidar").pos = [0.0, 0.0, self.lidar_height]
+        self.frame = None
+        self._model = None
+        self._yaw_integral = 0.0
+
+    @classmethod
+    def from_config(cls, config: RobotConfig, lidar_height: float) -> Robot:
+        return cls(
+            max_speed=config.max_speed,
+            max_yaw_rate=config.max_yaw_rate,
+            rollover_limit=math.radians(config.rollover_limit_deg),
+            lidar_height=lidar_height,
+        )
+
+    # ------------------------------------------------------------------ model
+    def attach(self, spec: mujoco.MjSpec, x: float, y: float, z: float, yaw: float) -> None:
+        """Attach the robot to ``spec`` at world pose ``(x, y, z, yaw)``; keeps the frame."""
+        frame = spec.worldbody.add_frame()
+        frame.pos = [x, y, z]
+        frame.quat = yaw_quat(yaw).tolist()
+        self.frame = spec.attach(self.spec, prefix=self.prefix, frame=frame)
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        """Resolve ids in the compiled model."""
+        p = self.prefix
+        self._model = model
+        self.body_id = model.body(p + "base").id
+        self.root_qpos = model.jnt_qposadr[model.joint(p + "root").id]
+        self.root_qvel = model.jnt_dofadr[model.joint(p + "root").id]
+        self.actuator_ids = np.array([model.actuator(p + w).id for w in WHEELS])
+        self.lidar_site = model.site(p + "lidar").id
+        self.geom_ids = np.flatnonzero(
+            np.isin(model.geom_bodyid, [model.body(p + b).id for b in ("base", *WHEELS)])
+        )
+        self.is_robot_geom = np.zeros(model.ngeom, dtype=bool)
+        self.is_robot_geom[self.geom_ids] = True
+        self.max_wheel_speed = float(model.actuator_ctrlrange[self.actuator_ids, 1].max())
+
+    # ------------------------------------------------------------------ command
+    def apply(self, data: mujoco.MjData, v: float, omega: float, dt: float = 0.0) -> None:
+        """Write the wheel velocity targets for ``(v, omega)`` into ``data.ctrl``.
+
+        Skid steering slips, so the yaw rate is closed around the base gyro with a PI
+        loop (``dt`` > 0 advances its integrator); ``dt=0`` applies the open-loop map.
+        """
+        v = float(np.clip(v, -self.max_speed, self.max_speed))
+        omega = float(np.clip(omega, -self.max_yaw_rate, self.max_yaw_rate))
+        correction = 0.0
+        if dt > 0:
+            measured = float(data.qvel[self.root_qvel + 5])  # body-frame yaw rate
+            error = omega - measured
+            self._yaw_integral = float(np.clip(self._yaw_integral + error * dt, -1.0, 1.0))
+            correction = self.YAW_KP * error + self.YAW_KI * self._yaw_integral
+        half = 0.5 * self.TRACK * self.SKID_FACTOR
+        w = omega + correction
+        left = (v - w * half) / self.WHEEL_RADIUS
+        right = (v + w * half) / self.WHEEL_RADIUS
+        data.ctrl[self.actuator_ids] = np.where(LEFT > 0, left, right)
+
+    def reset_controller(self) -> None:
+        """Clear the yaw-rate loop's integrator."""
+        self._yaw_integral = 0.0
+
+    # ------------------------------------------------------------------ state
+    def state(self, data: mujoco.MjData, obstacle_geoms: np.ndarray) -> RobotState:
+        """Read the robot state; ``obstacle_geoms`` is a bool mask of non-traversable geoms."""
+        q = data.qpos[self.root_qpos : self.root_qpos + 7]
+        quat = q[3:7].copy()
+        rpy = quat_to_rpy(quat)
+        # Free-joint qvel: linear velocity in world frame, angular in the body frame.
+        qv = data.qvel[self.root_qvel : self.root_qvel + 6]
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, quat)
+        rot = rot.reshape(3, 3)
+        lin_body = rot.T @ qv[:3]
+        touching = False
+        if data.ncon:
+            g1 = data.contact.geom1[: data.ncon]
+            g2 = data.contact.geom2[: data.ncon]
+            touching = bool(
+                np.any(
+                    (self.is_robot_geom[g1] & obstacle_geoms[g2])
+                    | (self.is_robot_geom[g2] & obstacle_geoms[g1])
+                )
+            )
+        rolled = abs(rpy[0]) > self.rollover_limit or abs(rpy[1]) > self.rollover_limit
+        return RobotState(q[:3].copy(), quat, rpy, lin_body, qv[3:6].copy(), bool(rolled), touching)

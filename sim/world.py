@@ -1,0 +1,229 @@
+"""World assembly: terrain, objects, robot and LiDAR composed into one MuJoCo model.
+
+Each component adds its own part to a shared :class:`mujoco.MjSpec` and keeps handles
+to the elements it created; the world compiles the spec and binds the components to
+the compiled model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim.config import WorldConfig
+from sim.ground_truth import GroundTruth
+from sim.lidar import Lidar, LidarScan, MujocoCaster, make_pattern
+from sim.objects import LIDAR_GEOMGROUP, ObjectField
+from sim.robot import Robot, RobotState, yaw_quat
+from sim.semantics import CLASS_TABLE, NUM_CLASSES, SemanticClass
+from sim.terrain import Terrain
+
+SETTLE_TIME = 0.5
+"""Seconds of physics run at build/reset so that the robot rests on its wheels."""
+MAX_SPEED_UNSTABLE = 50.0
+"""A base speed above this (m/s or rad/s) means the simulation has blown up."""
+
+
+@dataclass(frozen=True)
+class Stability:
+    """Result of a simulation health check."""
+
+    ok: bool
+    reason: str = ""
+
+
+class World:
+    """A complete simulated world.
+
+    | element | frame | unit |
+    |---|---|---|
+    | world | ENU, origin at the terrain centre | m |
+    | robot base | FLU, origin at axle height | m, rad |
+    | LiDAR | FLU at the ``lidar`` site | m |
+
+    Args:
+        config: Validated world configuration (defaults to the default world).
+        rng: Optional generator to draw the world from (e.g. a Gymnasium env's
+            ``np_random``); defaults to one seeded with ``config.seed``.
+    """
+
+    def __init__(
+        self, config: WorldConfig | None = None, *, rng: np.random.Generator | None = None
+    ):
+        self.config = config = config if config is not None else WorldConfig()
+        if rng is None:
+            rng = np.random.default_rng(config.seed)
+        terrain_rng, object_rng, lidar_rng = rng.spawn(3)
+        self._lidar_seed = lidar_rng.bit_generator.seed_seq
+        mission = config.mission
+        start, goal = mission.start, mission.goal
+        self.start = np.array(start, dtype=float)
+        self.goal = np.array(goal, dtype=float)
+
+        # Components, each building its own part.
+        self.terrain = Terrain.from_config(
+            config.terrain, terrain_rng, keep_clear=[start[:2], goal]
+        )
+        pad = config.terrain.pad_radius
+        self.objects = ObjectField.from_config(
+            config.objects,
+            self.terrain,
+            object_rng,
+            keep_clear=[(start[0], start[1], pad), (goal[0], goal[1], pad)],
+        )
+        self.robot = Robot.from_config(config.robot, lidar_height=config.lidar.mount_height)
+
+        spec = mujoco.MjSpec()
+        spec.modelname = "offroad_world"
+        spec.option.timestep = config.physics.timestep
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        spec.visual.global_.offwidth = 1280
+        spec.visual.global_.offheight = 960
+        spec.visual.map.zfar = 200.0
+        sky = spec.add_texture()
+        sky.name = "sky"
+        sky.type = mujoco.mjtTexture.mjTEXTURE_SKYBOX
+        sky.builtin = mujoco.mjtBuiltin.mjBUILTIN_GRADIENT
+        sky.rgb1 = [0.55, 0.7, 0.9]
+        sky.rgb2 = [0.9, 0.93, 0.97]
+        sky.width = sky.height = 256
+        light = spec.worldbody.add_light()
+        light.name = "sun"
+        light.pos = [0.0, 0.0, 60.0]
+        light.dir = [0.3, 0.2, -1.0]
+        light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+        self.terrain.add_to_spec(spec)
+        self.objects.add_to_spec(spec)
+        z0 = float(self.terrain.height_at(start[0], start[1])) + Robot.WHEEL_RADIUS + 0.05
+        self.robot.attach(spec, start[0], start[1], z0, start[2])
+        self.spec = spec
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.robot.bind(self.model)
+
+        # Geom -> semantic class lookup, built once from the handles.
+        labels = np.zeros(self.model.ngeom, dtype=np.uint8)
+        labels[self.model.geom(self.terrain.geom.name).id] = SemanticClass.TERRAIN
+        for part in self.objects.parts:
+            labels[self.model.geom(part.name).id] = part.label
+        labels[self.robot.geom_ids] = SemanticClass.ROBOT
+        self.geom_labels = labels
+        traversable = np.array(
+            [CLASS_TABLE[SemanticClass(i)].traversable for i in range(NUM_CLASSES)]
+        )
+        self.obstacle_geoms = (
+            ~traversable[labels] & (labels != SemanticClass.ROBOT) & (labels != SemanticClass.NONE)
+        )
+
+        self.ground_truth = GroundTruth(self.terrain, self.objects.parts)
+        self.lidar = self._make_lidar(config.lidar.backend)
+        self._initial_qpos = None
+        self.reset()
+
+    # ------------------------------------------------------------------ building blocks
+    def _make_lidar(self, backend: str) -> Lidar:
+        cfg = self.config.lidar
+        pattern = make_pattern(
+            cfg.preset,
+            channels=cfg.channels,
+            columns=cfg.columns,
+            elevation_min_deg=cfg.elevation_min_deg,
+            elevation_max_deg=cfg.elevation_max_deg,
+            max_range=cfg.max_range,
+        )
+        return Lidar(
+            pattern,
+            self.make_caster(backend),
+            range_noise=cfg.range_noise,
+            dropout=cfg.dropout,
+            porosity=Lidar.porosity_from_config(cfg),
+            min_range=cfg.min_range,
+            rng=np.random.default_rng(self._lidar_seed),
+        )
+
+    def make_caster(self, backend: str):
+        """A ray caster over this world's static geometry, ``"embree"`` or ``"mujoco"``."""
+        if backend == "embree":
+            return self.ground_truth.caster
+        if backend == "mujoco":
+            return MujocoCaster(
+                self.model, self.data, LIDAR_GEOMGROUP, self.geom_labels, self.terrain.label_at
+            )
+        raise ValueError(f"lidar.backend {backend!r} is not one of ['embree', 'mujoco']")
+
+    # ------------------------------------------------------------------ simulation
+    @property
+    def time(self) -> float:
+        """Simulated time since the last reset, seconds."""
+        return float(self.data.time)
+
+    def reset(self) -> None:
+        """Put the robot back at its start pose, at rest, and re-seed the LiDAR noise."""
+        mujoco.mj_resetData(self.model, self.data)
+        q0 = self.robot.root_qpos
+        x, y, yaw = self.start
+        self.data.qpos[q0 : q0 + 3] = [
+            x,
+            y,
+            self.terrain.height_at(x, y) + Robot.WHEEL_RADIUS + 0.05,
+        ]
+        self.data.qpos[q0 + 3 : q0 + 7] = yaw_quat(yaw)
+        self.robot.reset_controller()
+        self.robot.apply(self.data, 0.0, 0.0)
+        mujoco.mj_step(self.model, self.data, nstep=round(SETTLE_TIME / self.model.opt.timestep))
+        self.data.time = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self.lidar.rng = np.random.default_rng(self._lidar_seed)
+
+    def step(self, v: float, omega: float, duration: float = 0.1) -> Stability:
+        """Command ``(v [m/s], omega [rad/s])`` and advance the physics by ``duration`` s.
+
+        Commands are clipped to the robot's limits. Non-finite commands raise
+        ``ValueError`` before anything reaches MuJoCo.
+        """
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            raise ValueError(f"World.step: command must be finite, got v={v}, omega={omega}")
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"World.step: duration must be > 0, got {duration}")
+        dt = self.model.opt.timestep
+        nstep = max(1, round(duration / dt))
+        per_control = max(1, round(self.robot.CONTROL_DT / dt))
+        done = 0
+        while done < nstep:
+            n = min(per_control, nstep - done)
+            self.robot.apply(self.data, v, omega, n * dt)
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            done += n
+        return self.check_stability()
+
+    def check_stability(self) -> Stability:
+        """Detect a blown-up simulation: NaN/inf state, MuJoCo warnings or runaway speed."""
+        d = self.data
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return Stability(False, "non-finite qpos/qvel")
+        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        if bad:
+            return Stability(False, "MuJoCo warning: bad qacc")
+        q = self.robot.root_qvel
+        if np.max(np.abs(d.qvel[q : q + 6])) > MAX_SPEED_UNSTABLE:
+            return Stability(False, f"base speed {np.max(np.abs(d.qvel[q : q + 6])):.1f} too large")
+        return Stability(True)
+
+    def robot_state(self) -> RobotState:
+        """The robot's pose, velocities, roll-over and obstacle-contact flags."""
+        return self.robot.state(self.data, self.obstacle_geoms)
+
+    def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """LiDAR site pose: ``(position [3] world m, quat [4] wxyz world from sensor)``."""
+        sid = self.robot.lidar_site
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[sid])
+        return self.data.site_xpos[sid].copy(), quat
+
+    def scan(self) -> LidarScan:
+        """One LiDAR sweep from the current sensor pose."""
+        pos, quat = self.sensor_pose()
+        return self.lidar.scan(pos, quat)

@@ -1,0 +1,59 @@
+import numpy as np
+import pytest
+
+from mapping.grid import GridSpec
+from sim.ground_truth import orad_index
+from sim.semantics import SemanticClass
+from sim.world import World
+
+from .conftest import flat_world
+
+
+@pytest.fixture(scope="module")
+def rock_world():
+    return World(flat_world(placed=[("rock", (6.0, 3.0), 1.6), ("bush", (-4.0, -4.0), 1.2)]))
+
+
+def test_semantic_bev_and_elevation_rasters(rock_world):
+    grid = GridSpec((-10.0, -10.0), 0.25, (80, 80))
+    labels = rock_world.ground_truth.semantic_bev(grid)
+    elev = rock_world.ground_truth.elevation(grid)
+    (i, j), _ = grid.world_to_index(np.array([6.0, 3.0]))
+    assert labels[i, j] == SemanticClass.ROCK
+    (bi, bj), _ = grid.world_to_index(np.array([-4.0, -4.0]))
+    assert labels[bi, bj] == SemanticClass.BUSH
+    assert labels[0, 0] == SemanticClass.TERRAIN
+    ground = rock_world.terrain.height_at(0.0, 0.0)
+    assert elev[i, j] > ground + 0.3  # the rock stands up
+    assert elev[bi, bj] == pytest.approx(rock_world.terrain.height_at(-4.0, -4.0), abs=1e-3)
+    # Finer resolution works too (any resolution).
+    fine = GridSpec((5.0, 2.0), 0.05, (40, 40))
+    assert (rock_world.ground_truth.semantic_bev(fine) == SemanticClass.ROCK).any()
+
+
+def test_orad_voxels_layout_and_axis_mapping(rock_world):
+    ground = rock_world.terrain.height_at(0.0, 0.0)
+    pose = (0.0, 0.0, ground, 0.0)  # robot at the origin facing +x
+    vox = rock_world.ground_truth.orad_voxels(pose)
+    assert vox.ndim == 2 and vox.shape[1] == 4 and vox.dtype == np.int64
+    assert vox[:, 0].min() >= 0 and vox[:, 0].max() < 100
+    assert vox[:, 1].min() >= 0 and vox[:, 1].max() < 100
+    assert vox[:, 2].min() >= 0 and vox[:, 2].max() < 16
+    rock = vox[vox[:, 3] == SemanticClass.ROCK]
+    assert len(rock) > 0
+    # Rock at world (6, 3): forward 6 m -> iy ~ 12; left 3 m -> lateral index (25-3)/0.5 = 44.
+    assert abs(np.median(rock[:, 1]) - 12) <= 2
+    assert abs(np.median(rock[:, 0]) - 44) <= 2
+    # Flat ground at z=0 relative to the robot -> iz = 3/0.5 = 6.
+    terrain = vox[vox[:, 3] == SemanticClass.TERRAIN]
+    assert np.all(terrain[:, 2] == 6)
+    # The bush is behind the robot (x < 0): outside ORAD's 0..50 m forward window.
+    assert not np.any(vox[:, 3] == SemanticClass.BUSH)
+    # Turning the robot around brings the bush into view.
+    behind = rock_world.ground_truth.orad_voxels((0.0, 0.0, ground, np.pi))
+    assert np.any(behind[:, 3] == SemanticClass.BUSH)
+
+
+def test_orad_index_matches_documented_formula():
+    idx = orad_index(np.array([[0.25, 24.9, -2.9], [49.9, -24.9, 4.9]]), 0.5, -25.0, 0.0, -3.0)
+    np.testing.assert_array_equal(idx, [[0, 0, 0], [99, 99, 15]])

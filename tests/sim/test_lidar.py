@@ -1,0 +1,161 @@
+import math
+
+import numpy as np
+import pytest
+
+from sim.config import LidarConfig, WorldConfig
+from sim.lidar import make_pattern
+from sim.semantics import SemanticClass
+from sim.world import World
+
+from .conftest import flat_world
+
+NOISELESS = dict(range_noise=0.0, dropout=0.0, bush_porosity=0.0)
+
+
+def test_presets_have_documented_shapes():
+    assert make_pattern("vlp16").shape == (16, 1800)
+    os1 = make_pattern("os1_64")
+    assert os1.shape == (64, 1024)
+    assert math.degrees(os1.elevations[0]) == pytest.approx(-22.5)
+    assert make_pattern("planar").shape == (1, 720)
+    custom = make_pattern("vlp16", channels=4, columns=90, max_range=20.0)
+    assert custom.name == "custom" and custom.shape == (4, 90) and custom.max_range == 20.0
+    with pytest.raises(ValueError, match="lidar.preset 'nope'"):
+        make_pattern("nope")
+
+
+def test_flat_ground_beams_hit_at_h_over_sin_elevation():
+    world = World(flat_world(lidar=LidarConfig(range_noise=0.02, bush_porosity=0.0)))
+    scan = world.scan()
+    origin = scan.origin_world
+    h = origin[2] - world.terrain.height_at(origin[0], origin[1])
+    el = world.lidar.pattern.elevations
+    down = el < -math.radians(2.0)  # beams that reach the ground within 100 m
+    expected = h / np.sin(np.abs(el[down]))
+    ranges = scan.ranges[down]
+    assert scan.hit[down].all()
+    err = ranges - expected[:, None]
+    assert np.abs(err).max() < 5 * 0.02  # 5 sigma of the range noise
+    assert abs(err.mean()) < 0.005
+    assert not scan.hit[el > 0].any()  # upward beams see nothing on flat empty ground
+    assert np.all(np.isinf(scan.ranges[~scan.hit]))
+    assert np.all(scan.labels[~scan.hit] == SemanticClass.NONE)
+    assert len(scan.points_world) == scan.hit.sum()
+
+
+def test_box_rock_at_known_distance_is_hit_there():
+    # A rock ahead: the planar scanner's forward beam hits its near face.
+    world = World(
+        flat_world(
+            placed=[("rock", (6.0, 0.0), 1.5)],
+            lidar=LidarConfig(preset="planar", mount_height=0.1, **NOISELESS),
+        )
+    )
+    scan = world.scan()
+    rock = world.objects.objects[0].parts[0]
+    origin = scan.origin_world
+    # Expected distance: ray-cast analytically against the convex rock's faces.
+    v, f = rock.vertices_world, rock.faces
+    d = np.array([1.0, 0.0, 0.0])
+    best = np.inf
+    for tri in v[f]:
+        e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
+        p = np.cross(d, e2)
+        det = e1 @ p
+        if abs(det) < 1e-12:
+            continue
+        s = origin - tri[0]
+        u = s @ p / det
+        q = np.cross(s, e1)
+        w = d @ q / det
+        t = e2 @ q / det
+        if u >= 0 and w >= 0 and u + w <= 1 and t > 0:
+            best = min(best, t)
+    assert np.isfinite(best)
+    assert scan.hit[0, 0]
+    assert scan.ranges[0, 0] == pytest.approx(best, abs=1e-4)
+    assert scan.labels[0, 0] == SemanticClass.ROCK
+
+
+def test_robot_never_sees_itself():
+    # The sensor sits just above the chassis, so many beams cross the robot's own body.
+    world = World(flat_world(lidar=LidarConfig(preset="os1_64", mount_height=0.05, **NOISELESS)))
+    scan = world.scan()
+    assert not np.any(scan.labels == SemanticClass.ROBOT)
+    # The world holds only flat ground: every return lies on it, none on the robot.
+    ground = world.terrain.height_at(0.0, 0.0)
+    np.testing.assert_allclose(scan.points_world[:, 2], ground, atol=1e-3)
+    # Without the group mask MuJoCo does hit the robot along those beams.
+    import mujoco
+
+    from sim.lidar import MujocoCaster
+
+    unmasked = MujocoCaster(world.model, world.data, np.ones(6, np.uint8), world.geom_labels)
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, scan.quat_world)
+    dirs = world.lidar.pattern.directions_sensor() @ rot.reshape(3, 3).T
+    o = np.tile(scan.origin_world, (len(dirs), 1))
+    _, labels, _ = unmasked.cast(o, dirs, np.full(len(dirs), 100.0))
+    assert np.sum(labels == SemanticClass.ROBOT) > 100
+    masked = world.make_caster("mujoco")
+    _, labels, _ = masked.cast(o, dirs, np.full(len(dirs), 100.0))
+    assert not np.any(labels == SemanticClass.ROBOT)
+
+
+def test_porous_bush_lets_beams_through_with_its_probability():
+    placed = [("bush", (5.0, 0.0), 1.6), ("rock", (9.0, 0.0), 2.0)]
+    base = dict(
+        preset="vlp16",
+        channels=1,
+        columns=3600,
+        elevation_min_deg=0.0,
+        elevation_max_deg=0.0,
+        mount_height=0.3,
+        range_noise=0.0,
+    )
+    solid = World(flat_world(placed=placed, lidar=LidarConfig(bush_porosity=0.0, **base)))
+    porous = World(flat_world(placed=placed, lidar=LidarConfig(bush_porosity=0.5, **base)))
+    s0, s1 = solid.scan(), porous.scan()
+    at_bush = s0.labels[0] == SemanticClass.BUSH
+    assert at_bush.sum() > 20
+    # Behind the bush is the rock: with porosity some of those beams reach it.
+    passed = s1.labels[0][at_bush] == SemanticClass.ROCK
+    frac = passed.mean()
+    assert 0.3 < frac < 0.7
+    assert np.all(s1.ranges[0][at_bush][passed] > s0.ranges[0][at_bush][passed])
+
+
+def test_same_seed_gives_bit_identical_scans_and_model():
+    cfg = WorldConfig(seed=7)
+    a, b = World(cfg), World(cfg)
+    assert np.array_equal(a.model.hfield_data, b.model.hfield_data)
+    assert np.array_equal(a.model.geom_pos, b.model.geom_pos)
+    assert np.array_equal(a.model.mesh_vert, b.model.mesh_vert)
+    sa, sb = a.scan(), b.scan()
+    assert np.array_equal(sa.ranges, sb.ranges)
+    assert np.array_equal(sa.labels, sb.labels)
+    assert np.array_equal(sa.points_world, sb.points_world)
+    c = World(WorldConfig(seed=8))
+    assert not np.array_equal(a.model.geom_pos, c.model.geom_pos)
+
+
+def test_embree_agrees_with_mujoco_reference_on_default_world(default_world):
+    world = default_world
+    pos, quat = world.sensor_pose()
+    pattern = world.lidar.pattern
+    import mujoco
+
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    dirs = pattern.directions_sensor() @ rot.reshape(3, 3).T
+    origins = np.tile(pos, (len(dirs), 1))
+    tmax = np.full(len(dirs), pattern.max_range)
+    d_fast, l_fast, _ = world.make_caster("embree").cast(origins, dirs, tmax)
+    d_ref, l_ref, _ = world.make_caster("mujoco").cast(origins, dirs, tmax)
+    hit_fast, hit_ref = np.isfinite(d_fast), np.isfinite(d_ref)
+    assert hit_ref.sum() > 10000
+    assert (hit_fast == hit_ref).mean() >= 0.999
+    both = hit_fast & hit_ref
+    assert np.abs(d_fast[both] - d_ref[both]).max() < 0.01
+    assert (l_fast[both] == l_ref[both]).mean() >= 0.999

@@ -29,13 +29,13 @@ _DX = (-1, -1, -1, 0, 0, 1, 1, 1)
 _DY = (-1, 0, 1, -1, 1, -1, 0, 1)
 
 
-@njit(error_model="numpy", cache=True, inline="always")
+@njit(error_model="numpy", cache=True)
 def _less(fa, ga, fb, gb):
     # Lower f first; among equal f, the deeper node (larger g) first.
     return fa < fb or (fa == fb and ga > gb)
 
 
-@njit(error_model="numpy", cache=True, inline="always")
+@njit(error_model="numpy", cache=True)
 def _sift_up(hf, hg, hn, pos, i, f, g, n):
     # Moves entry (f, g, n) up from slot i and stores it; keeps ``pos`` in sync.
     while i > 0:
@@ -55,7 +55,7 @@ def _sift_up(hf, hg, hn, pos, i, f, g, n):
     pos[n] = i
 
 
-@njit(error_model="numpy", cache=True, inline="always")
+@njit(error_model="numpy", cache=True)
 def _heap_pop(hf, hg, hn, pos, size):
     # Removes the root of a heap of ``size`` (> 0) entries; returns its node.
     top = hn[0]
@@ -87,7 +87,7 @@ def _heap_pop(hf, hg, hn, pos, size):
     return top
 
 
-@njit(error_model="numpy", cache=True, inline="always")
+@njit(error_model="numpy", cache=True)
 def octile(dx, dy, diag_step):
     """Octile distance in cells for ``|dx|, |dy|`` (Chebyshev when ``diag_step == 1``)."""
     ax = abs(dx)
@@ -151,41 +151,44 @@ def _astar_kernel(
         ux = int((u + 0.5) * inv_ny)
         uy = u - ux * ny
         gu = g[u]
-        for k in range(8):
-            dx = _DX[k]
-            dy = _DY[k]
+        for dx in range(-1, 2):
             vx = ux + dx
-            vy = uy + dy
-            if vx < 0 or vx >= nx or vy < 0 or vy >= ny:
+            if vx < 0 or vx >= nx:
                 continue
-            v = vx * ny + vy
-            sv = state[v]
-            if sv == 2:
-                continue
-            cv = flat[v]
-            if not cv < np.inf:
-                continue
-            if dx != 0 and dy != 0:
-                if not corner_cutting and (
-                    not flat[vx * ny + uy] < np.inf or not flat[ux * ny + vy] < np.inf
-                ):
+            for dy in range(-1, 2):
+                if dx == 0 and dy == 0:
                     continue
-                step = diag
-            else:
-                step = straight
-            ng = gu + step * (1.0 + cost_weight * cv)
-            if sv == 0:
-                g[v] = ng
-                par[v] = u
-                state[v] = 1
-                fv = ng + h_scale * octile(vx - gx, vy - gy, diag_step)
-                _sift_up(hf, hg, hn, pos, size, fv, ng, v)
-                size += 1
-            elif ng < g[v]:
-                g[v] = ng
-                par[v] = u
-                fv = ng + h_scale * octile(vx - gx, vy - gy, diag_step)
-                _sift_up(hf, hg, hn, pos, pos[v], fv, ng, v)
+                vy = uy + dy
+                if vy < 0 or vy >= ny:
+                    continue
+                v = vx * ny + vy
+                sv = state[v]
+                if sv == 2:
+                    continue
+                cv = flat[v]
+                if not cv < np.inf:
+                    continue
+                if dx != 0 and dy != 0:
+                    if not corner_cutting and (
+                        not flat[vx * ny + uy] < np.inf or not flat[ux * ny + vy] < np.inf
+                    ):
+                        continue
+                    step = diag
+                else:
+                    step = straight
+                ng = gu + step * (1.0 + cost_weight * cv)
+                if sv == 0:
+                    g[v] = ng
+                    par[v] = u
+                    state[v] = 1
+                    fv = ng + h_scale * octile(vx - gx, vy - gy, diag_step)
+                    _sift_up(hf, hg, hn, pos, size, fv, ng, v)
+                    size += 1
+                elif ng < g[v]:
+                    g[v] = ng
+                    par[v] = u
+                    fv = ng + h_scale * octile(vx - gx, vy - gy, diag_step)
+                    _sift_up(hf, hg, hn, pos, pos[v], fv, ng, v)
     if not found:
         return False, np.inf, expansions, np.empty(0, np.int64)
     k = 1

@@ -1,0 +1,718 @@
+"""D* Lite (Koenig & Likhachev 2002, optimized version) for replanning on a changing costmap.
+
+Same graph and move model as :mod:`planning.astar`: entering cell ``v`` costs
+``resolution * step * (1 + w * cost[v])`` with ``step`` 1 or ``sqrt(2)`` (1 in
+``unit_diagonal`` mode), non-finite cost = impassable, and without ``corner_cutting`` a
+diagonal move needs both side cells passable. The search runs from the goal towards the
+start, so after a local cost change only the affected part of the cost-to-goal field is
+repaired, and a moving start only shifts the priority offset ``km``.
+
+The heuristic is the octile distance times ``resolution * (1 + w * cost_floor)``; every cost
+ever given must be ``>= cost_floor`` (default 0) so that it stays admissible.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from mapping.grid import GridSpec
+from planning.astar import SQRT2, octile
+from planning.costs import validate_cost
+from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
+from planning.result import PlanResult
+
+_DX = (-1, -1, -1, 0, 0, 1, 1, 1)
+_DY = (-1, 0, 1, -1, 1, -1, 0, 1)
+
+
+# ---------------------------------------------------------------- move model
+@njit(cache=True)
+def _edge(flat, ny, ux, uy, vx, vy, w, res, diag_step, corner_cutting):
+    """Cost of the move from cell (ux, uy) into the neighbour (vx, vy)."""
+    cv = flat[vx * ny + vy]
+    if not cv < np.inf:
+        return np.inf
+    if ux != vx and uy != vy:
+        if not corner_cutting and (
+            not flat[vx * ny + uy] < np.inf or not flat[ux * ny + vy] < np.inf
+        ):
+            return np.inf
+        return res * diag_step * (1.0 + w * cv)
+    return res * (1.0 + w * cv)
+
+
+@njit(cache=True)
+def _h(a, b, ny, diag_step, h_scale):
+    return h_scale * octile(a // ny - b // ny, a % ny - b % ny, diag_step)
+
+
+# ---------------------------------------------------------------- indexed heap
+@njit(cache=True)
+def _key_less(a1, a2, b1, b2):
+    return a1 < b1 or (a1 == b1 and a2 < b2)
+
+
+@njit(cache=True)
+def _sift_up(k1, k2, hn, pos, i):
+    a1 = k1[i]
+    a2 = k2[i]
+    n = hn[i]
+    while i > 0:
+        p = (i - 1) >> 1
+        if _key_less(a1, a2, k1[p], k2[p]):
+            k1[i] = k1[p]
+            k2[i] = k2[p]
+            hn[i] = hn[p]
+            pos[hn[i]] = i
+            i = p
+        else:
+            break
+    k1[i] = a1
+    k2[i] = a2
+    hn[i] = n
+    pos[n] = i
+
+
+@njit(cache=True)
+def _sift_down(k1, k2, hn, pos, i, size):
+    a1 = k1[i]
+    a2 = k2[i]
+    n = hn[i]
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and _key_less(k1[c + 1], k2[c + 1], k1[c], k2[c]):
+            c += 1
+        if _key_less(k1[c], k2[c], a1, a2):
+            k1[i] = k1[c]
+            k2[i] = k2[c]
+            hn[i] = hn[c]
+            pos[hn[i]] = i
+            i = c
+        else:
+            break
+    k1[i] = a1
+    k2[i] = a2
+    hn[i] = n
+    pos[n] = i
+
+
+@njit(cache=True)
+def _heap_set(k1, k2, hn, pos, meta, n, a1, a2):
+    """Insert ``n`` with key (a1, a2) or change its key if already queued."""
+    i = pos[n]
+    if i < 0:
+        i = meta[0]
+        meta[0] += 1
+        k1[i] = a1
+        k2[i] = a2
+        hn[i] = n
+        pos[n] = i
+        _sift_up(k1, k2, hn, pos, i)
+        return
+    up = _key_less(a1, a2, k1[i], k2[i])
+    k1[i] = a1
+    k2[i] = a2
+    if up:
+        _sift_up(k1, k2, hn, pos, i)
+    else:
+        _sift_down(k1, k2, hn, pos, i, meta[0])
+
+
+@njit(cache=True)
+def _heap_remove(k1, k2, hn, pos, meta, n):
+    i = pos[n]
+    if i < 0:
+        return
+    pos[n] = -1
+    meta[0] -= 1
+    last = meta[0]
+    if i == last:
+        return
+    b1 = k1[last]
+    b2 = k2[last]
+    m = hn[last]
+    up = _key_less(b1, b2, k1[i], k2[i])
+    k1[i] = b1
+    k2[i] = b2
+    hn[i] = m
+    pos[m] = i
+    if up:
+        _sift_up(k1, k2, hn, pos, i)
+    else:
+        _sift_down(k1, k2, hn, pos, i, last)
+
+
+# ---------------------------------------------------------------- D* Lite core
+@njit(cache=True)
+def _update_vertex(u, ux, uy, g, rhs, k1, k2, hn, pos, meta, stx, sty, km, diag_step, h_scale):
+    gu = g[u]
+    ru = rhs[u]
+    if gu != ru:
+        m = min(gu, ru)
+        h = h_scale * octile(ux - stx, uy - sty, diag_step)
+        _heap_set(k1, k2, hn, pos, meta, u, m + h + km, m)
+    elif pos[u] >= 0:
+        _heap_remove(k1, k2, hn, pos, meta, u)
+
+
+@njit(cache=True)
+def _best_successor(ux, uy, flat, nx, ny, g, w, res, diag_step, cc):
+    """(min over successors s of c(u, s) + g(s), argmin s); (inf, -1) if none."""
+    best = np.inf
+    arg = -1
+    for dx in range(-1, 2):
+        vx = ux + dx
+        if vx < 0 or vx >= nx:
+            continue
+        for dy in range(-1, 2):
+            if dx == 0 and dy == 0:
+                continue
+            vy = uy + dy
+            if vy < 0 or vy >= ny:
+                continue
+            v = vx * ny + vy
+            gv = g[v]
+            if not gv < np.inf:
+                continue
+            cv = flat[v]
+            if not cv < np.inf:
+                continue
+            if dx != 0 and dy != 0:
+                if not cc and (not flat[vx * ny + uy] < np.inf or not flat[ux * ny + vy] < np.inf):
+                    continue
+                val = res * diag_step * (1.0 + w * cv) + gv
+            else:
+                val = res * (1.0 + w * cv) + gv
+            if val < best:
+                best = val
+                arg = v
+    return best, arg
+
+
+@njit(cache=True)
+def _pred_edge(flat, ny, sx, sy, ux, uy, cu, diag_step, cc):
+    """Cost of the move s -> u given ``cu = res * (1 + w * cost[u])`` (inf if u blocked)."""
+    if sx != ux and sy != uy:
+        if not cc and (not flat[sx * ny + uy] < np.inf or not flat[ux * ny + sy] < np.inf):
+            return np.inf
+        return cu * diag_step
+    return cu
+
+
+@njit(cache=True)
+def _compute_shortest_path(
+    flat, nx, ny, g, rhs, k1, k2, hn, pos, meta, start, goal, km, w, res, diag_step, cc, h_scale
+):
+    stx = start // ny
+    sty = start % ny
+    expansions = 0
+    while meta[0] > 0:
+        s_min = min(g[start], rhs[start])
+        ks1 = s_min + km  # h(start, start) == 0
+        t1 = k1[0]
+        t2 = k2[0]
+        if not (_key_less(t1, t2, ks1, s_min) or rhs[start] > g[start]):
+            break
+        u = hn[0]
+        m = min(g[u], rhs[u])
+        ux = u // ny
+        uy = u - ux * ny
+        n1 = m + h_scale * octile(ux - stx, uy - sty, diag_step) + km
+        if _key_less(t1, t2, n1, m):
+            _heap_set(k1, k2, hn, pos, meta, u, n1, m)
+            continue
+        expansions += 1
+        cost_u = flat[u]
+        cu = res * (1.0 + w * cost_u) if cost_u < np.inf else np.inf
+        if g[u] > rhs[u]:
+            g[u] = rhs[u]
+            _heap_remove(k1, k2, hn, pos, meta, u)
+            gu = g[u]
+            for dx in range(-1, 2):
+                sx = ux + dx
+                if sx < 0 or sx >= nx:
+                    continue
+                for dy in range(-1, 2):
+                    if dx == 0 and dy == 0:
+                        continue
+                    sy = uy + dy
+                    if sy < 0 or sy >= ny:
+                        continue
+                    s = sx * ny + sy
+                    if s != goal and cu < np.inf:
+                        c = _pred_edge(flat, ny, sx, sy, ux, uy, cu, diag_step, cc)
+                        if c + gu < rhs[s]:
+                            rhs[s] = c + gu
+                            _update_vertex(
+                                s,
+                                sx,
+                                sy,
+                                g,
+                                rhs,
+                                k1,
+                                k2,
+                                hn,
+                                pos,
+                                meta,
+                                stx,
+                                sty,
+                                km,
+                                diag_step,
+                                h_scale,
+                            )
+        else:
+            g_old = g[u]
+            g[u] = np.inf
+            for dx in range(-1, 2):
+                sx = ux + dx
+                if sx < 0 or sx >= nx:
+                    continue
+                for dy in range(-1, 2):
+                    sy = uy + dy
+                    if sy < 0 or sy >= ny:
+                        continue
+                    s = sx * ny + sy
+                    if s != goal:
+                        if dx == 0 and dy == 0:
+                            recompute = True
+                        elif cu < np.inf:
+                            c = _pred_edge(flat, ny, sx, sy, ux, uy, cu, diag_step, cc)
+                            # rhs(s) went through u; recomputing when merely close is safe.
+                            recompute = c < np.inf and rhs[s] >= (c + g_old) * (1.0 - 1e-12)
+                        else:
+                            recompute = False
+                        if recompute:
+                            rhs[s] = _best_successor(
+                                sx, sy, flat, nx, ny, g, w, res, diag_step, cc
+                            )[0]
+                    _update_vertex(
+                        s, sx, sy, g, rhs, k1, k2, hn, pos, meta, stx, sty, km, diag_step, h_scale
+                    )
+    return expansions
+
+
+@njit(cache=True)
+def _apply_changes(
+    flat,
+    nx,
+    ny,
+    changed,
+    values,
+    mark,
+    g,
+    rhs,
+    k1,
+    k2,
+    hn,
+    pos,
+    meta,
+    start,
+    goal,
+    km,
+    w,
+    res,
+    diag_step,
+    cc,
+    h_scale,
+):
+    """Write new costs and repair the rhs of cells whose out-edges changed.
+
+    Only edges into a changed cell change cost, except that without corner cutting a
+    change of passability also toggles the diagonals squeezing past it; the sources of all
+    those edges are the cell's 8 neighbours. A cheaper edge can only lower rhs (O(1)); a
+    dearer one forces a full rhs recomputation only where rhs ran through it.
+    Returns the number of cells whose rhs was recomputed in full.
+    """
+    stx = start // ny
+    sty = start % ny
+    old = np.empty(changed.size)
+    full = np.empty(changed.size * 8 + 1, np.int64)
+    nf = 0
+    for i in range(changed.size):
+        old[i] = flat[changed[i]]
+        flat[changed[i]] = values[i]
+    # Pass 1: passability flips (without corner cutting) -> full repair of all neighbours.
+    if not cc:
+        for i in range(changed.size):
+            if (old[i] < np.inf) == (values[i] < np.inf):
+                continue
+            v = changed[i]
+            vx = v // ny
+            vy = v - vx * ny
+            for dx in range(-1, 2):
+                sx = vx + dx
+                if sx < 0 or sx >= nx:
+                    continue
+                for dy in range(-1, 2):
+                    sy = vy + dy
+                    if (dx == 0 and dy == 0) or sy < 0 or sy >= ny:
+                        continue
+                    s = sx * ny + sy
+                    if mark[s] == 0:
+                        mark[s] = 1
+                        full[nf] = s
+                        nf += 1
+    # Pass 2: edges into each changed cell.
+    for i in range(changed.size):
+        v = changed[i]
+        gv = g[v]
+        if not gv < np.inf:
+            continue  # no rhs can run through v, and a cheaper edge into it offers nothing
+        vx = v // ny
+        vy = v - vx * ny
+        co = old[i]
+        cn = values[i]
+        cu_old = res * (1.0 + w * co) if co < np.inf else np.inf
+        cu_new = res * (1.0 + w * cn) if cn < np.inf else np.inf
+        for dx in range(-1, 2):
+            sx = vx + dx
+            if sx < 0 or sx >= nx:
+                continue
+            for dy in range(-1, 2):
+                sy = vy + dy
+                if (dx == 0 and dy == 0) or sy < 0 or sy >= ny:
+                    continue
+                s = sx * ny + sy
+                if s == goal or mark[s] != 0:
+                    continue
+                # Side cells did not flip passability (else s would be marked), so the
+                # side test is the same before and after.
+                c_old = _pred_edge(flat, ny, sx, sy, vx, vy, cu_old, diag_step, cc)
+                c_new = _pred_edge(flat, ny, sx, sy, vx, vy, cu_new, diag_step, cc)
+                if c_new < c_old:
+                    if c_new + gv < rhs[s]:
+                        rhs[s] = c_new + gv
+                        _update_vertex(
+                            s,
+                            sx,
+                            sy,
+                            g,
+                            rhs,
+                            k1,
+                            k2,
+                            hn,
+                            pos,
+                            meta,
+                            stx,
+                            sty,
+                            km,
+                            diag_step,
+                            h_scale,
+                        )
+                elif c_new > c_old and rhs[s] >= (c_old + gv) * (1.0 - 1e-12):
+                    mark[s] = 1
+                    if nf == full.size:
+                        grown = np.empty(2 * full.size, np.int64)
+                        grown[:nf] = full[:nf]
+                        full = grown
+                    full[nf] = s
+                    nf += 1
+    # Pass 3: full recomputation where needed.
+    for i in range(nf):
+        s = full[i]
+        mark[s] = 0
+        sx = s // ny
+        sy = s - sx * ny
+        if s != goal:
+            rhs[s] = _best_successor(sx, sy, flat, nx, ny, g, w, res, diag_step, cc)[0]
+        _update_vertex(s, sx, sy, g, rhs, k1, k2, hn, pos, meta, stx, sty, km, diag_step, h_scale)
+    return nf
+
+
+@njit(cache=True)
+def _diff(old, new, out):
+    """Flat indices where ``old != new`` (NaN counts as changed), written into ``out``."""
+    n = 0
+    for i in range(old.size):
+        if old[i] != new[i]:
+            out[n] = i
+            n += 1
+    return out[:n]
+
+
+@njit(cache=True)
+def _extract_path(flat, nx, ny, g, start, goal, w, res, diag_step, cc):
+    """Greedy descent of ``c + g`` from ``start``; returns (path_flat, cost) or (empty, inf)."""
+    cap = 64
+    path = np.empty(cap, np.int64)
+    path[0] = start
+    k = 1
+    u = start
+    total = 0.0
+    limit = nx * ny
+    while u != goal:
+        best, arg = _best_successor(u // ny, u % ny, flat, nx, ny, g, w, res, diag_step, cc)
+        if arg < 0 or not best < np.inf or k > limit:
+            return np.empty(0, np.int64), np.inf
+        total += best - g[arg]
+        if k == cap:
+            cap *= 2
+            grown = np.empty(cap, np.int64)
+            grown[:k] = path[:k]
+            path = grown
+        path[k] = arg
+        k += 1
+        u = arg
+    return path[:k].copy(), total
+
+
+# ---------------------------------------------------------------- public class
+class DStarLite:
+    """Incremental shortest paths to a fixed goal on a changing costmap.
+
+    Args:
+        spec: 2D grid geometry.
+        cost: ``[nx, ny]`` float cell costs (``np.inf`` = impassable); copied.
+        goal: Goal ``(x, y)`` in world metres (``goal_is_cell=False``) or ``(ix, iy)``.
+        cost_weight: ``w`` of the move model (``>= 0``).
+        unit_diagonal: Diagonal moves cost like straight ones.
+        corner_cutting: Allow a diagonal move between two impassable cells.
+        snap_radius: Snap an impassable start (each :meth:`plan`) or goal (once, here) to
+            the nearest passable cell within this radius, metres.
+        cost_floor: Lower bound of every cost ever given; scales the heuristic.
+        goal_is_cell: Interpret ``goal`` as a grid cell.
+    """
+
+    def __init__(
+        self,
+        spec: GridSpec,
+        cost: np.ndarray,
+        goal,
+        *,
+        cost_weight: float = 1.0,
+        unit_diagonal: bool = False,
+        corner_cutting: bool = False,
+        snap_radius: float = 0.0,
+        cost_floor: float = 0.0,
+        goal_is_cell: bool = False,
+    ) -> None:
+        if not (math.isfinite(cost_weight) and cost_weight >= 0.0):
+            raise ValueError(f"cost_weight must be finite and >= 0, got {cost_weight!r}")
+        if not (math.isfinite(snap_radius) and snap_radius >= 0.0):
+            raise ValueError(f"snap_radius must be finite and >= 0, got {snap_radius!r}")
+        if not (math.isfinite(cost_floor) and cost_floor >= 0.0):
+            raise ValueError(f"cost_floor must be finite and >= 0, got {cost_floor!r}")
+        self.spec = spec
+        self.cost_weight = float(cost_weight)
+        self.diag_step = 1.0 if unit_diagonal else SQRT2
+        self.unit_diagonal = bool(unit_diagonal)
+        self.corner_cutting = bool(corner_cutting)
+        self.snap_radius = float(snap_radius)
+        self.cost_floor = float(cost_floor)
+        self._cost = validate_cost(cost, spec).copy()
+        self._check_floor(self._cost, "cost")
+        requested = (
+            check_cell(spec.shape, goal, "goal")
+            if goal_is_cell
+            else world_to_cell(spec, goal, "goal")
+        )
+        snapped, _ = resolve_endpoint(
+            self._cost, requested, self.snap_radius / spec.resolution, "goal"
+        )
+        self.goal_cell: tuple[int, int] = snapped if snapped is not None else requested
+        self.requested_goal_cell = requested
+        self._h_scale = spec.resolution * (1.0 + self.cost_weight * self.cost_floor)
+        nx, ny = spec.shape
+        n = nx * ny
+        self._goal = self.goal_cell[0] * ny + self.goal_cell[1]
+        self._g = np.full(n, np.inf)
+        self._rhs = np.full(n, np.inf)
+        self._k1 = np.empty(n)
+        self._k2 = np.empty(n)
+        self._hn = np.empty(n, np.int64)
+        self._pos = np.full(n, -1, np.int64)
+        self._meta = np.zeros(1, np.int64)
+        self._mark = np.zeros(n, np.uint8)
+        self._diff_buf = np.empty(n, np.int64)
+        self._km = 0.0
+        self._last: int | None = None
+        self._start = self._goal
+        self._rhs[self._goal] = 0.0
+        _heap_set(
+            self._k1, self._k2, self._hn, self._pos, self._meta, self._goal, 0.0, 0.0
+        )  # key fixed up by the first plan(): start unknown yet
+        self._needs_rekey = True
+
+    # ------------------------------------------------------------ helpers
+    def _check_floor(self, values: np.ndarray, name: str) -> None:
+        if values.size and float(values.min()) < self.cost_floor:
+            raise ValueError(
+                f"{name} has value {float(values.min())!r} below cost_floor {self.cost_floor!r}"
+            )
+
+    @property
+    def cost(self) -> np.ndarray:
+        """Current cost array ``[nx, ny]`` (read-only view)."""
+        view = self._cost.view()
+        view.flags.writeable = False
+        return view
+
+    def _args(self):
+        return (
+            self.cost_weight,
+            self.spec.resolution,
+            self.diag_step,
+            self.corner_cutting,
+            self._h_scale,
+        )
+
+    # ------------------------------------------------------------ updates
+    def move_start(self, start_cell) -> None:
+        """Move the robot to ``start_cell`` ``(ix, iy)``: ``km += h(last, start)``."""
+        ix, iy = check_cell(self.spec.shape, start_cell, "start")
+        ny = self.spec.shape[1]
+        s = ix * ny + iy
+        if self._needs_rekey:
+            # First start: give the goal its proper key.
+            self._start = s
+            self._last = s
+            h = _h(s, self._goal, ny, self.diag_step, self._h_scale)
+            _heap_set(self._k1, self._k2, self._hn, self._pos, self._meta, self._goal, h, 0.0)
+            self._needs_rekey = False
+            return
+        if s != self._start:
+            self._km += _h(self._last, s, ny, self.diag_step, self._h_scale)
+            self._last = s
+            self._start = s
+
+    def update_costs(self, cells: np.ndarray, new_costs: np.ndarray) -> int:
+        """Set the cost of ``cells`` ``[M, 2]`` to ``new_costs`` ``[M]``.
+
+        Returns:
+            Number of cells whose rhs had to be recomputed in full.
+        """
+        cells = np.asarray(cells)
+        vals = np.asarray(new_costs, dtype=np.float64).reshape(-1)
+        if cells.ndim != 2 or cells.shape[1] != 2:
+            raise ValueError(f"cells must be [M, 2] (ix, iy), got shape {cells.shape}")
+        if vals.shape[0] != cells.shape[0]:
+            raise ValueError(f"new_costs has {vals.shape[0]} values for {cells.shape[0]} cells")
+        if np.isnan(vals).any():
+            raise ValueError("new_costs contains NaN")
+        self._check_floor(vals, "new_costs")
+        flat = self.spec.ravel(cells).astype(np.int64).reshape(-1)
+        # Duplicates: the last value wins, as with fancy assignment.
+        uniq, last = np.unique(flat[::-1], return_index=True)
+        return self._apply(uniq, vals[::-1][last])
+
+    def update_cost_array(self, new_cost: np.ndarray) -> int:
+        """Replace the whole cost array; only the cells that differ are processed.
+
+        Returns:
+            Number of cells whose rhs had to be recomputed in full.
+        """
+        arr = np.asarray(new_cost)
+        if not np.issubdtype(arr.dtype, np.floating):
+            raise ValueError(f"new_cost must be a floating-point array, got dtype {arr.dtype}")
+        if arr.shape != self._cost.shape:
+            raise ValueError(
+                f"new_cost has shape {arr.shape} but the grid has shape {self._cost.shape}"
+            )
+        new = np.ascontiguousarray(arr, dtype=np.float64)
+        # Only changed cells can hold a new bad value; NaN differs from everything.
+        changed = _diff(self._cost.reshape(-1), new.reshape(-1), self._diff_buf).copy()
+        if changed.size == 0:
+            return 0
+        vals = new.reshape(-1)[changed]
+        if np.isnan(vals).any():
+            bad = np.unravel_index(int(changed[np.isnan(vals)][0]), self._cost.shape)
+            raise ValueError(f"new_cost contains NaN, first at cell {tuple(int(v) for v in bad)}")
+        self._check_floor(vals, "new_cost")
+        return self._apply(changed, vals)
+
+    def _apply(self, changed: np.ndarray, vals: np.ndarray) -> int:
+        nx, ny = self.spec.shape
+        if self._needs_rekey:
+            # No search yet: every g is inf, so only the costs change.
+            self._cost.reshape(-1)[changed] = vals
+            return 0
+        return int(
+            _apply_changes(
+                self._cost.reshape(-1),
+                nx,
+                ny,
+                changed,
+                vals,
+                self._mark,
+                self._g,
+                self._rhs,
+                self._k1,
+                self._k2,
+                self._hn,
+                self._pos,
+                self._meta,
+                self._start,
+                self._goal,
+                self._km,
+                *self._args(),
+            )
+        )
+
+    # ------------------------------------------------------------ planning
+    def plan(self, start_world) -> PlanResult:
+        """Shortest path from a world start ``(x, y[, yaw])`` to the goal."""
+        return self._plan(world_to_cell(self.spec, start_world, "start"))
+
+    def plan_cell(self, start_cell) -> PlanResult:
+        """Shortest path from start cell ``(ix, iy)`` to the goal."""
+        return self._plan(check_cell(self.spec.shape, start_cell, "start"))
+
+    def _plan(self, start: tuple[int, int]) -> PlanResult:
+        goal = self.goal_cell
+        if not np.isfinite(self._cost[goal]):
+            return PlanResult.no_path(f"goal cell {goal} is impassable", 0, start, goal)
+        s, why = resolve_endpoint(
+            self._cost, start, self.snap_radius / self.spec.resolution, "start"
+        )
+        if s is None:
+            return PlanResult.no_path(why, 0, start, goal)
+        self.move_start(s)
+        nx, ny = self.spec.shape
+        flat = self._cost.reshape(-1)
+        w, res, diag_step, cc, h_scale = self._args()
+        expansions = _compute_shortest_path(
+            flat,
+            nx,
+            ny,
+            self._g,
+            self._rhs,
+            self._k1,
+            self._k2,
+            self._hn,
+            self._pos,
+            self._meta,
+            self._start,
+            self._goal,
+            self._km,
+            w,
+            res,
+            diag_step,
+            cc,
+            h_scale,
+        )
+        if not self._rhs[self._start] < np.inf:
+            return PlanResult.no_path(
+                f"goal cell {goal} is not reachable from start cell {s}", expansions, s, goal
+            )
+        path, total = _extract_path(
+            flat, nx, ny, self._g, self._start, self._goal, w, res, diag_step, cc
+        )
+        if path.size == 0:
+            return PlanResult.no_path(
+                f"goal cell {goal} is not reachable from start cell {s}", expansions, s, goal
+            )
+        cells = np.stack([path // ny, path % ny], axis=1)
+        return PlanResult(
+            found=True,
+            cells=cells,
+            points_world=cells_to_world(self.spec, cells),
+            cost=float(total),
+            expansions=int(expansions),
+            start_cell=s,
+            goal_cell=goal,
+        )

@@ -1,0 +1,121 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mapping.grid import GridSpec
+from planning.astar import AStarPlanner, path_cost
+from planning.dstar_lite import DStarLite
+
+
+def check_against_astar(dstar, spec, cost, start, corner_cutting, unit_diagonal, w):
+    res = dstar.plan_cell(start)
+    ref = AStarPlanner(
+        cost_weight=w, corner_cutting=corner_cutting, unit_diagonal=unit_diagonal
+    ).plan_cells(spec, cost, start, dstar.goal_cell)
+    assert res.found == ref.found, (res.reason, ref.reason)
+    if ref.found:
+        assert res.cost == pytest.approx(ref.cost, rel=1e-9, abs=1e-12)
+        assert tuple(res.cells[0]) == tuple(start)
+        assert tuple(res.cells[-1]) == dstar.goal_cell
+        recomputed = path_cost(cost, res.cells, spec.resolution, w, unit_diagonal)
+        assert recomputed == pytest.approx(ref.cost, rel=1e-9, abs=1e-12)
+    return res
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    nx=st.integers(2, 14),
+    ny=st.integers(2, 14),
+    corner_cutting=st.booleans(),
+    unit_diagonal=st.booleans(),
+    n_rounds=st.integers(1, 6),
+)
+def test_incremental_equals_from_scratch(seed, nx, ny, corner_cutting, unit_diagonal, n_rounds):
+    rng = np.random.default_rng(seed)
+    spec = GridSpec((0.0, 0.0), 0.25, (nx, ny))
+    cost = rng.random((nx, ny))
+    cost[rng.random((nx, ny)) < 0.25] = np.inf
+    w = float(rng.choice([0.0, 1.0, 4.0]))
+    goal = (int(rng.integers(nx)), int(rng.integers(ny)))
+    cost[goal] = 0.0
+    start = (int(rng.integers(nx)), int(rng.integers(ny)))
+    cost[start] = min(cost[start], 1.0)
+    dstar = DStarLite(
+        spec,
+        cost,
+        goal,
+        goal_is_cell=True,
+        cost_weight=w,
+        corner_cutting=corner_cutting,
+        unit_diagonal=unit_diagonal,
+    )
+    check_against_astar(dstar, spec, cost, start, corner_cutting, unit_diagonal, w)
+    for _ in range(n_rounds):
+        # Random local and global changes, some to/from impassable; a move of the start.
+        k = int(rng.integers(1, max(2, nx * ny // 3)))
+        cells = np.stack([rng.integers(0, nx, k), rng.integers(0, ny, k)], axis=1)
+        vals = rng.random(k) * 2.0
+        vals[rng.random(k) < 0.35] = np.inf
+        if rng.random() < 0.5:
+            dstar.update_costs(cells, vals)
+            cost[cells[:, 0], cells[:, 1]] = vals
+        else:
+            new = cost.copy()
+            new[cells[:, 0], cells[:, 1]] = vals
+            dstar.update_cost_array(new)
+            cost = new
+        cost[goal] = dstar.cost[goal]
+        if rng.random() < 0.7:
+            start = (int(rng.integers(nx)), int(rng.integers(ny)))
+        if not np.isfinite(cost[start]):
+            dstar.update_costs(np.array([start]), np.array([0.5]))
+            cost[start] = 0.5
+        if not np.isfinite(cost[goal]):
+            assert not dstar.plan_cell(start).found
+            dstar.update_costs(np.array([goal]), np.array([0.0]))
+            cost[goal] = 0.0
+        np.testing.assert_array_equal(dstar.cost, cost)
+        check_against_astar(dstar, spec, cost, start, corner_cutting, unit_diagonal, w)
+
+
+def test_blocked_path_replans_around_new_wall():
+    spec = GridSpec((0.0, 0.0), 1.0, (10, 10))
+    cost = np.zeros((10, 10))
+    dstar = DStarLite(spec, cost, (9, 5), goal_is_cell=True)
+    first = dstar.plan_cell((0, 5))
+    assert first.cost == pytest.approx(9.0)
+    wall = np.array([[5, y] for y in range(0, 9)])
+    repaired = dstar.update_costs(wall, np.full(len(wall), np.inf))
+    assert repaired > 0
+    second = dstar.plan_cell((0, 5))
+    assert second.found and second.cost > first.cost
+    assert not np.any((second.cells[:, 0] == 5) & (second.cells[:, 1] < 9))
+    cost[5, 0:9] = np.inf
+    ref = AStarPlanner().plan_cells(spec, cost, (0, 5), (9, 5))
+    assert second.cost == pytest.approx(ref.cost)
+    # Closing the gap makes the goal unreachable: a result, not an exception.
+    dstar.update_costs(np.array([[5, 9]]), np.array([np.inf]))
+    none = dstar.plan_cell((1, 5))
+    assert not none.found and "not reachable" in none.reason
+
+
+def test_world_api_snapping_and_errors():
+    spec = GridSpec((0.0, 0.0), 0.5, (8, 8))
+    cost = np.zeros((8, 8))
+    cost[7, 7] = np.inf
+    dstar = DStarLite(spec, cost, (3.9, 3.9), snap_radius=0.5)
+    assert dstar.requested_goal_cell == (7, 7) and dstar.goal_cell == (6, 7)
+    res = dstar.plan((0.1, 0.1, 0.0))
+    assert res.found and res.cost == pytest.approx(0.5 * (6 * math.sqrt(2) + 1))
+    with pytest.raises(IndexError, match=r"start \(5\.000, 0\.100\) is outside the map"):
+        dstar.plan((5.0, 0.1))
+    with pytest.raises(ValueError, match="below cost_floor"):
+        DStarLite(spec, cost, (0.1, 0.1), cost_floor=0.5)
+    with pytest.raises(ValueError, match="new_costs contains NaN"):
+        dstar.update_costs(np.array([[0, 0]]), np.array([np.nan]))
+    with pytest.raises(ValueError, match="new_cost has shape"):
+        dstar.update_cost_array(np.zeros((8, 9)))

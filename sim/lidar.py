@@ -291,6 +291,28 @@ class MujocoCaster:
         return dist, labels, back
 
 
+@numba.njit(cache=True, nogil=True)
+def _finalize(ranges, hit_idx, noise, dirs_sensor, dirs_world, origin, min_range, max_range):
+    """Noisy ranges (inf where no return) and the points of the kept returns."""
+    n = ranges.shape[0]
+    m = hit_idx.shape[0]
+    out = np.full(n, np.inf, dtype=np.float32)
+    points_sensor = np.empty((m, 3), dtype=np.float32)
+    points_world = np.empty((m, 3), dtype=np.float32)
+    keep = np.zeros(m, dtype=np.bool_)
+    for k in range(m):
+        i = hit_idx[k]
+        r = ranges[i] + noise[k]
+        if r < min_range or r > max_range:
+            continue
+        keep[k] = True
+        out[i] = r
+        for j in range(3):
+            points_sensor[k, j] = dirs_sensor[i, j] * r
+            points_world[k, j] = origin[j] + dirs_world[i, j] * r
+    return out, points_sensor, points_world, keep
+
+
 def relabel_surface(labels: np.ndarray, points_world: np.ndarray, fn) -> np.ndarray:
     """Replace TERRAIN labels by the surface label painted at the hit point (mud, water)."""
     if fn is None:
@@ -376,14 +398,15 @@ class Lidar:
         ranges, labels, back = self.caster.cast(origins, dirs_world, np.full(n, rmax, np.float32))
 
         # Porous surfaces: a beam entering one passes with the label's probability; a beam
-        # already inside (a back-face hit) always goes on to whatever lies behind.
+        # already inside (a back-face hit) always goes on to whatever lies behind. Only
+        # beams re-cast in the previous pass can meet another porous surface.
+        active = np.flatnonzero(self.porosity[labels] > 0)  # only hits carry a porous label
         for _ in range(MAX_PASSES):
-            p = self.porosity[labels]
-            candidates = np.flatnonzero(p > 0)  # only hits carry a porous label
-            if len(candidates) == 0:
+            if len(active) == 0:
                 break
-            go = back[candidates] | (self.rng.random(len(candidates)) < p[candidates])
-            idx = candidates[go]
+            p = self.porosity[labels[active]]
+            go = back[active] | (self.rng.random(len(active)) < p)
+            idx = active[go]
             if len(idx) == 0:
                 break
             start = ranges[idx] + RESUME_EPS
@@ -393,20 +416,30 @@ class Lidar:
             ranges[idx] = start + d2
             labels[idx] = l2
             back[idx] = b2
+            active = idx[self.porosity[l2] > 0]
 
         hit = np.isfinite(ranges)
-        ranges += self.rng.standard_normal(n) * self.range_noise
         if self.dropout > 0:
             hit &= self.rng.random(n) >= self.dropout
-        hit &= (ranges >= self.min_range) & (ranges <= rmax)
-        ranges = np.where(hit, ranges, np.inf).astype(np.float32)
-        labels[~hit] = SemanticClass.NONE
-
-        r_hit = ranges[hit][:, None]
-        points_sensor = self._dirs_sensor[hit] * r_hit
-        points_world = origin32 + dirs_world[hit] * r_hit
-        point_labels = relabel_surface(labels[hit], points_world, self.caster.surface_label_fn)
-        labels[hit] = point_labels
+        hit_idx = np.flatnonzero(hit)
+        noise = self.rng.standard_normal(len(hit_idx)) * self.range_noise
+        ranges, points_sensor, points_world, keep = _finalize(
+            ranges,
+            hit_idx,
+            noise,
+            self._dirs_sensor,
+            dirs_world,
+            origin32,
+            self.min_range,
+            rmax,
+        )
+        hit_idx = hit_idx[keep]
+        points_sensor, points_world = points_sensor[keep], points_world[keep]
+        hit = np.zeros(n, dtype=bool)
+        hit[hit_idx] = True
+        point_labels = relabel_surface(labels[hit_idx], points_world, self.caster.surface_label_fn)
+        labels = np.zeros(n, dtype=np.uint8)
+        labels[hit_idx] = point_labels
         shape = self.pattern.shape
         return LidarScan(
             ranges=ranges.reshape(shape),

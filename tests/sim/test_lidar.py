@@ -119,11 +119,13 @@ def test_porous_bush_lets_beams_through_with_its_probability():
     s0, s1 = solid.scan(), porous.scan()
     at_bush = s0.labels[0] == SemanticClass.BUSH
     assert at_bush.sum() > 20
-    # Behind the bush is the rock: with porosity some of those beams reach it.
-    passed = s1.labels[0][at_bush] == SemanticClass.ROCK
-    frac = passed.mean()
-    assert 0.3 < frac < 0.7
-    assert np.all(s1.ranges[0][at_bush][passed] > s0.ranges[0][at_bush][passed])
+    # With porosity about half of those beams pass the bush; some then reach the rock.
+    labels = s1.labels[0][at_bush]
+    passed = labels != SemanticClass.BUSH
+    assert 0.3 < passed.mean() < 0.7
+    on_rock = labels == SemanticClass.ROCK
+    assert on_rock.sum() > 5
+    assert np.all(s1.ranges[0][at_bush][on_rock] > s0.ranges[0][at_bush][on_rock] + 1.0)
 
 
 def test_same_seed_gives_bit_identical_scans_and_model():

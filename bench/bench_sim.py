@@ -1,0 +1,175 @@
+"""Simulator benchmark: LiDAR rays/s per backend, physics steps/s, world build time.
+
+Run: ``python bench/bench_sim.py`` (one core is enough; prints Markdown tables).
+
+Every LiDAR row casts the same beams from the same pose on the default world. The fast
+backend runs complete scans (noise, porosity, labels and world points included); the
+MuJoCo-based rows (raw ``mj_multiRay`` and the ``mujoco-lidar`` package's CPU backend,
+which wraps the same call) are timed on an evenly spaced subset of the scan's beams
+because they need seconds per scan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sim.config import LidarConfig, PhysicsConfig, WorldConfig  # noqa: E402
+from sim.lidar import make_pattern  # noqa: E402
+from sim.objects import LIDAR_GEOMGROUP  # noqa: E402
+from sim.world import World  # noqa: E402
+
+
+def _best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def lidar_rows(preset: str, subset: int, repeat: int) -> list[tuple[str, int, float]]:
+    world = World(WorldConfig(lidar=LidarConfig(preset=preset)))
+    world.scan()  # warm-up (numba compile / cache load)
+    pattern = make_pattern(preset)
+    n = pattern.num_rays
+    rows = [("offroad embree, full scan", n, n / _best(world.scan, repeat))]
+
+    pos, quat = world.sensor_pose()
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    rot = rot.reshape(3, 3)
+    pick = np.linspace(0, n - 1, subset).astype(int)
+    dirs = pattern.directions_sensor()[pick] @ rot.T
+    geomid = np.zeros(subset, np.int32)
+    dist = np.zeros(subset)
+
+    def multiray():
+        mujoco.mj_multiRay(
+            world.model,
+            world.data,
+            pos,
+            dirs.ravel(),
+            LIDAR_GEOMGROUP,
+            1,
+            -1,
+            geomid,
+            dist,
+            None,
+            subset,
+            pattern.max_range,
+        )
+
+    rows.append(("raw mj_multiRay", subset, subset / _best(multiray, 2)))
+    from mujoco_lidar import MjLidarWrapper
+
+    site = world.model.site(world.robot.lidar_site).name
+    wrapper = MjLidarWrapper(
+        world.model,
+        site,
+        backend="cpu",
+        cutoff_dist=pattern.max_range,
+        args={"geomgroup": LIDAR_GEOMGROUP},
+    )
+    el = np.repeat(pattern.elevations, len(pattern.azimuths))[pick]
+    az = np.tile(pattern.azimuths, len(pattern.elevations))[pick]
+    rows.append(
+        (
+            "mujoco-lidar backend=cpu",
+            subset,
+            subset / _best(lambda: wrapper.trace_rays(world.data, az, el), 2),
+        )
+    )
+    return rows
+
+
+def physics_rows(repeat: int) -> list[tuple[str, float, float]]:
+    rows = []
+    for dt in (0.002, 0.005):
+        world = World(WorldConfig(physics=PhysicsConfig(timestep=dt)))
+        steps = round(2.0 / dt)
+
+        def raw(world=world, steps=steps):
+            mujoco.mj_step(world.model, world.data, nstep=steps)
+
+        def env_like(world=world):
+            for _ in range(20):
+                world.step(0.8, 0.3, 0.1)
+
+        rows.append((f"mj_step, dt={dt}", steps / _best(raw, repeat), dt))
+        rows.append((f"World.step(0.1 s), dt={dt}", 20 / _best(env_like, repeat), dt))
+    return rows
+
+
+def behaviour_rows() -> list[tuple[float, float, float]]:
+    """Distance covered in 4 s at 0.5 m/s and yaw turned in 2 s at 0.5 rad/s, per timestep."""
+    import math
+
+    from sim.config import MissionConfig
+
+    rows = []
+    for dt in (0.002, 0.005):
+        cfg = WorldConfig(
+            physics=PhysicsConfig(timestep=dt), mission=MissionConfig(start=(-20.0, -20.0, 0.785))
+        )
+        world = World(cfg)
+        p0 = world.robot_state().position.copy()
+        for _ in range(40):
+            world.step(0.5, 0.0, 0.1)
+        dist = float(np.linalg.norm(world.robot_state().position[:2] - p0[:2]))
+        yaw0 = world.robot_state().rpy[2]
+        for _ in range(20):
+            world.step(0.5, 0.5, 0.1)
+        dyaw = (world.robot_state().rpy[2] - yaw0 + math.pi) % (2 * math.pi) - math.pi
+        rows.append((dt, dist, dyaw))
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--subset", type=int, default=2048, help="beams for MuJoCo rows")
+    parser.add_argument("--repeat", type=int, default=20)
+    args = parser.parse_args()
+
+    t = time.perf_counter()
+    World(WorldConfig())
+    cold = time.perf_counter() - t
+    build = _best(lambda: World(WorldConfig()), 3)
+    print("## World build (default world, 100 m, 0.2 m, 230 objects)\n")
+    print("| | seconds |\n|---|---|")
+    print(f"| first build in this process | {cold:.2f} |\n| best of 3 | {build:.2f} |\n")
+
+    for preset in ("vlp16", "os1_64"):
+        rows = lidar_rows(preset, args.subset, args.repeat)
+        fast = rows[0][2]
+        print(f"## LiDAR {preset} on the default world\n")
+        print("| method | rays timed | rays/s | ms per full scan | fast / this |")
+        print("|---|---|---|---|---|")
+        n = make_pattern(preset).num_rays
+        for name, rays, rate in rows:
+            print(
+                f"| {name} | {rays} | {rate / 1e6:.3f} M | {n / rate * 1e3:.1f} | "
+                f"{fast / rate:.1f}x |"
+            )
+        print()
+
+    print("## Physics (default world)\n")
+    print("| loop | steps/s |\n|---|---|")
+    for name, rate, _ in physics_rows(max(3, args.repeat // 5)):
+        print(f"| {name} | {rate:,.0f} |")
+    print("\n## Robot behaviour per timestep\n")
+    print("| timestep [s] | 4 s at 0.5 m/s [m] | yaw after 2 s at 0.5 rad/s, v 0.5 [rad] |")
+    print("|---|---|---|")
+    for dt, dist, dyaw in behaviour_rows():
+        print(f"| {dt} | {dist:.3f} | {dyaw:.3f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -138,6 +138,18 @@ class RegulatedPurePursuit:
         self._cum = np.concatenate([[0.0], np.cumsum(seg)])
         self._index = 0
 
+    def clear(self) -> None:
+        """Drop the path; :meth:`compute_velocity` then commands zero."""
+        self._path = np.zeros((0, 2))
+        self._cum = np.zeros(0)
+        self._index = 0
+        self._last_omega = 0.0
+
+    @property
+    def progress_index(self) -> int:
+        """Index of the path vertex last matched as closest to the robot."""
+        return self._index
+
     @property
     def path(self) -> np.ndarray:
         """The path being followed, ``[K, 2]`` world metres."""

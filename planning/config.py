@@ -1,0 +1,130 @@
+"""Configuration of the planning stack: pydantic sections (YAML-loadable) and the factory.
+
+The factory unpacks each section into plain keyword arguments, so the algorithms never see
+the configuration tree.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field
+
+from planning.driver import AStarDriver
+from planning.follower import RegulatedPurePursuit
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class GridPlannerConfig(_Section):
+    """Global planner: move model, unknown-cell policy, replanning engine, smoothing."""
+
+    cost_weight: float = Field(3.0, ge=0.0, description="w in step * res * (1 + w * cost)")
+    unknown_cost: float | None = Field(
+        0.5, ge=0.0, description="cost of unknown (255) cells; null = impassable"
+    )
+    inscribed_is_lethal: bool = True
+    corner_cutting: bool = False
+    snap_radius: float = Field(1.0, ge=0.0, description="metres")
+    incremental: bool = Field(True, description="D* Lite while the grid and goal stay put")
+    shortcut: bool = True
+    shortcut_max_cost: float = Field(
+        0.5, ge=0.0, description="line-of-sight shortcuts only cross cells up to this cost"
+    )
+    smooth: bool = True
+    smoothing_spacing: float = Field(0.2, gt=0.0, description="metres")
+
+
+class FollowerConfig(_Section):
+    """Regulated Pure Pursuit, Nav2 parameter names (see :class:`RegulatedPurePursuit`)."""
+
+    desired_linear_vel: float = Field(1.0, gt=0.0)
+    lookahead_dist: float = Field(0.6, gt=0.0)
+    min_lookahead_dist: float = Field(0.3, gt=0.0)
+    max_lookahead_dist: float = Field(0.9, gt=0.0)
+    lookahead_time: float = Field(1.5, gt=0.0)
+    use_velocity_scaled_lookahead_dist: bool = True
+    use_regulated_linear_velocity_scaling: bool = True
+    regulated_linear_scaling_min_radius: float = Field(0.9, gt=0.0)
+    regulated_linear_scaling_min_speed: float = Field(0.25, ge=0.0)
+    use_cost_regulated_linear_velocity_scaling: bool = True
+    cost_scaling_dist: float = Field(0.6, gt=0.0)
+    cost_scaling_gain: float = Field(1.0, ge=0.0)
+    inflation_cost_scaling_factor: float = Field(3.0, gt=0.0)
+    inscribed_radius: float = Field(0.3, ge=0.0)
+    use_rotate_to_heading: bool = True
+    rotate_to_heading_min_angle: float = Field(0.785, ge=0.0)
+    rotate_to_heading_angular_vel: float = Field(1.8, gt=0.0)
+    max_angular_accel: float = Field(3.2, gt=0.0)
+    approach_velocity_scaling_dist: float = Field(0.6, ge=0.0)
+    min_approach_linear_velocity: float = Field(0.05, ge=0.0)
+    max_angular_vel: float = Field(2.0, gt=0.0)
+    use_interpolation: bool = True
+
+
+class DriverConfig(_Section):
+    """Closed-loop behaviour: replanning, goal test, stuck detection and recovery."""
+
+    replan_rate_hz: float = Field(1.0, gt=0.0)
+    goal_tolerance: float = Field(1.0, gt=0.0, description="metres")
+    stuck_timeout: float = Field(5.0, gt=0.0, description="seconds without progress")
+    stuck_min_progress: float = Field(0.25, gt=0.0, description="metres that count as progress")
+    stuck_min_rotation: float = Field(0.5, gt=0.0, description="radians that count as progress")
+    max_recoveries: int = Field(3, ge=0)
+    backup_speed: float = Field(0.3, ge=0.0, description="m/s")
+    backup_duration: float = Field(1.5, ge=0.0, description="seconds")
+    recovery_turn_rate: float = Field(1.0, ge=0.0, description="rad/s")
+    recovery_turn_duration: float = Field(1.5, ge=0.0, description="seconds")
+
+
+class PlanningConfig(_Section):
+    """All planning sections."""
+
+    planner: GridPlannerConfig = GridPlannerConfig()
+    follower: FollowerConfig = FollowerConfig()
+    driver: DriverConfig = DriverConfig()
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> PlanningConfig:
+        """Load from a YAML file (missing sections/keys take their defaults)."""
+        with open(path, encoding="utf-8") as f:
+            data = yaml.safe_load(f) or {}
+        return cls.model_validate(data)
+
+
+def make_follower(config: FollowerConfig) -> RegulatedPurePursuit:
+    """Regulated Pure Pursuit from its section."""
+    return RegulatedPurePursuit(**config.model_dump())
+
+
+def make_driver(config: PlanningConfig | None = None) -> AStarDriver:
+    """:class:`AStarDriver` from a :class:`PlanningConfig` (defaults if None)."""
+    config = config or PlanningConfig()
+    p = config.planner
+    d = config.driver
+    return AStarDriver(
+        follower=make_follower(config.follower),
+        cost_weight=p.cost_weight,
+        unknown_cost=p.unknown_cost,
+        inscribed_is_lethal=p.inscribed_is_lethal,
+        corner_cutting=p.corner_cutting,
+        snap_radius=p.snap_radius,
+        incremental=p.incremental,
+        shortcut=p.shortcut,
+        shortcut_max_cost=p.shortcut_max_cost,
+        smooth=p.smooth,
+        smoothing_spacing=p.smoothing_spacing,
+        replan_period=1.0 / d.replan_rate_hz,
+        goal_tolerance=d.goal_tolerance,
+        stuck_timeout=d.stuck_timeout,
+        stuck_min_progress=d.stuck_min_progress,
+        stuck_min_rotation=d.stuck_min_rotation,
+        max_recoveries=d.max_recoveries,
+        backup_speed=d.backup_speed,
+        backup_duration=d.backup_duration,
+        recovery_turn_rate=d.recovery_turn_rate,
+        recovery_turn_duration=d.recovery_turn_duration,
+    )

@@ -1,0 +1,403 @@
+"""Closed-loop driver: plan on the costmap, follow with RPP, replan, detect being stuck.
+
+Pure: each :meth:`AStarDriver.step` takes the costmap (a 2D :class:`GridSpec` plus Nav2
+``uint8`` costs), the robot pose ``(x, y, yaw)`` (world, metres/radians), the goal
+``(x, y)`` and the time ``t`` (s), and returns ``(v, omega)`` with a status. Nothing here
+knows the simulator.
+
+Replanning engine: while the grid geometry and the goal stay the same, replans reuse a
+D* Lite search (the cost array is diffed, only changed cells are repaired). When the
+geometry or the goal changes, that step plans with A*, which is cheaper than a fresh
+D* Lite search; D* Lite is (re)built once the same geometry is seen on consecutive replans.
+With ``incremental=False`` every replan is a from-scratch A*.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+
+from mapping.grid import GridSpec
+from planning.astar import AStarPlanner
+from planning.costs import nav2_to_cost
+from planning.dstar_lite import DStarLite
+from planning.endpoints import world_to_cell
+from planning.follower import RegulatedPurePursuit
+from planning.result import OutsideMapError, PlanResult
+from planning.smoothing import shortcut_path, smooth_path
+
+
+class DriverStatus(StrEnum):
+    """What the driver is doing."""
+
+    DRIVING = "driving"
+    REACHED = "reached"
+    NO_PATH = "no_path"
+    STUCK = "stuck"
+
+
+@dataclass(frozen=True)
+class DriveCommand:
+    """Output of one driver step.
+
+    Attributes:
+        v: Forward speed command, m/s (robot FLU frame).
+        omega: Yaw-rate command, rad/s.
+        status: Driver status.
+        reason: Human-readable explanation of the status.
+        path_world: ``[K, 2]`` path being followed (world metres), for rendering.
+        recoveries: Recoveries used so far for this goal.
+        replanned: Whether this step ran the global planner.
+        planner: Engine of the last plan: ``"astar"`` or ``"dstar_lite"`` (``""`` if none).
+    """
+
+    v: float
+    omega: float
+    status: DriverStatus
+    reason: str
+    path_world: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    recoveries: int = 0
+    replanned: bool = False
+    planner: str = ""
+
+
+class AStarDriver:
+    """Goal-seeking driver; build it with :func:`planning.config.make_driver`.
+
+    Args:
+        follower: Path tracker.
+        cost_weight: Planner move-cost weight ``w``.
+        unknown_cost: Cost of unknown cells in ``[0, 1]`` (``None``: impassable).
+        inscribed_is_lethal: Treat Nav2 inscribed cells (253) as impassable.
+        corner_cutting: Allow diagonal moves between two impassable cells.
+        snap_radius: Snap an impassable start/goal cell to a passable one within this, m.
+        incremental: Use D* Lite for replans on an unchanged grid and goal.
+        shortcut: Line-of-sight shortcut the grid path.
+        shortcut_max_cost: Shortcuts only cross cells with cost up to this (fraction of 252).
+        smooth: Smooth the path (never crossing impassable cells).
+        smoothing_spacing: Resampling step of the smoothed path, m.
+        replan_period: Seconds between periodic replans.
+        goal_tolerance: Distance to the goal that counts as reached, m.
+        stuck_timeout: Seconds without progress that count as stuck.
+        stuck_min_progress: Translation that counts as progress, m.
+        stuck_min_rotation: Rotation that counts as progress, rad.
+        max_recoveries: Recoveries before giving up (status ``stuck``).
+        backup_speed: Reverse speed during a recovery, m/s.
+        backup_duration: Reverse time, s (skipped if the cell behind is impassable).
+        recovery_turn_rate: Turn rate during a recovery, rad/s (direction alternates).
+        recovery_turn_duration: Turn time, s.
+    """
+
+    def __init__(
+        self,
+        *,
+        follower: RegulatedPurePursuit,
+        cost_weight: float = 3.0,
+        unknown_cost: float | None = 0.5,
+        inscribed_is_lethal: bool = True,
+        corner_cutting: bool = False,
+        snap_radius: float = 1.0,
+        incremental: bool = True,
+        shortcut: bool = True,
+        shortcut_max_cost: float = 0.5,
+        smooth: bool = True,
+        smoothing_spacing: float = 0.2,
+        replan_period: float = 1.0,
+        goal_tolerance: float = 1.0,
+        stuck_timeout: float = 5.0,
+        stuck_min_progress: float = 0.25,
+        stuck_min_rotation: float = 0.5,
+        max_recoveries: int = 3,
+        backup_speed: float = 0.3,
+        backup_duration: float = 1.5,
+        recovery_turn_rate: float = 1.0,
+        recovery_turn_duration: float = 1.5,
+    ) -> None:
+        for name, val in (
+            ("replan_period", replan_period),
+            ("goal_tolerance", goal_tolerance),
+            ("stuck_timeout", stuck_timeout),
+        ):
+            if not (math.isfinite(val) and val > 0.0):
+                raise ValueError(f"{name} must be > 0, got {val!r}")
+        self.follower = follower
+        self.cost_weight = float(cost_weight)
+        self.unknown_cost = unknown_cost
+        self.inscribed_is_lethal = bool(inscribed_is_lethal)
+        self.corner_cutting = bool(corner_cutting)
+        self.snap_radius = float(snap_radius)
+        self.incremental = bool(incremental)
+        self.shortcut = bool(shortcut)
+        self.shortcut_max_cost = float(shortcut_max_cost)
+        self.smooth = bool(smooth)
+        self.smoothing_spacing = float(smoothing_spacing)
+        self.replan_period = float(replan_period)
+        self.goal_tolerance = float(goal_tolerance)
+        self.stuck_timeout = float(stuck_timeout)
+        self.stuck_min_progress = float(stuck_min_progress)
+        self.stuck_min_rotation = float(stuck_min_rotation)
+        self.max_recoveries = int(max_recoveries)
+        self.backup_speed = float(backup_speed)
+        self.backup_duration = float(backup_duration)
+        self.recovery_turn_rate = float(recovery_turn_rate)
+        self.recovery_turn_duration = float(recovery_turn_duration)
+        self._astar = AStarPlanner(
+            cost_weight=self.cost_weight,
+            corner_cutting=self.corner_cutting,
+            snap_radius=self.snap_radius,
+        )
+        self.reset()
+
+    # ------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget the goal, the path and all recovery state."""
+        self._goal: tuple[float, float] | None = None
+        self._plan: PlanResult | None = None
+        self._path = np.zeros((0, 2))
+        self._last_plan_t = -math.inf
+        self._dstar: DStarLite | None = None
+        self._dstar_key = None
+        self._last_spec: GridSpec | None = None
+        self._anchor: np.ndarray | None = None
+        self._anchor_t = 0.0
+        self._recoveries = 0
+        self._recovery_t0: float | None = None
+        self._recovery_backup = True
+        self._gave_up_reason = ""
+        self._no_path_reason = ""
+        self._last_v = 0.0
+        self._planner_used = ""
+
+    @property
+    def path_world(self) -> np.ndarray:
+        """Current path ``[K, 2]`` (world metres)."""
+        return self._path
+
+    def _out(self, v, omega, status, reason, replanned=False) -> DriveCommand:
+        self._last_v = float(v)
+        return DriveCommand(
+            v=float(v),
+            omega=float(omega),
+            status=status,
+            reason=reason,
+            path_world=self._path.copy(),
+            recoveries=self._recoveries,
+            replanned=replanned,
+            planner=self._planner_used,
+        )
+
+    # ------------------------------------------------------------ main step
+    def step(
+        self,
+        spec: GridSpec,
+        costmap: np.ndarray,
+        pose,
+        goal,
+        t: float,
+        speed: float | None = None,
+    ) -> DriveCommand:
+        """One control step.
+
+        Args:
+            spec: 2D grid geometry of ``costmap``.
+            costmap: ``[nx, ny]`` uint8 Nav2 costs.
+            pose: Robot ``(x, y, yaw)``, world frame, metres and radians.
+            goal: Goal ``(x, y)``, world frame, metres.
+            t: Time, seconds (monotone).
+            speed: Measured forward speed, m/s (default: the last command).
+
+        Returns:
+            The command and status.
+        """
+        pose = np.asarray(pose, dtype=float).ravel()
+        if pose.size < 3 or not np.all(np.isfinite(pose[:3])):
+            raise ValueError(f"pose must be finite (x, y, yaw), got {pose!r}")
+        goal_xy = np.asarray(goal, dtype=float).ravel()
+        if goal_xy.size < 2 or not np.all(np.isfinite(goal_xy[:2])):
+            raise ValueError(f"goal must be finite (x, y), got {goal!r}")
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t!r}")
+        if spec.ndim != 2 or tuple(np.shape(costmap)) != tuple(spec.shape):
+            raise ValueError(
+                f"costmap has shape {np.shape(costmap)} but the grid has shape {spec.shape}"
+            )
+        goal_t = (float(goal_xy[0]), float(goal_xy[1]))
+        if goal_t != self._goal:
+            self.reset()
+            self._goal = goal_t
+        cost = nav2_to_cost(costmap, self.unknown_cost, self.inscribed_is_lethal)
+        speed = self._last_v if speed is None else float(speed)
+
+        if self._gave_up_reason:
+            return self._out(0.0, 0.0, DriverStatus.STUCK, self._gave_up_reason)
+        if math.hypot(pose[0] - goal_t[0], pose[1] - goal_t[1]) <= self.goal_tolerance:
+            self._anchor = None
+            return self._out(0.0, 0.0, DriverStatus.REACHED, "within goal tolerance")
+
+        # Recovery manoeuvre in progress: back up, then turn, then replan.
+        if self._recovery_t0 is not None:
+            cmd = self._recovery_command(t)
+            if cmd is not None:
+                return self._out(
+                    cmd[0],
+                    cmd[1],
+                    DriverStatus.DRIVING,
+                    f"recovering ({self._recoveries}/{self.max_recoveries})",
+                )
+            self._recovery_t0 = None
+            self._last_plan_t = -math.inf
+            self._anchor = None
+
+        # Stuck detection (only while driving a path).
+        if self._plan is not None and self._plan.found and self._is_stuck(pose, t):
+            self._recoveries += 1
+            if self._recoveries > self.max_recoveries:
+                self._recoveries = self.max_recoveries
+                self._gave_up_reason = (
+                    f"no progress for {self.stuck_timeout:.1f} s after "
+                    f"{self.max_recoveries} recoveries"
+                )
+                return self._out(0.0, 0.0, DriverStatus.STUCK, self._gave_up_reason)
+            self._start_recovery(spec, cost, pose, t)
+            cmd = self._recovery_command(t)
+            return self._out(
+                cmd[0] if cmd else 0.0,
+                cmd[1] if cmd else 0.0,
+                DriverStatus.DRIVING,
+                f"recovering ({self._recoveries}/{self.max_recoveries})",
+            )
+
+        replanned = False
+        if self._needs_replan(spec, cost, t):
+            replanned = True
+            self._replan(spec, cost, pose, goal_t, t)
+        if self._plan is None or not self._plan.found:
+            self._anchor = None
+            return self._out(0.0, 0.0, DriverStatus.NO_PATH, self._no_path_reason, replanned)
+
+        pose_cost = self._cost_at(spec, cost, pose)
+        v, omega = self.follower.compute_velocity(pose, speed, pose_cost=pose_cost)
+        return self._out(v, omega, DriverStatus.DRIVING, "following path", replanned)
+
+    # ------------------------------------------------------------ planning
+    def _needs_replan(self, spec: GridSpec, cost: np.ndarray, t: float) -> bool:
+        if self._plan is None or t - self._last_plan_t >= self.replan_period:
+            return True
+        return self._path_blocked(spec, cost)
+
+    def _path_blocked(self, spec: GridSpec, cost: np.ndarray) -> bool:
+        """Whether a cell of the remaining planned path is now impassable."""
+        if self._plan is None or not self._plan.found:
+            return False
+        pts = self._plan.points_world
+        if len(self._path):
+            # Skip the part already driven past.
+            p = self._path[min(self.follower.progress_index, len(self._path) - 1)]
+            start = int(np.argmin(np.linalg.norm(pts - p, axis=1)))
+            pts = pts[start:]
+        idx, ok = spec.world_to_index(pts)
+        idx = idx[ok]
+        return bool(np.any(~np.isfinite(cost[idx[:, 0], idx[:, 1]])))
+
+    def _replan(self, spec, cost, pose, goal, t) -> None:
+        self._last_plan_t = t
+        try:
+            world_to_cell(spec, pose, "start")
+            goal_cell = world_to_cell(spec, goal, "goal")
+        except OutsideMapError as exc:
+            self._set_no_path(str(exc))
+            return
+        result = None
+        if self.incremental and self._last_spec == spec:
+            key = (spec, goal_cell)
+            if self._dstar is None or self._dstar_key != key:
+                self._dstar = self._new_dstar(spec, cost, goal)
+                self._dstar_key = key
+            else:
+                self._dstar.update_cost_array(cost)
+            result = self._dstar.plan(pose)
+            if not result.found and not np.isfinite(cost[self._dstar.goal_cell]):
+                # The snapped goal became impassable: snap again from scratch.
+                self._dstar = self._new_dstar(spec, cost, goal)
+                result = self._dstar.plan(pose)
+            self._planner_used = "dstar_lite"
+        else:
+            self._dstar = None
+            self._dstar_key = None
+            result = self._astar.plan(spec, cost, pose, goal)
+            self._planner_used = "astar"
+        self._last_spec = spec
+        if not result.found:
+            self._set_no_path(result.reason)
+            return
+        self._plan = result
+        self._path = self._post_process(spec, cost, result.points_world, pose)
+        self.follower.set_path(self._path)
+
+    def _new_dstar(self, spec, cost, goal) -> DStarLite:
+        return DStarLite(
+            spec,
+            cost,
+            goal,
+            cost_weight=self.cost_weight,
+            corner_cutting=self.corner_cutting,
+            snap_radius=self.snap_radius,
+        )
+
+    def _set_no_path(self, reason: str) -> None:
+        self._plan = None
+        self._path = np.zeros((0, 2))
+        self._no_path_reason = reason
+        self.follower.clear()
+
+    def _post_process(self, spec, cost, points, pose) -> np.ndarray:
+        path = np.asarray(points, dtype=float)
+        # Start from the robot's actual position, not its cell centre.
+        path = np.concatenate([pose[None, :2], path[1:]], axis=0) if len(path) > 1 else path
+        blocked = ~np.isfinite(cost)
+        if self.shortcut and len(path) > 2:
+            path = shortcut_path(spec, blocked | (cost > self.shortcut_max_cost), path)
+        if self.smooth and len(path) > 1:
+            path = smooth_path(spec, blocked, path, spacing=self.smoothing_spacing)
+        return path
+
+    # ------------------------------------------------------------ stuck / recovery
+    def _is_stuck(self, pose: np.ndarray, t: float) -> bool:
+        if self._anchor is None:
+            self._anchor = pose[:3].copy()
+            self._anchor_t = t
+            return False
+        moved = math.hypot(pose[0] - self._anchor[0], pose[1] - self._anchor[1])
+        turned = abs((pose[2] - self._anchor[2] + math.pi) % (2 * math.pi) - math.pi)
+        if moved >= self.stuck_min_progress or turned >= self.stuck_min_rotation:
+            self._anchor = pose[:3].copy()
+            self._anchor_t = t
+            return False
+        return t - self._anchor_t > self.stuck_timeout
+
+    def _start_recovery(self, spec, cost, pose, t) -> None:
+        self._recovery_t0 = t
+        behind = pose[:2] - 0.5 * np.array([math.cos(pose[2]), math.sin(pose[2])])
+        idx, ok = spec.world_to_index(behind)
+        self._recovery_backup = bool(ok) and bool(np.isfinite(cost[idx[0], idx[1]]))
+
+    def _recovery_command(self, t: float) -> tuple[float, float] | None:
+        dt = t - self._recovery_t0
+        backup = self.backup_duration if self._recovery_backup else 0.0
+        if dt < backup:
+            return -self.backup_speed, 0.0
+        if dt < backup + self.recovery_turn_duration:
+            sign = 1.0 if self._recoveries % 2 == 1 else -1.0
+            return 0.0, sign * self.recovery_turn_rate
+        return None
+
+    @staticmethod
+    def _cost_at(spec: GridSpec, cost: np.ndarray, pose: np.ndarray) -> float:
+        idx, ok = spec.world_to_index(pose[:2])
+        if not ok:
+            return float("nan")
+        c = float(cost[idx[0], idx[1]])
+        return c if math.isfinite(c) else 1.0

@@ -1,0 +1,156 @@
+import math
+
+import numpy as np
+import pytest
+from scipy.ndimage import distance_transform_edt
+
+from mapping.grid import GridSpec
+from planning.config import DriverConfig, PlanningConfig, make_driver
+from planning.driver import DriverStatus
+
+DT = 0.05
+
+
+def inflate(obstacles, resolution, inscribed=0.3, factor=3.0, radius=1.5):
+    """Nav2-like costmap: 254 obstacles, 253 inscribed, exponential decay outside."""
+    d = distance_transform_edt(~obstacles) * resolution
+    cost = np.where(d <= radius, 252.0 * np.exp(-factor * (d - inscribed)), 0.0)
+    cost = np.minimum(cost, 252.0).astype(np.uint8)
+    cost[d <= inscribed] = 253
+    cost[obstacles] = 254
+    return cost
+
+
+def random_world(seed, n=200, resolution=0.2):
+    rng = np.random.default_rng(seed)
+    spec = GridSpec((0.0, 0.0), resolution, (n, n))
+    xx, yy = np.meshgrid(spec.axis_centers(0), spec.axis_centers(1), indexing="ij")
+    obstacles = np.zeros((n, n), bool)
+    for _ in range(40):
+        c = rng.uniform(5.0, 35.0, 2)
+        r = rng.uniform(0.4, 1.5)
+        obstacles |= (xx - c[0]) ** 2 + (yy - c[1]) ** 2 < r * r
+    for p in ((3.0, 3.0), (36.0, 36.0)):
+        obstacles[(xx - p[0]) ** 2 + (yy - p[1]) ** 2 < 3.0**2] = False
+    return spec, inflate(obstacles, resolution)
+
+
+def unicycle(pose, v, omega, dt=DT):
+    x, y, yaw = pose
+    return np.array([x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt, yaw + omega * dt])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_reaches_goal_on_static_random_costmap(seed):
+    spec, costmap = random_world(seed)
+    driver = make_driver()
+    pose = np.array([3.0, 3.0, 0.0])
+    goal = (36.0, 36.0)
+    statuses, planners, trail = [], set(), []
+    t = 0.0
+    while t < 150.0:
+        cmd = driver.step(spec, costmap, pose, goal, t)
+        statuses.append(cmd.status)
+        if cmd.planner:
+            planners.add(cmd.planner)
+        if cmd.status is DriverStatus.REACHED:
+            break
+        assert cmd.status is DriverStatus.DRIVING, cmd.reason
+        pose = unicycle(pose, cmd.v, cmd.omega)
+        trail.append(pose[:2])
+        t += DT
+    assert statuses[-1] is DriverStatus.REACHED
+    assert math.hypot(pose[0] - goal[0], pose[1] - goal[1]) <= 1.0
+    straight = math.hypot(33.0, 33.0)
+    assert t < 1.6 * straight  # cruises near 1 m/s on a sensible route
+    idx, ok = spec.world_to_index(np.array(trail))
+    assert np.all(ok)
+    assert np.all(costmap[idx[:, 0], idx[:, 1]] < 253)  # never inside lethal/inscribed
+    assert planners == {"astar", "dstar_lite"}  # first plan A*, replans incremental
+
+
+def test_walled_off_goal_reports_no_path():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 100))
+    xx, yy = np.meshgrid(spec.axis_centers(0), spec.axis_centers(1), indexing="ij")
+    r = np.hypot(xx - 15.0, yy - 15.0)
+    costmap = inflate((r > 3.0) & (r < 3.6), 0.2)
+    driver = make_driver()
+    for k in range(3):
+        cmd = driver.step(spec, costmap, (2.0, 2.0, 0.0), (15.0, 15.0), k * 0.5)
+        assert cmd.status is DriverStatus.NO_PATH
+        assert "not reachable" in cmd.reason
+        assert cmd.v == 0.0 and cmd.omega == 0.0 and cmd.path_world.shape == (0, 2)
+    out = driver.step(spec, costmap, (2.0, 2.0, 0.0), (50.0, 15.0), 2.0)
+    assert out.status is DriverStatus.NO_PATH and "goal (50.000, 15.000) is outside" in out.reason
+
+
+def test_unknown_space_is_traversable_by_default_and_configurable():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    costmap = np.full(spec.shape, 255, np.uint8)
+    costmap[:20, :] = 0  # only the start area is known
+    cmd = make_driver().step(spec, costmap, (1.0, 5.0, 0.0), (18.0, 5.0), 0.0)
+    assert cmd.status is DriverStatus.DRIVING and cmd.v > 0.0
+    cfg = PlanningConfig.model_validate({"planner": {"unknown_cost": None}})
+    cmd = make_driver(cfg).step(spec, costmap, (1.0, 5.0, 0.0), (18.0, 5.0), 0.0)
+    assert cmd.status is DriverStatus.NO_PATH
+
+
+def test_blocked_path_triggers_immediate_replan():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    costmap = np.zeros(spec.shape, np.uint8)
+    driver = make_driver()
+    pose = (1.0, 5.0, 0.0)
+    first = driver.step(spec, costmap, pose, (18.0, 5.0), 0.0)
+    assert first.replanned and np.allclose(first.path_world[:, 1], 5.0, atol=0.2)
+    assert not driver.step(spec, costmap, pose, (18.0, 5.0), 0.1).replanned
+    obstacles = np.zeros(spec.shape, bool)
+    obstacles[50:53, 15:35] = True  # across the straight path at x = 10 m
+    blocked = inflate(obstacles, 0.2)
+    cmd = driver.step(spec, blocked, pose, (18.0, 5.0), 0.2)
+    assert cmd.replanned and cmd.status is DriverStatus.DRIVING
+    ix, ok = spec.world_to_index(cmd.path_world)
+    assert np.all(ok) and np.all(blocked[ix[:, 0], ix[:, 1]] < 253)
+
+
+def test_stuck_detection_and_recoveries_then_give_up():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    costmap = np.zeros(spec.shape, np.uint8)
+    cfg = PlanningConfig(driver=DriverConfig(stuck_timeout=5.0, max_recoveries=3))
+    driver = make_driver(cfg)
+    pose = (2.0, 5.0, 0.0)  # the robot never moves, whatever it is told
+    t, cmds = 0.0, []
+    while t < 60.0:
+        cmd = driver.step(spec, costmap, pose, (18.0, 5.0), t)
+        cmds.append((t, cmd))
+        t = round(t + DT, 6)
+    times_stuck = [t for t, c in cmds if c.status is DriverStatus.STUCK]
+    assert times_stuck, "never gave up"
+    # 4 timeouts of 5 s and 3 recoveries of 1.5 s back-up + 1.5 s turn (plus a control
+    # step of latency at each of the 7 transitions).
+    assert times_stuck[0] == pytest.approx(4 * 5.0 + 3 * 3.0 + 7 * DT, abs=0.1)
+    final = cmds[-1][1]
+    assert final.recoveries == 3 and "3 recoveries" in final.reason
+    assert final.v == 0.0 and final.omega == 0.0
+    recovering = [c for _, c in cmds if c.reason.startswith("recovering")]
+    assert any(c.v < 0 for c in recovering) and any(c.omega != 0 and c.v == 0 for c in recovering)
+    before = [c for t, c in cmds if t < 5.0]
+    assert all(c.status is DriverStatus.DRIVING and c.v >= 0 for c in before)
+
+
+def test_config_from_yaml(tmp_path):
+    p = tmp_path / "planning.yaml"
+    p.write_text(
+        "driver:\n  goal_tolerance: 0.5\n  replan_rate_hz: 2.0\n"
+        "follower:\n  desired_linear_vel: 0.8\n"
+    )
+    cfg = PlanningConfig.from_yaml(p)
+    driver = make_driver(cfg)
+    assert driver.goal_tolerance == 0.5 and driver.replan_period == 0.5
+    assert driver.follower.desired_linear_vel == 0.8
+    assert driver.follower.lookahead_dist == 0.6  # untouched defaults stay Nav2's
+    p.write_text("driver:\n  goal_tolerance: -1\n")
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        PlanningConfig.from_yaml(p)
+    p.write_text("driver:\n  not_a_key: 1\n")
+    with pytest.raises(ValueError, match="not_a_key"):
+        PlanningConfig.from_yaml(p)

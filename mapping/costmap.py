@@ -1,6 +1,21 @@
-"""Nav2-style costmaps: cost values, inflation and ROS map_server / OccupancyGrid export."""
+"""Nav2-style costmaps: cost values, inflation and ROS map_server / OccupancyGrid export.
+
+Costmaps are indexed ``[ix, iy]`` like every grid (see :mod:`mapping.grid`). Image files
+are transposed and flipped so that the grid origin is the bottom-left pixel.
+"""
 
 from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy import ndimage
+
+from mapping.grid import GridSpec
 
 # Nav2 cost values (nav2_costmap_2d/cost_values.hpp).
 FREE_SPACE = 0
@@ -8,3 +23,371 @@ MAX_NON_OBSTACLE = 252
 INSCRIBED_INFLATED_OBSTACLE = 253
 LETHAL_OBSTACLE = 254
 NO_INFORMATION = 255
+
+# map_server defaults (nav2_map_server).
+OCCUPIED_THRESH = 0.65
+FREE_THRESH = 0.196
+PGM_OCCUPIED = 0
+PGM_FREE = 254
+PGM_UNKNOWN = 205
+
+
+# ---------------------------------------------------------------------- grading
+def grade_cost(cost: np.ndarray, lethal: np.ndarray, unknown: np.ndarray) -> np.ndarray:
+    """Nav2 values from a [0, 1] cost: ``round(252 * cost)`` (0 free .. 252), 254 lethal,
+    255 unknown. Returns uint8 of the same shape."""
+    c = np.clip(np.nan_to_num(np.asarray(cost, dtype=np.float64), nan=1.0), 0.0, 1.0)
+    out = np.rint(c * MAX_NON_OBSTACLE).astype(np.uint8)
+    out[np.asarray(unknown, dtype=bool)] = NO_INFORMATION
+    out[np.asarray(lethal, dtype=bool)] = LETHAL_OBSTACLE
+    return out
+
+
+def inflation_cost(
+    distance: np.ndarray,
+    inscribed_radius: float,
+    inflation_radius: float,
+    cost_scaling_factor: float,
+) -> np.ndarray:
+    """Nav2 inflation cost of a distance (metres) to the nearest lethal cell.
+
+    254 at distance 0, 253 within ``inscribed_radius``, then
+    ``252 * exp(-k * (d - inscribed_radius))`` out to ``inflation_radius``, 0 beyond.
+    """
+    d = np.asarray(distance, dtype=np.float64)
+    out = np.zeros(d.shape, dtype=np.uint8)
+    graded = (d > inscribed_radius) & (d <= inflation_radius)
+    out[graded] = np.floor(
+        MAX_NON_OBSTACLE * np.exp(-cost_scaling_factor * (d[graded] - inscribed_radius))
+    ).astype(np.uint8)
+    out[d <= inscribed_radius] = INSCRIBED_INFLATED_OBSTACLE
+    out[d == 0.0] = LETHAL_OBSTACLE
+    return out
+
+
+def combine(base: np.ndarray, inflation: np.ndarray) -> np.ndarray:
+    """Nav2's inflation-layer merge (``inflate_unknown`` false): maximum of the two, but an
+    unknown cell only takes inflation values of at least 253 (inscribed)."""
+    out = np.maximum(base, inflation)
+    unk = base == NO_INFORMATION
+    out[unk] = np.where(
+        inflation[unk] >= INSCRIBED_INFLATED_OBSTACLE, inflation[unk], NO_INFORMATION
+    )
+    return out
+
+
+def inflate(
+    base: np.ndarray,
+    resolution: float,
+    inscribed_radius: float = 0.35,
+    inflation_radius: float = 0.55,
+    cost_scaling_factor: float = 10.0,
+) -> np.ndarray:
+    """Inflate the lethal cells (254) of a Nav2 costmap, with a Euclidean distance transform.
+
+    Args:
+        base: ``[nx, ny]`` uint8 Nav2 costs.
+        resolution: Cell size, metres.
+        inscribed_radius, inflation_radius: Metres.
+        cost_scaling_factor: ``k`` of the exponential decay, 1/metre.
+
+    Returns:
+        ``[nx, ny]`` uint8 inflated costmap.
+    """
+    lethal = base == LETHAL_OBSTACLE
+    if not lethal.any():
+        return base.copy()
+    dist = ndimage.distance_transform_edt(~lethal, sampling=resolution)
+    return combine(
+        base, inflation_cost(dist, inscribed_radius, inflation_radius, cost_scaling_factor)
+    )
+
+
+class Costmap2D:
+    """Nav2 costmap maintained incrementally from traversability.
+
+    Base costs are graded from the traversability cost; lethal cells are inflated with
+    Nav2's formula. Only the neighbourhood of changed cells is recomputed: the distance
+    transform runs on the bounding box of the cells whose lethal state changed, grown by
+    twice the inflation radius.
+
+    Args:
+        grid: 2D grid geometry.
+        inscribed_radius: Metres. Default 0.35 m: the radius of the circle inscribed in
+            the 1.0 x 0.7 m footprint (half its width), Nav2's definition; the
+            circumscribed radius is 0.61 m.
+        inflation_radius: Metres (Nav2 default 0.55).
+        cost_scaling_factor: 1/metre (Nav2 default 10).
+    """
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        inscribed_radius: float = 0.35,
+        inflation_radius: float = 0.55,
+        cost_scaling_factor: float = 10.0,
+    ):
+        if grid.ndim != 2:
+            raise ValueError(f"grid must be 2D, got shape {grid.shape}")
+        if not (np.isfinite(inscribed_radius) and inscribed_radius >= 0):
+            raise ValueError(f"inscribed_radius must be finite and >= 0, got {inscribed_radius!r}")
+        if not (np.isfinite(inflation_radius) and inflation_radius >= inscribed_radius):
+            raise ValueError(
+                f"inflation_radius must be finite and >= inscribed_radius, got {inflation_radius!r}"
+            )
+        if not (np.isfinite(cost_scaling_factor) and cost_scaling_factor >= 0):
+            raise ValueError(
+                f"cost_scaling_factor must be finite and >= 0, got {cost_scaling_factor!r}"
+            )
+        self.grid = grid
+        self.inscribed_radius = float(inscribed_radius)
+        self.inflation_radius = float(inflation_radius)
+        self.cost_scaling_factor = float(cost_scaling_factor)
+        self._base = np.full(grid.shape, NO_INFORMATION, dtype=np.uint8)
+        self._inflation = np.zeros(grid.shape, dtype=np.uint8)
+        self._costmap = self._base.copy()
+        self._margin = int(math.ceil(self.inflation_radius / grid.resolution)) + 1
+        self.tile_size = 32
+
+    @property
+    def costmap(self) -> np.ndarray:
+        """``[nx, ny]`` uint8 Nav2 costs (read-only view)."""
+        v = self._costmap.view()
+        v.flags.writeable = False
+        return v
+
+    def update(
+        self, changed: np.ndarray, cost: np.ndarray, lethal: np.ndarray, unknown: np.ndarray
+    ) -> None:
+        """Refresh after the traversability cells ``changed`` (flat indices) changed."""
+        changed = np.asarray(changed, dtype=np.int64).ravel()
+        if changed.size == 0:
+            return
+        base = self._base.ravel()
+        old_lethal = base[changed] == LETHAL_OBSTACLE
+        base[changed] = grade_cost(
+            cost.ravel()[changed], lethal.ravel()[changed], unknown.ravel()[changed]
+        )
+        lethal_changed = changed[old_lethal != (base[changed] == LETHAL_OBSTACLE)]
+        ny = self.grid.shape[1]
+        if lethal_changed.size:
+            # re-inflate per tile of changed lethal cells, so that a few scattered
+            # changes never cost a distance transform of the whole map
+            tile = self.tile_size
+            ix, iy = lethal_changed // ny, lethal_changed % ny
+            tiles = np.unique((ix // tile) * (ny // tile + 1) + iy // tile)
+            for t in tiles:
+                tx, ty = divmod(int(t), ny // tile + 1)
+                sel = (ix // tile == tx) & (iy // tile == ty)
+                self._reinflate(ix[sel].min(), ix[sel].max(), iy[sel].min(), iy[sel].max())
+        out = self._costmap.ravel()
+        out[changed] = combine(base[changed], self._inflation.ravel()[changed])
+
+    def _reinflate(self, x0: int, x1: int, y0: int, y1: int) -> None:
+        """Recompute inflation in the box grown by one radius (it depends on the lethal
+        cells within one more radius)."""
+        nx, ny = self.grid.shape
+        m = self._margin
+        ox0, ox1 = max(x0 - m, 0), min(x1 + m + 1, nx)
+        oy0, oy1 = max(y0 - m, 0), min(y1 + m + 1, ny)
+        ex0, ex1 = max(ox0 - m, 0), min(ox1 + m, nx)
+        ey0, ey1 = max(oy0 - m, 0), min(oy1 + m, ny)
+        lethal = self._base[ex0:ex1, ey0:ey1] == LETHAL_OBSTACLE
+        if lethal.any():
+            dist = ndimage.distance_transform_edt(~lethal, sampling=self.grid.resolution)
+            infl = inflation_cost(
+                dist, self.inscribed_radius, self.inflation_radius, self.cost_scaling_factor
+            )
+        else:
+            infl = np.zeros(lethal.shape, dtype=np.uint8)
+        sl = (slice(ox0, ox1), slice(oy0, oy1))
+        self._inflation[sl] = infl[ox0 - ex0 : ox1 - ex0, oy0 - ey0 : oy1 - ey0]
+        self._costmap[sl] = combine(self._base[sl], self._inflation[sl])
+
+    def reset(self) -> None:
+        """All cells unknown."""
+        self._base[:] = NO_INFORMATION
+        self._inflation[:] = 0
+        self._costmap[:] = NO_INFORMATION
+
+    @property
+    def nbytes(self) -> int:
+        return int(self._base.nbytes + self._inflation.nbytes + self._costmap.nbytes)
+
+
+# ---------------------------------------------------------------------- ROS messages
+def to_occupancy_grid_data(costmap: np.ndarray) -> np.ndarray:
+    """nav_msgs/OccupancyGrid ``data`` from a Nav2 costmap ``[nx, ny]`` (indexed [ix, iy]).
+
+    255 -> -1 (unknown); 254 and 253 -> 100; 0..252 -> ``round(c * 99 / 252)`` (0..99).
+    Row-major with x fastest, as ROS expects: ``data[iy * nx + ix]``.
+
+    Returns:
+        ``[nx * ny]`` int8.
+    """
+    c = np.asarray(costmap)
+    if c.ndim != 2 or c.dtype != np.uint8:
+        raise ValueError(f"costmap must be a 2D uint8 array, got {c.dtype} {c.shape}")
+    out = np.rint(c.astype(np.float64) * 99.0 / MAX_NON_OBSTACLE).astype(np.int8)
+    out[c >= INSCRIBED_INFLATED_OBSTACLE] = 100
+    out[c == NO_INFORMATION] = -1
+    return np.ascontiguousarray(out.T).ravel()
+
+
+def from_occupancy_grid_data(data: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Inverse layout of :func:`to_occupancy_grid_data`: int8 ``[width * height]`` (x
+    fastest) -> int8 ``[nx, ny]`` indexed [ix, iy]."""
+    d = np.asarray(data, dtype=np.int8).ravel()
+    if d.size != width * height:
+        raise ValueError(f"data has {d.size} entries, expected width*height = {width * height}")
+    return d.reshape(height, width).T.copy()
+
+
+# ---------------------------------------------------------------------- map_server files
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then replace)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def occupancy_to_pgm_pixels(state: np.ndarray) -> np.ndarray:
+    """Trinary map_server pixels from an int8 state ``[nx, ny]`` (-1/0/1): 0 occupied,
+    254 free, 205 unknown. Returned as an image ``[rows, cols]``: transposed and flipped so
+    that the grid origin is the bottom-left pixel."""
+    s = np.asarray(state)
+    pix = np.full(s.shape, PGM_UNKNOWN, dtype=np.uint8)
+    pix[s == 0] = PGM_FREE
+    pix[s == 1] = PGM_OCCUPIED
+    return np.flipud(pix.T)
+
+
+def save_map_server(
+    path_yaml: str | os.PathLike,
+    state: np.ndarray,
+    grid: GridSpec,
+    yaw: float = 0.0,
+) -> None:
+    """Write a ROS map_server map: a trinary PGM (P5) and its YAML.
+
+    Args:
+        path_yaml: Output ``.yaml`` path; the image goes next to it as ``<stem>.pgm``.
+        state: ``[nx, ny]`` int8 occupancy state (-1 unknown, 0 free, 1 occupied).
+        grid: 2D geometry of ``state``; ``origin`` becomes the YAML ``origin [x, y, yaw]``.
+        yaw: Map yaw, radians.
+    """
+    path_yaml = Path(path_yaml)
+    st = np.asarray(state)
+    if grid.ndim != 2 or st.shape != grid.shape:
+        raise ValueError(f"state shape {st.shape} does not match grid shape {grid.shape}")
+    pix = occupancy_to_pgm_pixels(st)
+    rows, cols = pix.shape
+    pgm = f"P5\n{cols} {rows}\n255\n".encode("ascii") + pix.tobytes()
+    image_name = path_yaml.with_suffix(".pgm").name
+    meta = {
+        "image": image_name,
+        "mode": "trinary",
+        "resolution": float(grid.resolution),
+        "origin": [float(grid.origin[0]), float(grid.origin[1]), float(yaw)],
+        "negate": 0,
+        "occupied_thresh": OCCUPIED_THRESH,
+        "free_thresh": FREE_THRESH,
+    }
+    atomic_write_bytes(path_yaml.with_suffix(".pgm"), pgm)
+    atomic_write_bytes(path_yaml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
+
+
+def _read_pgm(path: Path) -> np.ndarray:
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read image: {exc}") from exc
+    tokens: list[bytes] = []
+    pos = 0
+    while len(tokens) < 4:
+        while pos < len(raw) and raw[pos : pos + 1].isspace():
+            pos += 1
+        if pos < len(raw) and raw[pos : pos + 1] == b"#":
+            while pos < len(raw) and raw[pos : pos + 1] not in (b"\n", b"\r"):
+                pos += 1
+            continue
+        start = pos
+        while pos < len(raw) and not raw[pos : pos + 1].isspace():
+            pos += 1
+        if start == pos:
+            raise ValueError(f"{path}: truncated PGM header")
+        tokens.append(raw[start:pos])
+    if tokens[0] != b"P5":
+        raise ValueError(f"{path}: not a binary PGM (magic {tokens[0]!r}, expected b'P5')")
+    try:
+        cols, rows, maxval = (int(t) for t in tokens[1:])
+    except ValueError as exc:
+        raise ValueError(f"{path}: bad PGM header {tokens!r}") from exc
+    if cols <= 0 or rows <= 0 or not 0 < maxval < 256:
+        raise ValueError(f"{path}: bad PGM size/maxval {cols}x{rows}, {maxval}")
+    pos += 1
+    data = raw[pos:]
+    if len(data) < rows * cols:
+        raise ValueError(
+            f"{path}: truncated PGM pixel data ({len(data)} bytes, expected {rows * cols})"
+        )
+    return np.frombuffer(data[: rows * cols], dtype=np.uint8).reshape(rows, cols)
+
+
+def load_map_server(path_yaml: str | os.PathLike) -> tuple[np.ndarray, GridSpec, float]:
+    """Read a ROS map_server map (YAML + PGM) written by :func:`save_map_server` or ROS.
+
+    Pixels are thresholded like map_server's trinary mode: occupancy ``p = (255 - v) /
+    255`` (``v / 255`` with ``negate: 1``); ``p > occupied_thresh`` occupied, ``p <
+    free_thresh`` free, else unknown.
+
+    Returns:
+        ``(state [nx, ny] int8, grid, yaw)``.
+
+    Raises:
+        ValueError: naming the file and the field for a missing or malformed entry.
+    """
+    path_yaml = Path(path_yaml)
+    try:
+        meta = yaml.safe_load(path_yaml.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path_yaml}: cannot read map YAML: {exc}") from exc
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path_yaml}: map YAML must be a mapping, got {type(meta).__name__}")
+    for key in ("image", "resolution", "origin", "occupied_thresh", "free_thresh"):
+        if key not in meta:
+            raise ValueError(f"{path_yaml}: missing field {key!r}")
+    try:
+        res = float(meta["resolution"])
+        origin = [float(v) for v in meta["origin"]]
+        occ_t = float(meta["occupied_thresh"])
+        free_t = float(meta["free_thresh"])
+        negate = int(meta.get("negate", 0))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path_yaml}: malformed numeric field: {exc}") from exc
+    if len(origin) != 3:
+        raise ValueError(f"{path_yaml}: field 'origin' must be [x, y, yaw], got {meta['origin']!r}")
+    mode = meta.get("mode", "trinary")
+    if mode not in ("trinary", "scale", "raw"):
+        raise ValueError(f"{path_yaml}: field 'mode' must be trinary/scale/raw, got {mode!r}")
+    pix = _read_pgm(path_yaml.parent / str(meta["image"]))
+    img = pix.T[:, ::-1]  # back to [ix, iy] with iy growing upwards
+    v = img.astype(np.float64)
+    p = v / 255.0 if negate else (255.0 - v) / 255.0
+    state = np.full(img.shape, -1, dtype=np.int8)
+    state[p > occ_t] = 1
+    state[p < free_t] = 0
+    try:
+        grid = GridSpec((origin[0], origin[1]), res, img.shape)
+    except ValueError as exc:
+        raise ValueError(f"{path_yaml}: field 'resolution'/'origin': {exc}") from exc
+    return state, grid, origin[2]

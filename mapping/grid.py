@@ -203,7 +203,11 @@ class GridSpec:
 
     def to_dict(self) -> dict:
         """Plain-type description, for metadata files."""
-        return {"origin": list(self.origin), "resolution": self.resolution, "shape": list(self.shape)}
+        return {
+            "origin": list(self.origin),
+            "resolution": self.resolution,
+            "shape": list(self.shape),
+        }
 
     @classmethod
     def from_dict(cls, data: dict) -> GridSpec:

@@ -1,0 +1,184 @@
+"""Mapper configuration: pydantic sections, loadable from YAML.
+
+Angles in the configuration are in degrees (``*_deg``) for readability; everything else
+is SI. Unknown keys are rejected and every value is range-checked; errors name the field.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from mapping.labels import (
+    DEFAULT_COST,
+    DEFAULT_DROP,
+    DEFAULT_LETHAL,
+    DEFAULT_PASSABLE,
+    DEFAULT_SURFACE,
+    DEFAULT_TRAVERSABLE,
+    NUM_LABELS,
+)
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class OccupancyConfig(_Section):
+    """2D occupancy grid, plus the sensor model and range limits shared with the voxels."""
+
+    enabled: bool = True
+    p_hit: float = Field(0.7, gt=0.5, lt=1.0)
+    p_miss: float = Field(0.4, gt=0.0, lt=0.5)
+    clamp_min: float = Field(0.1192, gt=0.0, lt=0.5)
+    clamp_max: float = Field(0.971, gt=0.5, lt=1.0)
+    occupied_threshold: float = Field(0.5, gt=0.0, lt=1.0)
+    max_range: float = Field(50.0, gt=0.0, allow_inf_nan=False)
+    min_range: float = Field(0.0, ge=0.0, allow_inf_nan=False)
+    ground_cell_size: float = Field(1.0, gt=0.0, allow_inf_nan=False)
+    max_ground_slope_deg: float = Field(20.0, ge=0.0, lt=90.0)
+    obstacle_height: float = Field(0.2, gt=0.0, allow_inf_nan=False)
+    clearance_height: float = Field(1.5, gt=0.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _check(self) -> OccupancyConfig:
+        if not self.clamp_min < self.occupied_threshold < self.clamp_max:
+            raise ValueError("occupied_threshold must lie between clamp_min and clamp_max")
+        if self.min_range >= self.max_range:
+            raise ValueError("min_range must be below max_range")
+        if self.obstacle_height >= self.clearance_height:
+            raise ValueError("obstacle_height must be below clearance_height")
+        return self
+
+
+class VoxelConfig(_Section):
+    """Robot-centric 3D voxel window (defaults cover ORAD-3D's export at any yaw)."""
+
+    enabled: bool = True
+    resolution: float = Field(0.5, gt=0.0, allow_inf_nan=False)
+    shape: tuple[int, int, int] = (240, 240, 16)
+    z_below: float = Field(3.0, ge=0.0, allow_inf_nan=False)
+    discretize: bool = True
+    scroll_threshold: float = Field(1.0, ge=0.0, allow_inf_nan=False)
+    traversable: tuple[bool, ...] = DEFAULT_TRAVERSABLE
+
+    @field_validator("shape")
+    @classmethod
+    def _shape(cls, v: tuple[int, int, int]) -> tuple[int, int, int]:
+        if any(n <= 0 for n in v):
+            raise ValueError(f"all entries must be positive, got {v}")
+        return v
+
+
+class ElevationConfig(_Section):
+    """2.5D elevation map (Kalman fusion, range-dependent noise)."""
+
+    enabled: bool = True
+    sigma0: float = Field(0.01, gt=0.0, allow_inf_nan=False)
+    sigma_per_metre: float = Field(0.002, ge=0.0, allow_inf_nan=False)
+    mahalanobis_threshold: float = Field(2.5, gt=0.0, allow_inf_nan=False)
+    multi_height_noise: float = Field(1e-5, ge=0.0, allow_inf_nan=False)
+    change_epsilon: float = Field(0.002, ge=0.0, allow_inf_nan=False)
+    surface_labels: tuple[bool, ...] = DEFAULT_SURFACE
+    exclude_overhead: bool = True
+
+
+class TraversabilityConfig(_Section):
+    """Traversability layers and their critical values (see mapping.traversability)."""
+
+    enabled: bool = True
+    slope_window_radius: float = Field(0.4, gt=0.0, allow_inf_nan=False)
+    step_window_radius: float = Field(0.2, gt=0.0, allow_inf_nan=False)
+    slope_critical_deg: float = Field(20.0, gt=0.0, lt=90.0)
+    step_critical: float = Field(0.12, gt=0.0, allow_inf_nan=False)
+    roughness_critical: float = Field(0.05, gt=0.0, allow_inf_nan=False)
+    weights: tuple[float, float, float, float] = (0.3, 0.2, 0.3, 0.2)
+    min_cells: int = Field(3, ge=3)
+    semantic_cost: tuple[float, ...] = DEFAULT_COST
+    semantic_lethal: tuple[bool, ...] = DEFAULT_LETHAL
+    semantic_passable: tuple[bool, ...] = DEFAULT_PASSABLE
+
+    @field_validator("weights")
+    @classmethod
+    def _weights(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(w < 0 for w in v) or sum(v) <= 0:
+            raise ValueError(f"weights must be >= 0 with a positive sum, got {v}")
+        return v
+
+    @field_validator("semantic_cost")
+    @classmethod
+    def _costs(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(not 0.0 <= c <= 1.0 for c in v):
+            raise ValueError(f"costs must lie in [0, 1], got {v}")
+        return v
+
+
+class CostmapConfig(_Section):
+    """Nav2 costmap with inflation."""
+
+    enabled: bool = True
+    inscribed_radius: float = Field(0.35, ge=0.0, allow_inf_nan=False)
+    inflation_radius: float = Field(0.55, ge=0.0, allow_inf_nan=False)
+    cost_scaling_factor: float = Field(10.0, ge=0.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _check(self) -> CostmapConfig:
+        if self.inflation_radius < self.inscribed_radius:
+            raise ValueError("inflation_radius must be >= inscribed_radius")
+        return self
+
+
+class MapperConfig(_Section):
+    """All mapping layers. Label tables are indexed by label id (``num_labels`` entries)."""
+
+    num_labels: int = Field(NUM_LABELS, ge=1, le=256)
+    drop_labels: tuple[bool, ...] = DEFAULT_DROP
+    occupancy: OccupancyConfig = OccupancyConfig()
+    voxels: VoxelConfig = VoxelConfig()
+    elevation: ElevationConfig = ElevationConfig()
+    traversability: TraversabilityConfig = TraversabilityConfig()
+    costmap: CostmapConfig = CostmapConfig()
+
+    @model_validator(mode="after")
+    def _check(self) -> MapperConfig:
+        n = self.num_labels
+        tables = {
+            "drop_labels": self.drop_labels,
+            "voxels.traversable": self.voxels.traversable,
+            "elevation.surface_labels": self.elevation.surface_labels,
+            "traversability.semantic_cost": self.traversability.semantic_cost,
+            "traversability.semantic_lethal": self.traversability.semantic_lethal,
+            "traversability.semantic_passable": self.traversability.semantic_passable,
+        }
+        for name, table in tables.items():
+            if len(table) != n:
+                raise ValueError(f"{name} must have num_labels={n} entries, got {len(table)}")
+        if self.traversability.enabled and not self.elevation.enabled:
+            raise ValueError("traversability.enabled requires elevation.enabled")
+        if self.costmap.enabled and not self.traversability.enabled:
+            raise ValueError("costmap.enabled requires traversability.enabled")
+        return self
+
+    @classmethod
+    def from_yaml(cls, path: str | os.PathLike) -> MapperConfig:
+        """Load from a YAML file (a mapping of sections); errors name the file and field."""
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: cannot read mapper config: {exc}") from exc
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: mapper config must be a mapping, got {type(data).__name__}")
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            fields = "; ".join(
+                f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}"
+                for e in exc.errors()
+            )
+            raise ValueError(f"{path}: invalid mapper config: {fields}") from exc

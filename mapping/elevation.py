@@ -1,0 +1,256 @@
+"""2.5D elevation map fused over scans (Fankhauser et al., elevation_mapping).
+
+Per cell: height mean and variance (scalar Kalman filter), min and max of the fused
+returns, and a return count. A return at range ``r`` is a height measurement with
+standard deviation ``sigma0 + sigma_per_metre * r`` (the laser model of elevation_mapping:
+the error grows with range).
+
+Fusion rule, per return, in scan order:
+
+* empty cell: take the measurement;
+* Mahalanobis distance ``|z - mean| / sqrt(variance)`` within ``mahalanobis_threshold``:
+  Kalman update ``mean <- (v_m mean + v z) / (v + v_m)``, ``v <- v v_m / (v + v_m)``;
+* higher than the gate: the cell is reset to the new, higher surface (an obstacle top
+  hides the ground under it, so the map keeps the top: rocks become steps);
+* lower than the gate: the return is not fused, but ``multi_height_noise`` is added to
+  the variance so that a surface that really went away is eventually replaced.
+
+What goes in is the caller's choice. :class:`mapping.mapper.Mapper` feeds the returns
+that describe a *supporting surface*: by default all labels but vegetation (bush,
+canopy) and the robot, and never returns above the robot's clearance. Obstacles
+(rocks, trunks) therefore do enter the map, and traversability sees them as steps,
+while porous, labelled vegetation is not turned into walls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from mapping.grid import GridSpec
+
+
+@njit(cache=True)
+def _fuse_kernel(
+    points,
+    origin,
+    lower,
+    resolution,
+    nx,
+    ny,
+    sigma0,
+    sigma_r,
+    gate,
+    multi_noise,
+    mean,
+    var,
+    zmin,
+    zmax,
+    count,
+    stamp,
+    scan_id,
+    epsilon,
+):
+    n = points.shape[0]
+    touched = np.empty(n, np.int64)
+    before = np.empty(n)
+    n_touched = 0
+    n_fused = 0
+    inv = 1.0 / resolution
+    for i in range(n):
+        gx = np.floor((points[i, 0] - lower[0]) * inv)
+        gy = np.floor((points[i, 1] - lower[1]) * inv)
+        if not (gx >= 0 and gx < nx and gy >= 0 and gy < ny):
+            continue
+        k = int(gx) * ny + int(gy)
+        z = points[i, 2]
+        dx = points[i, 0] - origin[0]
+        dy = points[i, 1] - origin[1]
+        dz = z - origin[2]
+        sd = sigma0 + sigma_r * np.sqrt(dx * dx + dy * dy + dz * dz)
+        vm = sd * sd
+        if stamp[k] != scan_id:
+            stamp[k] = scan_id
+            touched[n_touched] = k
+            before[n_touched] = mean[k] if count[k] > 0 else np.nan
+            n_touched += 1
+        n_fused += 1
+        c = count[k]
+        if c == 0:
+            mean[k] = z
+            var[k] = vm
+            zmin[k] = z
+            zmax[k] = z
+        else:
+            if z < zmin[k]:
+                zmin[k] = z
+            if z > zmax[k]:
+                zmax[k] = z
+            m = mean[k]
+            v = var[k]
+            if abs(z - m) > gate * np.sqrt(v):
+                if z > m:
+                    mean[k] = z
+                    var[k] = vm
+                else:
+                    var[k] = v + multi_noise
+            else:
+                mean[k] = (vm * m + v * z) / (v + vm)
+                var[k] = v * vm / (v + vm)
+        if c < 4294967295:
+            count[k] = c + 1
+    n_changed = 0
+    for t in range(n_touched):
+        k = touched[t]
+        b = before[t]
+        if np.isnan(b) or abs(mean[k] - b) > epsilon:
+            touched[n_changed] = k
+            n_changed += 1
+    return touched[:n_changed].copy(), n_fused
+
+
+class ElevationMap:
+    """World-fixed 2.5D elevation map on a 2D :class:`GridSpec`.
+
+    Args:
+        grid: 2D grid geometry (world frame).
+        sigma0: Range-independent height noise, metres (standard deviation).
+        sigma_per_metre: Height noise growth with range, metres per metre.
+        mahalanobis_threshold: Gate for fusing a return into a cell, in std deviations.
+        multi_height_noise: Variance added when a lower return is gated out, m^2.
+        change_epsilon: A cell counts as changed by a scan (and so triggers a
+            traversability recompute) when its mean moves by more than this, metres.
+    """
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        sigma0: float = 0.01,
+        sigma_per_metre: float = 0.002,
+        mahalanobis_threshold: float = 2.5,
+        multi_height_noise: float = 1e-5,
+        change_epsilon: float = 0.002,
+    ):
+        if grid.ndim != 2:
+            raise ValueError(f"grid must be 2D, got shape {grid.shape}")
+        for name, v in (("sigma0", sigma0), ("mahalanobis_threshold", mahalanobis_threshold)):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        for name, v in (
+            ("sigma_per_metre", sigma_per_metre),
+            ("multi_height_noise", multi_height_noise),
+            ("change_epsilon", change_epsilon),
+        ):
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        self.grid = grid
+        self.sigma0 = float(sigma0)
+        self.sigma_per_metre = float(sigma_per_metre)
+        self.mahalanobis_threshold = float(mahalanobis_threshold)
+        self.multi_height_noise = float(multi_height_noise)
+        self.change_epsilon = float(change_epsilon)
+        n = grid.size
+        self._mean = np.zeros(n, dtype=np.float64)
+        self._var = np.zeros(n, dtype=np.float64)
+        self._min = np.zeros(n, dtype=np.float64)
+        self._max = np.zeros(n, dtype=np.float64)
+        self._count = np.zeros(n, dtype=np.uint32)
+        self._stamp = np.zeros(n, dtype=np.uint32)
+        self._scan_id = 0
+
+    def insert(self, points_world: np.ndarray, origin_world: np.ndarray) -> np.ndarray:
+        """Fuse height measurements.
+
+        Args:
+            points_world: ``[N, 3]`` finite returns, metres, world frame (already
+                validated and filtered, see :func:`mapping.scan.validate_scan`).
+            origin_world: ``[3]`` sensor origin, metres, world frame.
+
+        Returns:
+            Flat indices (C order on ``grid``) of the cells that gained data or whose mean
+            moved by more than ``change_epsilon``, int64.
+        """
+        pts = np.ascontiguousarray(points_world, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
+        if pts.size and not np.isfinite(pts).all():
+            raise ValueError("points_world must be finite (validate the scan first)")
+        self._scan_id += 1
+        nx, ny = self.grid.shape
+        touched, _ = _fuse_kernel(
+            pts,
+            np.asarray(origin_world, dtype=np.float64),
+            self.grid.lower,
+            self.grid.resolution,
+            nx,
+            ny,
+            self.sigma0,
+            self.sigma_per_metre,
+            self.mahalanobis_threshold,
+            self.multi_height_noise,
+            self._mean,
+            self._var,
+            self._min,
+            self._max,
+            self._count,
+            self._stamp,
+            np.uint32(self._scan_id),
+            self.change_epsilon,
+        )
+        return touched
+
+    def _view(self, a: np.ndarray) -> np.ndarray:
+        v = a.reshape(self.grid.shape).view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def mean(self) -> np.ndarray:
+        """Fused height per cell, metres (world z); 0 where :attr:`valid` is False."""
+        return self._view(self._mean)
+
+    @property
+    def variance(self) -> np.ndarray:
+        """Height variance per cell, m^2; 0 where not valid."""
+        return self._view(self._var)
+
+    @property
+    def min(self) -> np.ndarray:
+        """Lowest fused return per cell, metres; 0 where not valid."""
+        return self._view(self._min)
+
+    @property
+    def max(self) -> np.ndarray:
+        """Highest fused return per cell, metres; 0 where not valid."""
+        return self._view(self._max)
+
+    @property
+    def count(self) -> np.ndarray:
+        """Number of fused returns per cell, uint32."""
+        return self._view(self._count)
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Bool mask of cells with at least one return."""
+        return (self._count > 0).reshape(self.grid.shape)
+
+    def mean_or_nan(self) -> np.ndarray:
+        """Copy of :attr:`mean` with NaN in cells without data (for display)."""
+        out = self._mean.reshape(self.grid.shape).copy()
+        out[~self.valid] = np.nan
+        return out
+
+    def reset(self) -> None:
+        """Forget everything."""
+        for a in (self._mean, self._var, self._min, self._max, self._count):
+            a[:] = 0
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the map arrays."""
+        return int(
+            sum(
+                a.nbytes
+                for a in (self._mean, self._var, self._min, self._max, self._count, self._stamp)
+            )
+        )

@@ -1,0 +1,381 @@
+"""The online mapping pipeline: one scan in, every layer updated.
+
+Per scan (:meth:`Mapper.update`):
+
+1. validate the scan, drop NaN/inf rows and rows whose label is in the drop table;
+2. 3D voxels: scroll the robot-centric window to the robot, insert the scan;
+3. ground segmentation: height of each return above the local ground;
+4. 2D occupancy: obstacle returns occupied, ground returns and beams free;
+5. elevation: fuse the supporting-surface returns (no vegetation, nothing overhead);
+6. 2D semantics: majority label per cell;
+7. traversability: recompute the cells around those whose inputs changed;
+8. costmap: regrade and re-inflate the changed cells.
+
+All 2D layers share one world-fixed :class:`GridSpec` given by the user.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mapping.config import MapperConfig
+from mapping.costmap import Costmap2D
+from mapping.elevation import ElevationMap
+from mapping.grid import GridSpec
+from mapping.ground import OVERHEAD, segment_ground
+from mapping.labels import as_lut
+from mapping.occupancy import LogOddsModel, OccupancyGrid2D, VoxelGrid3D
+from mapping.scan import UpdateStats, validate_scan
+from mapping.semantic import SemanticGrid2D
+from mapping.traversability import TraversabilityMap
+
+
+@dataclass
+class MapperStats:
+    """What one :meth:`Mapper.update` did.
+
+    Attributes:
+        scan: Input counters (points in, NaN/inf dropped, label-dropped).
+        voxels: 3D update statistics (None if the layer is off).
+        occupancy2d: 2D update statistics (None if off).
+        ground: Returns classified ``ground``, ``obstacle``, ``overhead``.
+        elevation_points: Returns fused into the elevation map.
+        traversability_recomputed: Cells recomputed.
+        costmap_changed: Cells whose traversability output changed.
+        timings_s: Wall time per stage, seconds.
+    """
+
+    scan: UpdateStats
+    voxels: UpdateStats | None = None
+    occupancy2d: UpdateStats | None = None
+    ground: dict[str, int] = field(default_factory=dict)
+    elevation_points: int = 0
+    traversability_recomputed: int = 0
+    costmap_changed: int = 0
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+class Mapper:
+    """Holds every mapping layer and updates them from one scan.
+
+    Build it with :meth:`from_config`; layers that are switched off are ``None``.
+
+    Args:
+        grid2d: World-fixed 2D grid shared by occupancy, elevation, traversability and
+            the costmap.
+        occupancy2d, voxels, elevation, traversability, costmap, semantics2d: The layers
+            (or None).
+        num_labels: Size of the label tables.
+        drop_labels: label -> drop the return (e.g. self-hits).
+        surface_labels: label -> return is fused into the elevation map.
+        exclude_overhead: Keep returns above the clearance out of the elevation map.
+        ground_params: Ground segmentation parameters, used when the 2D occupancy layer
+            is off (otherwise its own are used).
+        max_range, min_range: Range limits, metres.
+    """
+
+    def __init__(
+        self,
+        grid2d: GridSpec,
+        occupancy2d: OccupancyGrid2D | None,
+        voxels: VoxelGrid3D | None,
+        elevation: ElevationMap | None,
+        traversability: TraversabilityMap | None,
+        costmap: Costmap2D | None,
+        semantics2d: SemanticGrid2D | None,
+        num_labels: int,
+        drop_labels: np.ndarray,
+        surface_labels: np.ndarray,
+        exclude_overhead: bool,
+        ground_params: dict,
+        max_range: float,
+        min_range: float,
+    ):
+        if grid2d.ndim != 2:
+            raise ValueError(f"grid2d must be 2D, got shape {grid2d.shape}")
+        if traversability is not None and elevation is None:
+            raise ValueError("traversability needs an elevation layer")
+        if costmap is not None and traversability is None:
+            raise ValueError("costmap needs a traversability layer")
+        self.grid2d = grid2d
+        self.occupancy2d = occupancy2d
+        self.voxels = voxels
+        self.elevation = elevation
+        self.traversability = traversability
+        self._costmap = costmap
+        self.semantics2d = semantics2d
+        self.num_labels = int(num_labels)
+        self.drop_labels = as_lut(drop_labels, "drop_labels", bool, self.num_labels)
+        self.surface_labels = as_lut(surface_labels, "surface_labels", bool, self.num_labels)
+        self.exclude_overhead = bool(exclude_overhead)
+        self.ground_params = dict(ground_params)
+        self.max_range = float(max_range)
+        self.min_range = float(min_range)
+        self._occ_prev = np.full(grid2d.size, -1, dtype=np.int8)
+
+    # ------------------------------------------------------------------ factory
+    @classmethod
+    def from_config(cls, cfg: MapperConfig, grid2d: GridSpec) -> Mapper:
+        """Build every enabled layer from the configuration sections."""
+        occ = cfg.occupancy
+        model = LogOddsModel(
+            occ.p_hit, occ.p_miss, occ.clamp_min, occ.clamp_max, occ.occupied_threshold
+        )
+        ground = {
+            "cell_size": occ.ground_cell_size,
+            "max_ground_slope": math.radians(occ.max_ground_slope_deg),
+            "obstacle_height": occ.obstacle_height,
+            "clearance_height": occ.clearance_height,
+        }
+        occupancy2d = None
+        if occ.enabled:
+            occupancy2d = OccupancyGrid2D(
+                grid2d,
+                model,
+                max_range=occ.max_range,
+                min_range=occ.min_range,
+                ground_cell_size=occ.ground_cell_size,
+                max_ground_slope=ground["max_ground_slope"],
+                obstacle_height=occ.obstacle_height,
+                clearance_height=occ.clearance_height,
+            )
+        vox = cfg.voxels
+        voxels = None
+        if vox.enabled:
+            voxels = VoxelGrid3D(
+                resolution=vox.resolution,
+                shape=vox.shape,
+                z_below=vox.z_below,
+                model=model,
+                max_range=occ.max_range,
+                min_range=occ.min_range,
+                num_labels=cfg.num_labels,
+                discretize=vox.discretize,
+                traversable=vox.traversable,
+                scroll_threshold=vox.scroll_threshold,
+            )
+        el = cfg.elevation
+        elevation = None
+        if el.enabled:
+            elevation = ElevationMap(
+                grid2d,
+                el.sigma0,
+                el.sigma_per_metre,
+                el.mahalanobis_threshold,
+                el.multi_height_noise,
+            )
+        tr = cfg.traversability
+        traversability = None
+        semantics2d = None
+        if tr.enabled:
+            traversability = TraversabilityMap(
+                grid2d,
+                slope_window_radius=tr.slope_window_radius,
+                step_window_radius=tr.step_window_radius,
+                slope_critical=math.radians(tr.slope_critical_deg),
+                step_critical=tr.step_critical,
+                roughness_critical=tr.roughness_critical,
+                weights=tr.weights,
+                min_cells=tr.min_cells,
+                semantic_cost=tr.semantic_cost,
+                semantic_lethal=tr.semantic_lethal,
+                semantic_passable=tr.semantic_passable,
+            )
+            semantics2d = SemanticGrid2D(grid2d, cfg.num_labels)
+        cm = cfg.costmap
+        costmap = None
+        if cm.enabled:
+            costmap = Costmap2D(
+                grid2d, cm.inscribed_radius, cm.inflation_radius, cm.cost_scaling_factor
+            )
+        return cls(
+            grid2d,
+            occupancy2d,
+            voxels,
+            elevation,
+            traversability,
+            costmap,
+            semantics2d,
+            num_labels=cfg.num_labels,
+            drop_labels=cfg.drop_labels,
+            surface_labels=el.surface_labels,
+            exclude_overhead=el.exclude_overhead,
+            ground_params=ground,
+            max_range=occ.max_range,
+            min_range=occ.min_range,
+        )
+
+    # ------------------------------------------------------------------ update
+    def update(
+        self,
+        points_world: np.ndarray,
+        origin_world: np.ndarray,
+        labels: np.ndarray | None = None,
+        hit: np.ndarray | None = None,
+        robot_pose: np.ndarray | None = None,
+    ) -> MapperStats:
+        """Update every enabled layer from one scan.
+
+        Args:
+            points_world: ``[N, 3]`` endpoints, metres, world frame.
+            origin_world: ``[3]`` sensor origin, metres, world frame.
+            labels: ``[N]`` integer label ids in ``[0, num_labels)`` or None.
+            hit: ``[N]`` bool; False rows are no-returns (clear only) or None (all hits).
+            robot_pose: ``(x, y, z, roll, pitch, yaw)`` of the robot base, world frame,
+                metres/radians; centres the voxel window and sets the 2D clearance
+                ceiling. Default: ``(*origin_world, 0, 0, 0)``.
+
+        Returns:
+            Per-layer statistics and timings.
+
+        Raises:
+            ValueError: naming the argument for a wrong shape, dtype or value.
+        """
+        timings: dict[str, float] = {}
+        t = time.perf_counter()
+        scan = validate_scan(points_world, origin_world, labels, hit, self.num_labels)
+        if robot_pose is None:
+            pose = np.concatenate([scan.origin_world, np.zeros(3)])
+        else:
+            pose = np.asarray(robot_pose, dtype=np.float64)
+            if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+                raise ValueError(
+                    f"robot_pose must be a finite (x, y, z, roll, pitch, yaw), got {robot_pose!r}"
+                )
+        stats = MapperStats(
+            scan=UpdateStats(points_in=scan.points_in, nonfinite_dropped=scan.nonfinite_dropped)
+        )
+        if scan.labels is not None and self.drop_labels.any():
+            drop = self.drop_labels[scan.labels]
+            if drop.any():
+                stats.scan.label_dropped = int(np.count_nonzero(drop))
+                scan = scan.select(~drop)
+        timings["validate"] = time.perf_counter() - t
+
+        if self.voxels is not None:
+            t = time.perf_counter()
+            stats.voxels = self.voxels.insert_scan(scan, scan.origin_world, center_world=pose[:3])
+            timings["voxels"] = time.perf_counter() - t
+
+        need_2d = self.occupancy2d is not None or self.elevation is not None
+        if not need_2d:
+            stats.timings_s = timings
+            return stats
+
+        t = time.perf_counter()
+        if self.occupancy2d is not None:
+            classes, _ = self.occupancy2d.classify(scan)
+        else:
+            gp = self.ground_params
+            classes, _ = segment_ground(
+                scan.points_world,
+                self.grid2d.lower,
+                self.grid2d.extent,
+                gp["cell_size"],
+                gp["max_ground_slope"],
+                gp["obstacle_height"],
+                gp["clearance_height"],
+                scan.hit,
+            )
+        counts = np.bincount(classes[scan.hit], minlength=3)
+        stats.ground = {
+            "ground": int(counts[0]),
+            "obstacle": int(counts[1]),
+            "overhead": int(counts[2]),
+        }
+        timings["ground"] = time.perf_counter() - t
+
+        touched = []
+        if self.occupancy2d is not None:
+            t = time.perf_counter()
+            stats.occupancy2d = self.occupancy2d.insert_scan(
+                scan, scan.origin_world, robot_z=pose[2], classes=classes
+            )
+            touched.append(self.occupancy2d.state_changes(self._occ_prev))
+            timings["occupancy2d"] = time.perf_counter() - t
+
+        # returns that measure something at their end point
+        rng = np.linalg.norm(scan.points_world - scan.origin_world, axis=1)
+        ret = scan.hit & (rng > self.min_range) & (rng <= self.max_range)
+        ret_low = ret & (classes != OVERHEAD) if self.exclude_overhead else ret
+
+        if self.elevation is not None:
+            t = time.perf_counter()
+            sel = ret_low
+            if scan.labels is not None:
+                sel = sel & self.surface_labels[scan.labels]
+            stats.elevation_points = int(np.count_nonzero(sel))
+            touched.append(self.elevation.insert(scan.points_world[sel], scan.origin_world))
+            timings["elevation"] = time.perf_counter() - t
+
+        if self.semantics2d is not None and scan.labels is not None:
+            t = time.perf_counter()
+            sel = ret & (classes != OVERHEAD)
+            touched.append(self.semantics2d.insert(scan.points_world[sel], scan.labels[sel]))
+            timings["semantics2d"] = time.perf_counter() - t
+
+        if self.traversability is not None:
+            t = time.perf_counter()
+            cells = np.concatenate(touched) if touched else np.zeros(0, np.int64)
+            changed = self.traversability.update(
+                cells,
+                self.elevation.mean,
+                self.elevation.count,
+                None if self.occupancy2d is None else self._occ_prev.reshape(self.grid2d.shape),
+                None if self.semantics2d is None else self.semantics2d.label,
+            )
+            stats.traversability_recomputed = self.traversability.last_recomputed
+            stats.costmap_changed = int(changed.size)
+            timings["traversability"] = time.perf_counter() - t
+            if self._costmap is not None:
+                t = time.perf_counter()
+                tr = self.traversability
+                self._costmap.update(changed, tr.cost, tr.lethal, tr.unknown)
+                timings["costmap"] = time.perf_counter() - t
+        stats.timings_s = timings
+        return stats
+
+    # ------------------------------------------------------------------ read-out
+    def costmap(self) -> np.ndarray:
+        """``[nx, ny]`` uint8 Nav2 costmap on :attr:`grid2d` (read-only view)."""
+        if self._costmap is None:
+            raise RuntimeError("the costmap layer is disabled in this Mapper's configuration")
+        return self._costmap.costmap
+
+    @property
+    def costmap_layer(self) -> Costmap2D | None:
+        """The :class:`Costmap2D` object (None if disabled)."""
+        return self._costmap
+
+    def reset(self) -> None:
+        """Forget everything in every layer."""
+        for layer in (
+            self.occupancy2d,
+            self.voxels,
+            self.elevation,
+            self.traversability,
+            self._costmap,
+            self.semantics2d,
+        ):
+            if layer is not None:
+                layer.reset()
+        self._occ_prev[:] = -1
+
+    def nbytes(self) -> dict[str, int]:
+        """Bytes held by each layer."""
+        out = {}
+        for name, layer in (
+            ("occupancy2d", self.occupancy2d),
+            ("voxels", self.voxels),
+            ("elevation", self.elevation),
+            ("traversability", self.traversability),
+            ("semantics2d", self.semantics2d),
+            ("costmap", self._costmap),
+        ):
+            if layer is not None:
+                out[name] = int(layer.nbytes)
+        return out

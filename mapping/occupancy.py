@@ -1,0 +1,614 @@
+"""Log-odds occupancy maps updated like OctoMap's ``insertPointCloud``.
+
+Inverse sensor model (Moravec & Elfes; OctoMap defaults): a cell on a beam gets
+``logit(p_miss)``, the end cell of a return gets ``logit(p_hit)``, and log-odds are
+clamped to ``[logit(clamp_min), logit(clamp_max)]``. Every cell is updated at most once
+per scan and an occupied update wins over a free one. A return past ``max_range`` and a
+no-return row (``hit=False``) clear the beam up to ``max_range`` and mark nothing
+occupied. As in OctoMap, the last cell of a truncated beam is not cleared.
+
+Beams are traversed exactly (Amanatides-Woo, see :mod:`mapping.raycast`).
+
+State convention for every map: ``-1`` unknown (never observed), ``0`` free, ``1``
+occupied (probability above ``occupied_threshold``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from mapping import raycast
+from mapping.grid import GridSpec
+from mapping.ground import segment_ground
+from mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
+from mapping.scan import Scan, UpdateStats, validate_range, validate_scan
+from mapping.semantic import (
+    bev_from_volume,
+    flu_to_orad_index,
+    majority_label,
+    orad_to_volume,
+    world_to_flu,
+)
+
+
+@njit(cache=True)
+def _state_changes(logodds, stamp, l_occ, prev):
+    """Flat indices where the state (-1/0/1) differs from ``prev``; updates ``prev``."""
+    out = np.empty(prev.shape[0], np.int64)
+    n = 0
+    for k in range(prev.shape[0]):
+        if stamp[k] == 0:
+            s = -1
+        elif logodds[k] > l_occ:
+            s = 1
+        else:
+            s = 0
+        if s != prev[k]:
+            prev[k] = s
+            out[n] = k
+            n += 1
+    return out[:n].copy()
+
+
+def logit(p: float) -> float:
+    """Log-odds of a probability in (0, 1)."""
+    return math.log(p / (1.0 - p))
+
+
+@dataclass(frozen=True)
+class LogOddsModel:
+    """Inverse sensor model and clamping, as probabilities (OctoMap's defaults).
+
+    Attributes:
+        p_hit: Occupancy probability given to the end cell of a return.
+        p_miss: Occupancy probability given to a cell a beam passes through.
+        clamp_min, clamp_max: Probability clamping bounds (OctoMap: 0.1192 / 0.971).
+        occupied_threshold: A cell is occupied above this probability.
+    """
+
+    p_hit: float = 0.7
+    p_miss: float = 0.4
+    clamp_min: float = 0.1192
+    clamp_max: float = 0.971
+    occupied_threshold: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("p_hit", "p_miss", "clamp_min", "clamp_max", "occupied_threshold"):
+            v = getattr(self, name)
+            if not (0.0 < v < 1.0):
+                raise ValueError(f"{name} must lie in (0, 1), got {v!r}")
+        if not self.p_hit > 0.5:
+            raise ValueError(f"p_hit must exceed 0.5, got {self.p_hit!r}")
+        if not self.p_miss < 0.5:
+            raise ValueError(f"p_miss must be below 0.5, got {self.p_miss!r}")
+        if not self.clamp_min < self.occupied_threshold < self.clamp_max:
+            raise ValueError(
+                "need clamp_min < occupied_threshold < clamp_max, got "
+                f"{self.clamp_min!r}, {self.occupied_threshold!r}, {self.clamp_max!r}"
+            )
+
+    @property
+    def l_hit(self) -> float:
+        return logit(self.p_hit)
+
+    @property
+    def l_miss(self) -> float:
+        return logit(self.p_miss)
+
+    @property
+    def l_min(self) -> float:
+        return logit(self.clamp_min)
+
+    @property
+    def l_max(self) -> float:
+        return logit(self.clamp_max)
+
+    @property
+    def l_occ(self) -> float:
+        return logit(self.occupied_threshold)
+
+
+class _LogOddsGrid:
+    """Dense log-odds storage shared by the 2D and 3D maps (flat arrays, C order)."""
+
+    def __init__(self, spec: GridSpec, model: LogOddsModel, max_range: float, min_range: float):
+        self.model = model
+        self.max_range, self.min_range = validate_range(max_range, min_range)
+        self._spec = spec
+        self._logodds = np.zeros(spec.size, dtype=np.float32)
+        # 0: never observed; >= 1: observed; == scan id: updated by the current scan.
+        self._stamp = np.zeros(spec.size, dtype=np.uint8)
+        self._scan_id = 1
+        self._mark = np.zeros(0, dtype=np.uint8)
+        self._strides = np.array(
+            [int(np.prod(spec.shape[k + 1 :])) for k in range(spec.ndim)], dtype=np.int64
+        )
+
+    @property
+    def spec(self) -> GridSpec:
+        """Current grid geometry."""
+        return self._spec
+
+    def _next_scan_id(self) -> int:
+        if self._scan_id >= 255:
+            self._stamp[self._stamp != 0] = 1
+            self._mark[:] = 0
+            self._scan_id = 1
+        self._scan_id += 1
+        return self._scan_id
+
+    def _cast(
+        self,
+        scan: Scan,
+        cls: np.ndarray,
+        max_range: float,
+        z_ceiling: float,
+        discretize: bool = False,
+        counts: np.ndarray | None = None,
+    ) -> np.ndarray:
+        m = self.model
+        return raycast.insert_scan_kernel(
+            self._logodds,
+            self._stamp,
+            np.uint8(self._next_scan_id()),
+            scan.points_world,
+            scan.hit,
+            cls,
+            scan.origin_world,
+            np.asarray(self._spec.origin, dtype=np.float64),
+            self._spec.resolution,
+            np.asarray(self._spec.shape, dtype=np.int64),
+            self._strides,
+            self._spec.ndim,
+            max_range,
+            self.min_range,
+            np.float32(m.l_hit),
+            np.float32(m.l_miss),
+            np.float32(m.l_min),
+            np.float32(m.l_max),
+            z_ceiling,
+            discretize,
+            self._mark,
+            np.zeros((0, 1), np.uint8) if counts is None else counts,
+            np.zeros(0, np.int64) if scan.labels is None else scan.labels,
+        )
+
+    @staticmethod
+    def _stats(scan: Scan, raw: np.ndarray) -> UpdateStats:
+        return UpdateStats(
+            points_in=scan.points_in,
+            nonfinite_dropped=scan.nonfinite_dropped,
+            too_close=int(raw[raycast.STAT_TOO_CLOSE]),
+            rays=int(raw[raycast.STAT_VALID]),
+            hits=int(raw[raycast.STAT_HITS]),
+            no_returns=int(raw[raycast.STAT_NO_RETURN]),
+            beyond_range=int(raw[raycast.STAT_BEYOND]),
+            endpoint_outside=int(raw[raycast.STAT_ENDPOINT_OUTSIDE]),
+            occupied_updates=int(raw[raycast.STAT_OCC_CELLS]),
+            free_updates=int(raw[raycast.STAT_FREE_CELLS]),
+        )
+
+    # ------------------------------------------------------------------ read-out
+    @property
+    def logodds(self) -> np.ndarray:
+        """Log-odds per cell, float32, grid-shaped (read-only view; 0 where unknown)."""
+        v = self._logodds.reshape(self._spec.shape).view()
+        v.flags.writeable = False
+        return v
+
+    def probability(self) -> np.ndarray:
+        """Occupancy probability per cell, float32 (0.5 where unknown)."""
+        return (1.0 / (1.0 + np.exp(-self._logodds))).astype(np.float32).reshape(self._spec.shape)
+
+    def known(self) -> np.ndarray:
+        """Bool mask of cells observed at least once."""
+        return (self._stamp != 0).reshape(self._spec.shape)
+
+    def occupied(self) -> np.ndarray:
+        """Bool mask of occupied cells."""
+        return ((self._logodds > np.float32(self.model.l_occ)) & (self._stamp != 0)).reshape(
+            self._spec.shape
+        )
+
+    def state(self) -> np.ndarray:
+        """int8 state per cell: -1 unknown, 0 free, 1 occupied."""
+        st = (self._logodds > np.float32(self.model.l_occ)).astype(np.int8)
+        st[self._stamp == 0] = -1
+        return st.reshape(self._spec.shape)
+
+    def state_changes(self, prev_state: np.ndarray) -> np.ndarray:
+        """Flat indices whose state differs from ``prev_state`` (flat int8, updated in
+        place to the current state)."""
+        return _state_changes(self._logodds, self._stamp, np.float32(self.model.l_occ), prev_state)
+
+    def reset(self) -> None:
+        """Forget everything (all cells unknown)."""
+        self._logodds[:] = 0.0
+        self._stamp[:] = 0
+        self._scan_id = 1
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the map arrays."""
+        return int(self._logodds.nbytes + self._stamp.nbytes)
+
+
+class OccupancyGrid2D(_LogOddsGrid):
+    """World-fixed 2D occupancy grid from 3D scans, with ground segmentation.
+
+    Beams are projected on x-y. Returns standing above the local ground by more than
+    ``obstacle_height`` (and at most ``clearance_height``) mark their cell occupied;
+    ground returns mark their cell free (the floor-points problem); returns above the
+    clearance (canopies) mark nothing. Beams clear only their part below the clearance
+    ceiling ``robot_z + clearance_height``, so overhead structure never clears or blocks.
+    See :mod:`mapping.ground` for the segmentation.
+
+    Args:
+        grid: 2D grid geometry (world frame).
+        model: Log-odds sensor model.
+        max_range, min_range: Range limits, metres.
+        ground_cell_size: Coarse cell of the ground segmentation, metres.
+        max_ground_slope: Steepest slope still taken as ground, radians.
+        obstacle_height: Minimum height above ground of an obstacle, metres.
+        clearance_height: Robot clearance above ground / above the robot base, metres.
+    """
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        model: LogOddsModel | None = None,
+        max_range: float = 50.0,
+        min_range: float = 0.0,
+        ground_cell_size: float = 1.0,
+        max_ground_slope: float = math.radians(20.0),
+        obstacle_height: float = 0.2,
+        clearance_height: float = 1.5,
+    ):
+        if grid.ndim != 2:
+            raise ValueError(f"grid must be 2D, got shape {grid.shape}")
+        super().__init__(grid, model or LogOddsModel(), max_range, min_range)
+        if not ground_cell_size > 0:
+            raise ValueError(f"ground_cell_size must be > 0, got {ground_cell_size!r}")
+        if not 0.0 <= max_ground_slope < math.pi / 2:
+            raise ValueError(f"max_ground_slope must be in [0, pi/2), got {max_ground_slope!r}")
+        if not 0.0 < obstacle_height < clearance_height:
+            raise ValueError(
+                "need 0 < obstacle_height < clearance_height, got "
+                f"{obstacle_height!r}, {clearance_height!r}"
+            )
+        self.ground_cell_size = float(ground_cell_size)
+        self.max_ground_slope = float(max_ground_slope)
+        self.obstacle_height = float(obstacle_height)
+        self.clearance_height = float(clearance_height)
+
+    @property
+    def grid(self) -> GridSpec:
+        """The 2D grid geometry."""
+        return self._spec
+
+    def classify(self, scan: Scan) -> tuple[np.ndarray, np.ndarray]:
+        """Ground segmentation of a validated scan: ``(classes int8 [M], height [M])``."""
+        return segment_ground(
+            scan.points_world,
+            self._spec.lower,
+            self._spec.extent,
+            self.ground_cell_size,
+            self.max_ground_slope,
+            self.obstacle_height,
+            self.clearance_height,
+            scan.hit,
+        )
+
+    def insert_scan(
+        self,
+        points_world: np.ndarray,
+        origin_world: np.ndarray,
+        labels: np.ndarray | None = None,
+        max_range: float | None = None,
+        hit: np.ndarray | None = None,
+        robot_z: float | None = None,
+        classes: np.ndarray | None = None,
+    ) -> UpdateStats:
+        """Update from one scan.
+
+        Args:
+            points_world: ``[N, 3]`` endpoints, metres, world frame.
+            origin_world: ``[3]`` sensor origin, metres, world frame.
+            labels: Unused by the geometric map; accepted for a uniform interface.
+            max_range: Override of the configured max range, metres.
+            hit: ``[N]`` bool; False rows are no-returns (clear only).
+            robot_z: Robot base height, metres, for the clearance ceiling (default:
+                the sensor height ``origin_world[2]``).
+            classes: Precomputed ``[N]`` classes from :meth:`classify` of the same rows
+                (only with an already validated :class:`Scan` as ``points_world``).
+
+        Returns:
+            Update statistics.
+        """
+        scan = (
+            points_world
+            if isinstance(points_world, Scan)
+            else validate_scan(points_world, origin_world, labels, hit)
+        )
+        max_r = self.max_range if max_range is None else validate_range(max_range)[0]
+        if classes is None:
+            classes, _ = self.classify(scan)
+        z_ref = scan.origin_world[2] if robot_z is None else float(robot_z)
+        raw = self._cast(scan, classes, max_r, z_ref + self.clearance_height)
+        return self._stats(scan, raw)
+
+
+class VoxelGrid3D(_LogOddsGrid):
+    """Dense robot-centric 3D log-odds voxel window with semantic label counts.
+
+    The window (``shape`` voxels of ``resolution`` metres) is placed so the robot sits at
+    the centre in x-y and ``z_below`` metres above its bottom; its origin is always a
+    multiple of the resolution (so voxels align with OctoMap keys). When the robot moves,
+    :meth:`recenter` scrolls the window and keeps every voxel that stays inside.
+
+    Each voxel keeps ``uint8`` counts of the labels of its returns; its label is the
+    majority (see :mod:`mapping.semantic`).
+
+    Args:
+        resolution: Voxel edge, metres.
+        shape: ``(nx, ny, nz)`` voxels.
+        z_below: Window extent below the robot, metres.
+        model: Log-odds sensor model.
+        max_range, min_range: Range limits, metres.
+        num_labels: Number of label ids counted per voxel (0 disables counting).
+        center_world: Initial robot position, metres, world frame.
+        discretize: Cast one beam per distinct occupied end voxel, to its centre, like
+            OctoMap's ``discretize`` option (faster; free space then follows the voxel
+            centres rather than the exact returns). Default: exact, one beam per return.
+    """
+
+    def __init__(
+        self,
+        resolution: float = 0.5,
+        shape: tuple[int, int, int] = (240, 240, 16),
+        z_below: float = 3.0,
+        model: LogOddsModel | None = None,
+        max_range: float = 50.0,
+        min_range: float = 0.0,
+        num_labels: int = NUM_LABELS,
+        center_world: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        discretize: bool = False,
+        traversable=DEFAULT_TRAVERSABLE,
+        scroll_threshold: float = 0.0,
+    ):
+        shape = tuple(int(s) for s in shape)
+        if not (np.isfinite(scroll_threshold) and scroll_threshold >= 0):
+            raise ValueError(f"scroll_threshold must be finite and >= 0, got {scroll_threshold!r}")
+        self.scroll_threshold = float(scroll_threshold)
+        if len(shape) != 3:
+            raise ValueError(f"shape must have 3 axes, got {shape!r}")
+        if not z_below >= 0:
+            raise ValueError(f"z_below must be >= 0, got {z_below!r}")
+        if num_labels < 0 or num_labels > 256:
+            raise ValueError(f"num_labels must be in [0, 256], got {num_labels!r}")
+        self.z_below = float(z_below)
+        self.discretize = bool(discretize)
+        self.traversable = as_lut(traversable, "traversable", bool)
+        spec = GridSpec((0.0, 0.0, 0.0), resolution, shape)
+        super().__init__(spec, model or LogOddsModel(), max_range, min_range)
+        if self.discretize:
+            self._mark = np.zeros(spec.size, dtype=np.uint8)
+        self._spec = spec.with_origin(self._window_origin(np.asarray(center_world, float)))
+        self.num_labels = int(num_labels)
+        self._counts = np.zeros((spec.size, max(self.num_labels, 1)), dtype=np.uint8)
+
+    # ------------------------------------------------------------------ window
+    def _window_origin(self, center_world: np.ndarray) -> tuple[float, float, float]:
+        res = self._spec.resolution
+        nx, ny, _ = self._spec.shape
+        offset = np.array([0.5 * nx * res, 0.5 * ny * res, self.z_below])
+        return tuple(float(v) for v in np.floor((center_world - offset) / res + 1e-9) * res)
+
+    def recenter(self, center_world: np.ndarray, threshold: float = 0.0) -> tuple[int, int, int]:
+        """Scroll the window to a new robot position, keeping overlapping voxels.
+
+        Args:
+            center_world: ``[3]`` robot position, metres, world frame.
+            threshold: Do nothing while the window origin would move by at most this
+                much (metres) on every axis.
+
+        Returns:
+            The shift applied, in voxels per axis.
+        """
+        c = np.asarray(center_world, dtype=float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"center_world must be a finite [3] vector, got {c!r}")
+        new_origin = self._window_origin(c)
+        res = self._spec.resolution
+        if threshold > 0.0 and np.all(
+            np.abs(np.subtract(new_origin, self._spec.origin)) <= threshold + 1e-9
+        ):
+            return (0, 0, 0)
+        shift = tuple(
+            int(round((n - o) / res)) for n, o in zip(new_origin, self._spec.origin, strict=True)
+        )
+        if shift == (0, 0, 0):
+            return shift
+        self._logodds = _shift(self._logodds.reshape(self._spec.shape), shift, 0).ravel()
+        self._stamp = _shift(self._stamp.reshape(self._spec.shape), shift, 0).ravel()
+        if self._mark.size:
+            self._mark[:] = 0
+        counts = self._counts.reshape(self._spec.shape + (self._counts.shape[1],))
+        self._counts = _shift(counts, shift, 0).reshape(self._counts.shape)
+        self._spec = self._spec.with_origin(new_origin)
+        return shift
+
+    # ------------------------------------------------------------------ update
+    def insert_scan(
+        self,
+        points_world: np.ndarray,
+        origin_world: np.ndarray,
+        labels: np.ndarray | None = None,
+        max_range: float | None = None,
+        hit: np.ndarray | None = None,
+        center_world: np.ndarray | None = None,
+    ) -> UpdateStats:
+        """Update from one scan.
+
+        Args:
+            points_world: ``[N, 3]`` endpoints, metres, world frame.
+            origin_world: ``[3]`` sensor origin, metres, world frame.
+            labels: ``[N]`` label ids in ``[0, num_labels)`` (optional).
+            max_range: Override of the configured max range, metres.
+            hit: ``[N]`` bool; False rows are no-returns (clear only).
+            center_world: If given, the window is first scrolled to this robot position.
+
+        Returns:
+            Update statistics.
+        """
+        scan = (
+            points_world
+            if isinstance(points_world, Scan)
+            else validate_scan(
+                points_world, origin_world, labels, hit, num_labels=self.num_labels or None
+            )
+        )
+        if center_world is not None:
+            self.recenter(center_world, self.scroll_threshold)
+        max_r = self.max_range if max_range is None else validate_range(max_range)[0]
+        cls = np.ones(scan.points_world.shape[0], dtype=np.int8)
+        counts = None
+        if scan.labels is not None and self.num_labels:
+            if scan.labels.size and scan.labels.max() >= self.num_labels:
+                raise ValueError(
+                    f"labels must lie in [0, {self.num_labels}), got max {scan.labels.max()}"
+                )
+            counts = self._counts
+        raw = self._cast(scan, cls, max_r, 0.0, self.discretize, counts)
+        return self._stats(scan, raw)
+
+    # ------------------------------------------------------------------ read-out
+    @property
+    def class_counts(self) -> np.ndarray:
+        """``[nx, ny, nz, num_labels]`` uint8 label counts (read-only view)."""
+        v = self._counts.reshape(self._spec.shape + (self._counts.shape[1],)).view()
+        v.flags.writeable = False
+        return v
+
+    def labels(self) -> np.ndarray:
+        """int16 majority label per voxel, -1 where not occupied or never labelled."""
+        lab = majority_label(self._counts).reshape(self._spec.shape)
+        lab[~self.occupied()] = -1
+        return lab
+
+    def occupied_voxels(self) -> tuple[np.ndarray, np.ndarray]:
+        """World centres ``[K, 3]`` (metres) and majority labels ``[K]`` of occupied voxels.
+
+        Voxels that are occupied but never labelled carry label 0 (NONE).
+        """
+        occ = np.flatnonzero((self._logodds > np.float32(self.model.l_occ)) & (self._stamp != 0))
+        idx = np.stack(np.unravel_index(occ, self._spec.shape), axis=1)
+        centers = self._spec.lower + (idx + 0.5) * self._spec.resolution
+        lab = majority_label(self._counts[occ]).astype(np.int64)
+        lab[lab < 0] = 0
+        return centers, lab
+
+    def to_orad(
+        self,
+        robot_pose: np.ndarray,
+        yaw_only: bool = True,
+        resolution: float = 0.5,
+        shape: tuple[int, int, int] = (100, 100, 16),
+        lateral_half: float = 25.0,
+        forward_min: float = 0.0,
+        z_min: float = -3.0,
+    ) -> np.ndarray:
+        """Occupied voxels in ORAD-3D's robot-centric ``[N, 4]`` integer layout.
+
+        Voxel centres are transformed into the robot FLU frame (yaw only by default) and
+        binned into ORAD's grid (defaults: 0.5 m, 100 x 100 x 16; lateral +-25 m, forward
+        0..50 m, up -3..+5 m):
+
+        * ORAD x index = lateral, increasing to the robot's right:
+          ``ix = floor((-y_flu + 25) / 0.5)``
+        * ORAD y index = forward: ``iy = floor((x_flu - 0) / 0.5)``
+        * ORAD z index = up: ``iz = floor((z_flu + 3) / 0.5)``
+
+        When several voxels fall into one ORAD cell (rotated pose), the label of the voxel
+        with the most returns is kept.
+
+        Args:
+            robot_pose: ``(x, y, z, yaw)`` or ``(x, y, z, roll, pitch, yaw)``, world frame,
+                metres and radians.
+            yaw_only: Use only the yaw of the pose.
+
+        Returns:
+            ``[N, 4]`` int32 rows ``(ix, iy, iz, label)``, sorted by flat ORAD index.
+        """
+        centers, lab = self.occupied_voxels()
+        weight = self._counts[
+            np.flatnonzero((self._logodds > np.float32(self.model.l_occ)) & (self._stamp != 0))
+        ].sum(axis=1, dtype=np.int64)
+        flu = world_to_flu(centers, robot_pose, yaw_only)
+        idx, ok = flu_to_orad_index(flu, resolution, shape, lateral_half, forward_min, z_min)
+        idx, lab, weight = idx[ok], lab[ok], weight[ok]
+        flat = np.ravel_multi_index(tuple(idx.T), shape)
+        order = np.lexsort((-weight, flat))
+        flat_sorted = flat[order]
+        first = np.ones(flat_sorted.shape[0], dtype=bool)
+        first[1:] = flat_sorted[1:] != flat_sorted[:-1]
+        keep = order[first]
+        return np.concatenate([idx[keep], lab[keep, None]], axis=1).astype(np.int32)
+
+    def bev_image(
+        self,
+        robot_pose: np.ndarray | None = None,
+        traversable: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Bird's-eye image: green drivable, grey non-drivable, black unknown.
+
+        Args:
+            robot_pose: If given, the image is on ORAD's robot-centric grid (``[100, 100,
+                3]`` indexed ``[ix lateral-right, iy forward]``, see :meth:`to_orad`);
+                otherwise on the window's x-y grid (``[nx, ny, 3]`` indexed ``[ix, iy]``).
+            traversable: label -> drivable bool table (default: the one given at
+                construction, the project convention unless changed).
+
+        Returns:
+            uint8 RGB image.
+        """
+        lut = self.traversable if traversable is None else as_lut(traversable, "traversable", bool)
+        if robot_pose is not None:
+            vol = orad_to_volume(self.to_orad(robot_pose))
+        else:
+            vol = self.labels()
+            occ = self.occupied()
+            vol[occ & (vol < 0)] = 0
+        return bev_from_volume(vol, lut)
+
+    def reset(self) -> None:
+        """Forget everything (window position kept)."""
+        super().reset()
+        self._counts[:] = 0
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the map arrays (log-odds, stamps, label counts)."""
+        return int(super().nbytes + self._counts.nbytes)
+
+
+def _shift(arr: np.ndarray, shift: tuple[int, ...], fill) -> np.ndarray:
+    """Array content moved by ``-shift`` cells on the first axes: new[i] = old[i + shift]."""
+    out = np.full_like(arr, fill)
+    src = []
+    dst = []
+    for s, n in zip(shift, arr.shape, strict=False):
+        if abs(s) >= n:
+            return out
+        if s >= 0:
+            src.append(slice(s, n))
+            dst.append(slice(0, n - s))
+        else:
+            src.append(slice(0, n + s))
+            dst.append(slice(-s, n))
+    out[tuple(dst)] = arr[tuple(src)]
+    return out

@@ -1,0 +1,167 @@
+"""Scan input validation and per-scan update statistics, shared by every map."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+
+@dataclass
+class UpdateStats:
+    """What one ``insert_scan`` did.
+
+    Attributes:
+        points_in: Rows passed in.
+        nonfinite_dropped: Rows with a NaN/inf coordinate, dropped before anything else.
+        too_close: Finite rows within ``min_range`` of the origin (dropped).
+        label_dropped: Rows dropped because their label is in the drop table.
+        rays: Beams cast (finite, not too close).
+        hits: Returns inside max range that may mark their end cell.
+        no_returns: Rows with ``hit=False`` (clear only).
+        beyond_range: ``hit=True`` returns past max range (truncated, clear only).
+        endpoint_outside: Hits whose end cell lies outside the map window.
+        occupied_updates: Cells given an occupied update.
+        free_updates: Cells given a free update.
+    """
+
+    points_in: int = 0
+    nonfinite_dropped: int = 0
+    too_close: int = 0
+    label_dropped: int = 0
+    rays: int = 0
+    hits: int = 0
+    no_returns: int = 0
+    beyond_range: int = 0
+    endpoint_outside: int = 0
+    occupied_updates: int = 0
+    free_updates: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        """Plain dict of all counters."""
+        return {f.name: int(getattr(self, f.name)) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class Scan:
+    """A validated scan: finite rows only.
+
+    Attributes:
+        points_world: ``[M, 3]`` float64, metres, world frame (C-contiguous).
+        origin_world: ``[3]`` float64 sensor origin, metres, world frame.
+        labels: ``[M]`` int64 label ids, or None.
+        hit: ``[M]`` bool, False for no-return rows.
+        points_in: Rows passed in (before dropping).
+        nonfinite_dropped: Rows dropped for NaN/inf coordinates.
+    """
+
+    points_world: np.ndarray
+    origin_world: np.ndarray
+    labels: np.ndarray | None
+    hit: np.ndarray
+    points_in: int
+    nonfinite_dropped: int
+
+    def select(self, keep: np.ndarray) -> Scan:
+        """Subset of rows (counters unchanged)."""
+        return Scan(
+            np.ascontiguousarray(self.points_world[keep]),
+            self.origin_world,
+            None if self.labels is None else self.labels[keep],
+            self.hit[keep],
+            self.points_in,
+            self.nonfinite_dropped,
+        )
+
+
+def validate_scan(
+    points_world: np.ndarray,
+    origin_world: np.ndarray,
+    labels: np.ndarray | None = None,
+    hit: np.ndarray | None = None,
+    num_labels: int | None = None,
+) -> Scan:
+    """Check shapes and dtypes and drop non-finite rows.
+
+    Args:
+        points_world: ``[N, 3]`` real array, metres, world frame.
+        origin_world: ``[3]`` finite sensor origin, metres, world frame.
+        labels: Optional ``[N]`` integer label ids in ``[0, num_labels)``.
+        hit: Optional ``[N]`` bool; False marks no-return rows.
+        num_labels: Size of the label tables, for range checking ``labels``.
+
+    Raises:
+        ValueError: naming the argument whose shape, dtype or values are wrong.
+    """
+    pts = np.asarray(points_world)
+    if pts.dtype == bool or not (
+        np.issubdtype(pts.dtype, np.floating) or np.issubdtype(pts.dtype, np.integer)
+    ):
+        raise ValueError(f"points_world must be a real numeric array, got dtype {pts.dtype}")
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
+    pts = np.asarray(pts, dtype=np.float64)
+    org = np.asarray(origin_world)
+    if org.dtype == bool or not (
+        np.issubdtype(org.dtype, np.floating) or np.issubdtype(org.dtype, np.integer)
+    ):
+        raise ValueError(f"origin_world must be a real numeric array, got dtype {org.dtype}")
+    if org.shape != (3,):
+        raise ValueError(f"origin_world must have shape [3], got {org.shape}")
+    org = np.asarray(org, dtype=np.float64)
+    if not np.all(np.isfinite(org)):
+        raise ValueError(f"origin_world must be finite, got {org.tolist()}")
+    n = pts.shape[0]
+    lab = None
+    if labels is not None:
+        lab_in = np.asarray(labels)
+        if not np.issubdtype(lab_in.dtype, np.integer) or lab_in.dtype == bool:
+            raise ValueError(f"labels must be an integer array, got dtype {lab_in.dtype}")
+        if lab_in.shape != (n,):
+            raise ValueError(
+                f"labels must have shape [{n}] to match points_world, got {lab_in.shape}"
+            )
+        lab = lab_in.astype(np.int64)
+        if n and (lab.min() < 0 or (num_labels is not None and lab.max() >= num_labels)):
+            raise ValueError(
+                f"labels must lie in [0, {num_labels}), got range [{lab.min()}, {lab.max()}]"
+            )
+    if hit is None:
+        hit_a = np.ones(n, dtype=bool)
+    else:
+        hit_in = np.asarray(hit)
+        if hit_in.dtype != bool:
+            raise ValueError(f"hit must be a bool array, got dtype {hit_in.dtype}")
+        if hit_in.shape != (n,):
+            raise ValueError(f"hit must have shape [{n}] to match points_world, got {hit_in.shape}")
+        hit_a = hit_in
+    with np.errstate(over="ignore", invalid="ignore"):
+        all_finite = bool(np.isfinite(pts.sum()))
+    n_bad = 0
+    if not all_finite:
+        finite = np.isfinite(pts).all(axis=1)
+        n_bad = int(n - np.count_nonzero(finite))
+    if n_bad:
+        pts = pts[finite]
+        hit_a = hit_a[finite]
+        if lab is not None:
+            lab = lab[finite]
+    return Scan(
+        np.ascontiguousarray(pts),
+        org,
+        lab,
+        np.ascontiguousarray(hit_a),
+        n,
+        n_bad,
+    )
+
+
+def validate_range(max_range: float, min_range: float = 0.0) -> tuple[float, float]:
+    """Check range limits (metres); raises ValueError naming the bad one."""
+    max_r = float(max_range)
+    min_r = float(min_range)
+    if not np.isfinite(max_r) or max_r <= 0.0:
+        raise ValueError(f"max_range must be finite and > 0, got {max_range!r}")
+    if not np.isfinite(min_r) or min_r < 0.0 or min_r >= max_r:
+        raise ValueError(f"min_range must be finite, >= 0 and < max_range, got {min_range!r}")
+    return max_r, min_r

@@ -1,0 +1,431 @@
+"""Traversability from elevation, slope, roughness, steps, semantics and occupancy.
+
+Per cell (ETH traversability_estimation, Wermelinger et al. 2016):
+
+* slope: ``acos(n_z)`` of the least-squares plane through the elevation means in a
+  square window of radius ``slope_window_radius``;
+* roughness: standard deviation of the residuals of that plane fit;
+* step: ``max - min`` of the elevation means in a window of radius ``step_window_radius``;
+* semantic cost: ``cost[label]`` of the cell's majority label;
+* occupancy: the 2D occupancy state.
+
+Each geometric layer becomes ``t = 1 - value / critical`` (0 at or above critical); the
+cost is ``1 - sum(w_i t_i) / sum(w_i)`` over the layers that have data, in [0, 1].
+
+Lethal: any geometric layer at or above its critical value, a lethal majority label, or
+an occupied cell. Cells whose majority label is *passable* (porous vegetation: bushes)
+ignore the step and occupancy layers: they are occupied in the LiDAR but drivable, so
+only their semantic cost counts. Unknown: no plane fit, no label and not occupied.
+Unknown and lethal cells have cost 1; the masks are authoritative.
+
+Critical values for the 4-wheel skid-steer robot (Husky-sized, 1.0 x 0.7 m, 50 kg,
+wheel radius 0.165 m, climbs at most ~25 deg):
+
+* ``slope_critical = 20 deg``: a margin below the ~25 deg failing slope (skid-steer
+  turning on a slope needs extra traction);
+* ``step_critical = 0.12 m``: below the 0.165 m wheel radius (a wheel climbs a step of
+  well under its radius);
+* ``roughness_critical = 0.05 m`` (ETH's default).
+
+On a grid of resolution ``res`` the step window also sees a plain slope as a step of
+``2 * res * tan(slope)`` (0.15 m at 0.2 m cells and 20 deg): the step layer adds cost on
+slopes and makes slopes beyond ~17 deg lethal at that resolution.
+
+Only cells within the window radius of the cells touched by the latest scan are
+recomputed (numba).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from mapping.grid import GridSpec
+from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
+
+
+@njit(cache=True)
+def _recompute_kernel(
+    touched,
+    nx,
+    ny,
+    mean,
+    count,
+    occ,
+    label,
+    cost_lut,
+    lethal_lut,
+    passable_lut,
+    res,
+    rs,
+    rh,
+    min_cells,
+    crit,
+    weights,
+    slope,
+    rough,
+    step,
+    cost,
+    lethal,
+    unknown,
+    done,
+    done_id,
+    changed,
+):
+    rd = max(rs, rh)
+    n_changed = 0
+    n_recomputed = 0
+    nlab = cost_lut.shape[0]
+    for t in range(touched.shape[0]):
+        k0 = touched[t]
+        i0 = k0 // ny
+        j0 = k0 % ny
+        for i in range(max(i0 - rd, 0), min(i0 + rd + 1, nx)):
+            for j in range(max(j0 - rd, 0), min(j0 + rd + 1, ny)):
+                k = i * ny + j
+                if done[k] == done_id:
+                    continue
+                done[k] = done_id
+                n_recomputed += 1
+                # plane fit z = a + b x + c y over the slope window
+                n = 0.0
+                sx = sy = sz = sxx = sxy = syy = sxz = syz = szz = 0.0
+                z0 = 0.0
+                have_ref = False
+                for a in range(max(i - rs, 0), min(i + rs + 1, nx)):
+                    for b in range(max(j - rs, 0), min(j + rs + 1, ny)):
+                        q = a * ny + b
+                        if count[q] == 0:
+                            continue
+                        if not have_ref:
+                            z0 = mean[q]
+                            have_ref = True
+                        x = (a - i) * res
+                        y = (b - j) * res
+                        z = mean[q] - z0
+                        n += 1.0
+                        sx += x
+                        sy += y
+                        sz += z
+                        sxx += x * x
+                        sxy += x * y
+                        syy += y * y
+                        sxz += x * z
+                        syz += y * z
+                        szz += z * z
+                fit = False
+                s_val = 0.0
+                r_val = 0.0
+                if n >= min_cells:
+                    # Cramer's rule on the 3x3 normal equations
+                    det = (
+                        n * (sxx * syy - sxy * sxy)
+                        - sx * (sx * syy - sxy * sy)
+                        + sy * (sx * sxy - sxx * sy)
+                    )
+                    scale = n * (sxx + syy) * (sxx + syy) + 1e-300
+                    if abs(det) > 1e-9 * scale:
+                        a0 = (
+                            sz * (sxx * syy - sxy * sxy)
+                            - sx * (sxz * syy - sxy * syz)
+                            + sy * (sxz * sxy - sxx * syz)
+                        ) / det
+                        bx = (
+                            n * (sxz * syy - sxy * syz)
+                            - sz * (sx * syy - sxy * sy)
+                            + sy * (sx * syz - sxz * sy)
+                        ) / det
+                        cy = (
+                            n * (sxx * syz - sxz * sxy)
+                            - sx * (sx * syz - sxz * sy)
+                            + sz * (sx * sxy - sxx * sy)
+                        ) / det
+                        fit = True
+                        s_val = math.atan(math.sqrt(bx * bx + cy * cy))
+                        sse = szz - (a0 * sz + bx * sxz + cy * syz)
+                        r_val = math.sqrt(max(sse, 0.0) / n)
+                # step over the step window
+                zlo = np.inf
+                zhi = -np.inf
+                for a in range(max(i - rh, 0), min(i + rh + 1, nx)):
+                    for b in range(max(j - rh, 0), min(j + rh + 1, ny)):
+                        q = a * ny + b
+                        if count[q] == 0:
+                            continue
+                        zq = mean[q]
+                        if zq < zlo:
+                            zlo = zq
+                        if zq > zhi:
+                            zhi = zq
+                h_val = zhi - zlo if zhi >= zlo else 0.0
+                lab = label[k]
+                has_lab = lab >= 0 and lab < nlab
+                passable = has_lab and passable_lut[lab]
+                occupied = occ[k] == 1 and not passable
+                is_lethal = occupied or (has_lab and lethal_lut[lab])
+                wsum = 0.0
+                tsum = 0.0
+                if fit:
+                    ts = 1.0 - s_val / crit[0]
+                    tr = 1.0 - r_val / crit[1]
+                    if ts <= 0.0 or tr <= 0.0:
+                        is_lethal = True
+                    wsum += weights[0] + weights[1]
+                    tsum += weights[0] * max(ts, 0.0) + weights[1] * max(tr, 0.0)
+                    if not passable:
+                        th = 1.0 - h_val / crit[2]
+                        if th <= 0.0:
+                            is_lethal = True
+                        wsum += weights[2]
+                        tsum += weights[2] * max(th, 0.0)
+                if has_lab:
+                    wsum += weights[3]
+                    tsum += weights[3] * (1.0 - min(max(cost_lut[lab], 0.0), 1.0))
+                is_unknown = not (fit or has_lab or occupied)
+                if is_lethal or is_unknown or wsum <= 0.0:
+                    c_val = 1.0
+                else:
+                    c_val = 1.0 - tsum / wsum
+                    c_val = min(max(c_val, 0.0), 1.0)
+                if (
+                    lethal[k] != is_lethal
+                    or unknown[k] != is_unknown
+                    or cost[k] != np.float32(c_val)
+                ):
+                    changed[n_changed] = k
+                    n_changed += 1
+                slope[k] = s_val
+                rough[k] = r_val
+                step[k] = h_val
+                cost[k] = c_val
+                lethal[k] = is_lethal
+                unknown[k] = is_unknown
+    return n_changed, n_recomputed
+
+
+class TraversabilityMap:
+    """Traversability layers on a 2D :class:`GridSpec`.
+
+    Args:
+        grid: 2D grid geometry.
+        slope_window_radius: Half-size of the plane-fit window, metres (rounded to cells).
+        step_window_radius: Half-size of the step window, metres (rounded to cells).
+        slope_critical: Radians.
+        step_critical: Metres.
+        roughness_critical: Metres.
+        weights: ``(slope, roughness, step, semantic)`` weights, >= 0.
+        min_cells: Minimum cells with data for a plane fit (>= 3).
+        semantic_cost: label -> cost in [0, 1].
+        semantic_lethal: label -> lethal.
+        semantic_passable: label -> porous vegetation (steps/occupancy ignored).
+    """
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        slope_window_radius: float = 0.4,
+        step_window_radius: float = 0.2,
+        slope_critical: float = math.radians(20.0),
+        step_critical: float = 0.12,
+        roughness_critical: float = 0.05,
+        weights: tuple[float, float, float, float] = (0.3, 0.2, 0.3, 0.2),
+        min_cells: int = 3,
+        semantic_cost=DEFAULT_COST,
+        semantic_lethal=DEFAULT_LETHAL,
+        semantic_passable=DEFAULT_PASSABLE,
+    ):
+        if grid.ndim != 2:
+            raise ValueError(f"grid must be 2D, got shape {grid.shape}")
+        for name, v in (
+            ("slope_window_radius", slope_window_radius),
+            ("step_window_radius", step_window_radius),
+            ("slope_critical", slope_critical),
+            ("step_critical", step_critical),
+            ("roughness_critical", roughness_critical),
+        ):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (4,) or np.any(w < 0) or not np.all(np.isfinite(w)) or w.sum() <= 0:
+            raise ValueError(
+                f"weights must be 4 finite values >= 0 with a positive sum, got {weights!r}"
+            )
+        if int(min_cells) < 3:
+            raise ValueError(f"min_cells must be >= 3, got {min_cells!r}")
+        self.grid = grid
+        res = grid.resolution
+        self.slope_radius_cells = max(1, int(round(slope_window_radius / res)))
+        self.step_radius_cells = max(1, int(round(step_window_radius / res)))
+        self.critical = np.array([slope_critical, roughness_critical, step_critical], dtype=float)
+        self.weights = w
+        self.min_cells = int(min_cells)
+        self.semantic_cost = as_lut(semantic_cost, "semantic_cost", np.float64)
+        if np.any(self.semantic_cost < 0) or np.any(self.semantic_cost > 1):
+            raise ValueError(f"semantic_cost must lie in [0, 1], got {self.semantic_cost.tolist()}")
+        n_lab = self.semantic_cost.size
+        self.semantic_lethal = as_lut(semantic_lethal, "semantic_lethal", bool, n_lab)
+        self.semantic_passable = as_lut(semantic_passable, "semantic_passable", bool, n_lab)
+        n = grid.size
+        self._slope = np.zeros(n, dtype=np.float32)
+        self._rough = np.zeros(n, dtype=np.float32)
+        self._step = np.zeros(n, dtype=np.float32)
+        self._cost = np.ones(n, dtype=np.float32)
+        self._lethal = np.zeros(n, dtype=np.bool_)
+        self._unknown = np.ones(n, dtype=np.bool_)
+        self._done = np.zeros(n, dtype=np.uint32)
+        self._done_id = 0
+        self.last_recomputed = 0
+
+    def update(
+        self,
+        touched: np.ndarray,
+        elevation_mean: np.ndarray,
+        elevation_count: np.ndarray,
+        occupancy_state: np.ndarray | None = None,
+        labels: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Recompute the cells within the window radius of ``touched``.
+
+        Args:
+            touched: Flat indices (C order) of cells whose inputs changed.
+            elevation_mean: ``[nx, ny]`` heights, metres.
+            elevation_count: ``[nx, ny]`` returns per cell (0 = no data).
+            occupancy_state: ``[nx, ny]`` int8 (-1 unknown, 0 free, 1 occupied) or None.
+            labels: ``[nx, ny]`` majority label per cell (-1 none) or None.
+
+        Returns:
+            Flat indices of the cells whose cost, lethal or unknown state changed.
+        """
+        shape = self.grid.shape
+        for name, a in (
+            ("elevation_mean", elevation_mean),
+            ("elevation_count", elevation_count),
+            ("occupancy_state", occupancy_state),
+            ("labels", labels),
+        ):
+            if a is not None and np.shape(a) != shape:
+                raise ValueError(f"{name} must have shape {shape}, got {np.shape(a)}")
+        touched = np.ascontiguousarray(touched, dtype=np.int64).ravel()
+        if touched.size and (touched.min() < 0 or touched.max() >= self.grid.size):
+            raise ValueError(f"touched indices must lie in [0, {self.grid.size})")
+        occ = (
+            np.zeros(self.grid.size, np.int8)
+            if occupancy_state is None
+            else np.ascontiguousarray(occupancy_state, dtype=np.int8).ravel()
+        )
+        lab = (
+            np.full(self.grid.size, -1, np.int16)
+            if labels is None
+            else np.ascontiguousarray(labels, dtype=np.int16).ravel()
+        )
+        self._done_id += 1
+        if self._done_id >= 2**32 - 1:
+            self._done[:] = 0
+            self._done_id = 1
+        changed = np.empty(
+            min(
+                self.grid.size,
+                max(1, touched.size)
+                * (2 * max(self.slope_radius_cells, self.step_radius_cells) + 1) ** 2,
+            ),
+            np.int64,
+        )
+        n_changed, n_rec = _recompute_kernel(
+            touched,
+            shape[0],
+            shape[1],
+            np.ascontiguousarray(elevation_mean, dtype=np.float64).ravel(),
+            np.ascontiguousarray(elevation_count).ravel(),
+            occ,
+            lab,
+            self.semantic_cost,
+            self.semantic_lethal,
+            self.semantic_passable,
+            self.grid.resolution,
+            self.slope_radius_cells,
+            self.step_radius_cells,
+            float(self.min_cells),
+            self.critical,
+            self.weights,
+            self._slope,
+            self._rough,
+            self._step,
+            self._cost,
+            self._lethal,
+            self._unknown,
+            self._done,
+            np.uint32(self._done_id),
+            changed,
+        )
+        self.last_recomputed = int(n_rec)
+        return changed[:n_changed].copy()
+
+    def update_all(self, elevation_mean, elevation_count, occupancy_state=None, labels=None):
+        """Recompute every cell (e.g. after loading a map)."""
+        return self.update(
+            np.arange(self.grid.size), elevation_mean, elevation_count, occupancy_state, labels
+        )
+
+    def _view(self, a: np.ndarray) -> np.ndarray:
+        v = a.reshape(self.grid.shape).view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def slope(self) -> np.ndarray:
+        """Slope per cell, radians (0 where no fit)."""
+        return self._view(self._slope)
+
+    @property
+    def roughness(self) -> np.ndarray:
+        """Plane-fit residual standard deviation per cell, metres."""
+        return self._view(self._rough)
+
+    @property
+    def step(self) -> np.ndarray:
+        """Step height per cell, metres."""
+        return self._view(self._step)
+
+    @property
+    def cost(self) -> np.ndarray:
+        """Traversal cost per cell in [0, 1] (1 where lethal or unknown)."""
+        return self._view(self._cost)
+
+    @property
+    def lethal(self) -> np.ndarray:
+        """Bool mask of lethal cells."""
+        return self._view(self._lethal)
+
+    @property
+    def unknown(self) -> np.ndarray:
+        """Bool mask of unknown cells."""
+        return self._view(self._unknown)
+
+    def reset(self) -> None:
+        """All cells unknown."""
+        self._slope[:] = 0
+        self._rough[:] = 0
+        self._step[:] = 0
+        self._cost[:] = 1
+        self._lethal[:] = False
+        self._unknown[:] = True
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the layer arrays."""
+        return int(
+            sum(
+                a.nbytes
+                for a in (
+                    self._slope,
+                    self._rough,
+                    self._step,
+                    self._cost,
+                    self._lethal,
+                    self._unknown,
+                    self._done,
+                )
+            )
+        )

@@ -1,0 +1,120 @@
+"""Drivers for ``OffRoadNav-v0``: ``act(obs, info) -> action`` and ``reset()``.
+
+Actions are the env's normalised ``(v / max_speed, omega / max_yaw_rate)`` in [-1, 1].
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from planning.config import PlanningConfig, make_driver
+from planning.driver import DriveCommand, DriverStatus
+
+
+class Driver(Protocol):
+    """The common driver interface."""
+
+    def reset(self) -> None: ...
+
+    def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> np.ndarray: ...
+
+
+class RandomDriver:
+    """Uniformly random actions (a lower baseline), seeded.
+
+    Args:
+        seed: Seed of the driver's own generator.
+    """
+
+    def __init__(self, seed: int | None = None) -> None:
+        self._seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self._seed)
+
+    def act(self, obs, info) -> np.ndarray:
+        return self._rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+
+
+class AStarDriver:
+    """The classical baseline: planning's A* driver on the env's own costmap.
+
+    Privileged access, documented: it reads the env's map (``env.costmap()``: the online
+    mapper's costmap in ``online`` and ``lidar`` modes, the ground-truth costmap in
+    ``ground_truth`` mode) and the robot pose from ``info["pose"]``, instead of the
+    egocentric observation. In ``lidar`` mode the observation holds no map at all, so this
+    is what lets the same driver run in every mode.
+
+    Args:
+        env: The (possibly wrapped) ``OffRoadNavEnv``.
+        config: Planning configuration (planner, follower, driver sections).
+    """
+
+    def __init__(self, env, config: PlanningConfig | None = None) -> None:
+        self.env = env.unwrapped
+        self.driver = make_driver(config)
+        self.last: DriveCommand | None = None
+
+    def reset(self) -> None:
+        self.driver.reset()
+        self.last = None
+
+    @property
+    def status(self) -> DriverStatus | None:
+        return None if self.last is None else self.last.status
+
+    def act(self, obs, info) -> np.ndarray:
+        env = self.env
+        grid, costmap = env.costmap()
+        pose = info["pose"]
+        pose2d = np.array([pose[0], pose[1], pose[5]])
+        speed = float(obs["state"][0]) if "state" in obs else None
+        cmd = self.driver.step(
+            grid, costmap, pose2d, info["goal"], float(info["time"]), speed=speed
+        )
+        self.last = cmd
+        env.set_path(cmd.path_world)
+        robot = env.world.robot
+        return np.clip(
+            np.array([cmd.v / robot.max_speed, cmd.omega / robot.max_yaw_rate], dtype=np.float32),
+            -1.0,
+            1.0,
+        )
+
+
+class PolicyDriver:
+    """A trained stable-baselines3 policy.
+
+    Args:
+        model: A loaded SB3 model, or a path to one saved with ``model.save``.
+        deterministic: Use the policy's mode instead of sampling.
+    """
+
+    def __init__(self, model, deterministic: bool = True) -> None:
+        if isinstance(model, (str, bytes)) or hasattr(model, "__fspath__"):
+            from stable_baselines3 import PPO
+
+            model = PPO.load(model, device="cpu")
+        self.model = model
+        self.deterministic = bool(deterministic)
+
+    def reset(self) -> None:
+        """Stateless (feed-forward policies)."""
+
+    def act(self, obs, info) -> np.ndarray:
+        action, _ = self.model.predict(obs, deterministic=self.deterministic)
+        return np.asarray(action, dtype=np.float32)
+
+
+def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
+    """``"astar"``, ``"random"`` or ``"ppo:PATH"``; raises ``ValueError`` otherwise."""
+    if name == "astar":
+        return AStarDriver(env)
+    if name == "random":
+        return RandomDriver(seed)
+    if name.startswith("ppo:"):
+        return PolicyDriver(name[4:])
+    raise ValueError(f"driver {name!r} is not one of 'astar', 'random', 'ppo:PATH'")

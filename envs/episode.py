@@ -1,0 +1,51 @@
+"""Episode sampling: a freshly seeded world with a start and a reachable goal."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.config import MissionConfig, WorldConfig
+
+
+def sample_mission(
+    rng: np.random.Generator,
+    world_size: float,
+    goal_distance: tuple[float, float],
+    margin: float = 8.0,
+    tries: int = 100,
+) -> MissionConfig:
+    """Start pose and goal ``goal_distance`` metres apart, both ``margin`` inside the map.
+
+    Raises:
+        ValueError: if no such pair fits in the map.
+    """
+    half = world_size / 2 - margin
+    lo, hi = goal_distance
+    if lo > hi or lo < 0:
+        raise ValueError(
+            f"goal_distance must be (min, max) with 0 <= min <= max, got {goal_distance}"
+        )
+    for _ in range(tries):
+        sx, sy = rng.uniform(-half, half, 2)
+        d = rng.uniform(lo, hi)
+        ang = rng.uniform(-math.pi, math.pi)
+        gx, gy = sx + d * math.cos(ang), sy + d * math.sin(ang)
+        if abs(gx) <= half and abs(gy) <= half:
+            yaw = rng.uniform(-math.pi, math.pi)
+            return MissionConfig(
+                start=(float(sx), float(sy), float(yaw)), goal=(float(gx), float(gy))
+            )
+    raise ValueError(
+        f"goal_distance {goal_distance} does not fit a {world_size} m world with {margin} m margin"
+    )
+
+
+def episode_config(
+    base: WorldConfig, rng: np.random.Generator, goal_distance: tuple[float, float]
+) -> WorldConfig:
+    """``base`` with a new world seed and a new mission drawn from ``rng``."""
+    mission = sample_mission(rng, base.terrain.size, goal_distance)
+    seed = int(rng.integers(0, 2**31 - 1))
+    return base.model_copy(update={"seed": seed, "mission": mission})

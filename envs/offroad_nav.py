@@ -1,0 +1,350 @@
+"""``OffRoadNav-v0``: drive a skid-steer robot to a goal over off-road terrain."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from envs.episode import episode_config
+from envs.maps import GroundTruthMaps, OnlineMaps
+from envs.observations import (
+    EgoGridObservation,
+    GoalObservation,
+    LidarRangeObservation,
+    StateObservation,
+)
+from mapping.config import MapperConfig
+from sim.config import LidarConfig, WorldConfig
+
+OBSERVATION_MODES = ("online", "ground_truth", "lidar")
+REWARD_KEYS = (
+    "reward_progress",
+    "reward_goal",
+    "reward_collision",
+    "reward_rollover",
+    "reward_time",
+)
+
+
+def default_env_world() -> WorldConfig:
+    """The env's default world: the default world with a 16 x 450 beam LiDAR (0.8 deg azimuth)."""
+    return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=450))
+
+
+class OffRoadNavEnv(gym.Env):
+    """Navigate to a goal 30–60 m away over a freshly seeded off-road world.
+
+    ## Action
+    ``Box(-1, 1, (2,), float32)``, scaled to the robot's limits and clipped:
+
+    | index | command | unit | scale |
+    |---|---|---|---|
+    | 0 | forward speed ``v`` | m/s | × ``max_speed`` (1.0) |
+    | 1 | yaw rate ``omega`` | rad/s | × ``max_yaw_rate`` (2.0) |
+
+    NaN, inf or a wrong shape raise ``ValueError`` before anything reaches MuJoCo.
+
+    ## Observation
+    A one-level ``Dict``:
+
+    | key | space | content | unit |
+    |---|---|---|---|
+    | ``grid`` | ``(4, N, N)`` uint8 | egocentric map crop (``envs.observations``) | 0..255 |
+    | ``lidar`` | ``(C, H/k)`` float32 | min-pooled ranges / max range | 1 |
+    | ``goal`` | ``(3,)`` float32 | distance, sin and cos of the bearing (FLU) | m, 1, 1 |
+    | ``state`` | ``(4,)`` float32 | forward speed, yaw rate, roll, pitch | m/s, rad/s, rad |
+
+    ``grid`` is present in the ``online`` and ``ground_truth`` modes, ``lidar`` in the
+    ``lidar`` mode.
+
+    Observation modes: ``online`` (maps from ``mapping.Mapper`` and the LiDAR, default),
+    ``ground_truth`` (privileged maps from the world's geometry, no LiDAR), ``lidar``
+    (raw ranges; the env still maintains online maps for drivers that plan on them).
+
+    ## Reward
+    Every term is reported in ``info`` as ``reward_*`` (same keys from reset and step):
+
+    | term | value |
+    |---|---|
+    | ``reward_progress`` | ``progress_weight`` × decrease of the goal distance [m] |
+    | ``reward_goal`` | ``goal_bonus`` once, when the goal is reached |
+    | ``reward_collision`` | ``collision_penalty`` per step touching a rock or trunk |
+    | ``reward_rollover`` | ``rollover_penalty`` once, when rolled over |
+    | ``reward_time`` | ``time_penalty`` per step |
+
+    ## Episode end
+    Terminated: goal within ``goal_tolerance`` m, rolled over, or left the map.
+    Truncated: the registration's ``max_episode_steps`` (TimeLimit), or a simulation
+    blow-up (``info["sim_unstable"] = True`` with ``info["sim_unstable_reason"]``).
+
+    ## Timing
+    | quantity | value | unit |
+    |---|---|---|
+    | control step | ``control_dt`` (0.1) | s |
+    | LiDAR rate | one scan per control step (10 Hz) | |
+    | physics timestep | ``world_config.physics.timestep`` (0.005) | s |
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        *,
+        world_config: WorldConfig | None = None,
+        observation_mode: str = "online",
+        grid_size: int = 64,
+        grid_resolution: float = 0.25,
+        map_resolution: float = 0.2,
+        mapper_config: MapperConfig | None = None,
+        goal_distance: tuple[float, float] = (30.0, 60.0),
+        goal_tolerance: float = 1.0,
+        control_dt: float = 0.1,
+        lidar_downsample: int = 5,
+        new_world_each_episode: bool = True,
+        max_world_tries: int = 10,
+        progress_weight: float = 1.0,
+        goal_bonus: float = 10.0,
+        collision_penalty: float = -0.5,
+        rollover_penalty: float = -10.0,
+        time_penalty: float = -0.01,
+        render_mode: str | None = None,
+        render_third_person: bool = False,
+    ) -> None:
+        if observation_mode not in OBSERVATION_MODES:
+            raise ValueError(
+                f"observation_mode {observation_mode!r} is not one of {list(OBSERVATION_MODES)}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not one of ['rgb_array']")
+        if not (math.isfinite(control_dt) and control_dt > 0):
+            raise ValueError(f"control_dt must be > 0, got {control_dt}")
+        if goal_tolerance <= 0:
+            raise ValueError(f"goal_tolerance must be > 0, got {goal_tolerance}")
+        self.world_config = world_config if world_config is not None else default_env_world()
+        self.observation_mode = observation_mode
+        self.map_resolution = float(map_resolution)
+        self.mapper_config = mapper_config
+        self.goal_distance = (float(goal_distance[0]), float(goal_distance[1]))
+        self.goal_tolerance = float(goal_tolerance)
+        self.control_dt = float(control_dt)
+        self.new_world_each_episode = bool(new_world_each_episode)
+        self.max_world_tries = int(max_world_tries)
+        self.weights = dict(
+            progress=progress_weight,
+            goal=goal_bonus,
+            collision=collision_penalty,
+            rollover=rollover_penalty,
+            time=time_penalty,
+        )
+        self.render_mode = render_mode
+        self.render_third_person = bool(render_third_person)
+
+        self._grid_obs = EgoGridObservation(size=grid_size, resolution=grid_resolution)
+        self._goal_obs = GoalObservation(max_distance=200.0)
+        self._state_obs = StateObservation()
+        obs_spaces: dict[str, spaces.Space] = {}
+        if observation_mode == "lidar":
+            from sim.lidar import make_pattern
+
+            lc = self.world_config.lidar
+            pattern = make_pattern(
+                lc.preset,
+                channels=lc.channels,
+                columns=lc.columns,
+                elevation_min_deg=lc.elevation_min_deg,
+                elevation_max_deg=lc.elevation_max_deg,
+                max_range=lc.max_range,
+            )
+            self._lidar_obs = LidarRangeObservation(
+                *pattern.shape, pattern.max_range, downsample=lidar_downsample
+            )
+            obs_spaces["lidar"] = self._lidar_obs.space()
+        else:
+            obs_spaces["grid"] = self._grid_obs.space()
+        obs_spaces["goal"] = self._goal_obs.space()
+        obs_spaces["state"] = self._state_obs.space()
+        self.observation_space = spaces.Dict(obs_spaces)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+        self.world = None
+        self.maps = None
+        self.goal = np.zeros(2)
+        self.path_world: np.ndarray | None = None
+        self._episode_config: WorldConfig | None = None
+        self._last_scan = None
+        self._camera = None
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode.
+
+        Options:
+            ``world_config``: a :class:`WorldConfig` (or dict) to use as is: a fixed
+            scenario with its own seed and mission. Otherwise a new seed and mission are
+            drawn from ``self.np_random`` (unless ``new_world_each_episode`` is False and
+            a world exists, in which case the robot is put back at its start).
+        """
+        super().reset(seed=seed)
+        options = options or {}
+        from sim.world import World
+
+        gt = None
+        if "world_config" in options:
+            cfg = options["world_config"]
+            cfg = cfg if isinstance(cfg, WorldConfig) else WorldConfig.model_validate(cfg)
+            self.world = World(cfg)
+        elif self.world is None or self.new_world_each_episode or seed is not None:
+            self.world, gt = self._sample_reachable_world()
+        else:
+            self.world.reset()
+        self._episode_config = self.world.config
+        self.goal = np.array(self.world.goal, dtype=float)
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+        if self.observation_mode == "ground_truth":
+            if gt is None:
+                gt = GroundTruthMaps(self.world, self.map_resolution, self.mapper_config)
+            self.maps = gt
+        else:
+            self.maps = OnlineMaps(self.world, self.map_resolution, self.mapper_config)
+        self.path_world = None
+        self._steps = 0
+        self._sense()
+        state = self.world.robot_state()
+        self._prev_distance = self._distance(state)
+        info = self._info(state, dict.fromkeys(REWARD_KEYS, 0.0), success=False)
+        return self._observe(state), info
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
+        robot = self.world.robot
+        v, omega = float(a[0]) * robot.max_speed, float(a[1]) * robot.max_yaw_rate
+        stability = self.world.step(v, omega, self.control_dt)
+        self._steps += 1
+        if not stability.ok:
+            rewards = dict.fromkeys(REWARD_KEYS, 0.0)
+            state = self.world.robot_state() if np.all(np.isfinite(self.world.data.qpos)) else None
+            info = self._info(state, rewards, success=False)
+            info["sim_unstable"] = True
+            info["sim_unstable_reason"] = stability.reason
+            obs = self._observe(state) if state is not None else self._blank_observation()
+            return obs, 0.0, False, True, info
+
+        self._sense()
+        state = self.world.robot_state()
+        distance = self._distance(state)
+        success = distance <= self.goal_tolerance
+        off_map = not self.maps.grid.contains(state.position[:2])
+        w = self.weights
+        rewards = {
+            "reward_progress": w["progress"] * (self._prev_distance - distance),
+            "reward_goal": w["goal"] if success else 0.0,
+            "reward_collision": w["collision"] if state.touching_obstacle else 0.0,
+            "reward_rollover": w["rollover"] if state.rolled_over else 0.0,
+            "reward_time": w["time"],
+        }
+        self._prev_distance = distance
+        terminated = bool(success or state.rolled_over or off_map)
+        info = self._info(state, rewards, success=success)
+        info["off_map"] = bool(off_map)
+        return self._observe(state), float(sum(rewards.values())), terminated, False, info
+
+    # ------------------------------------------------------------------ internals
+    def _sample_reachable_world(self):
+        """A new world whose goal is reachable from the start on the ground-truth map."""
+        from planning.astar import AStarPlanner
+        from planning.costs import nav2_to_cost
+        from sim.world import World
+
+        planner = AStarPlanner(snap_radius=1.0)
+        reasons = []
+        for _ in range(self.max_world_tries):
+            cfg = episode_config(self.world_config, self.np_random, self.goal_distance)
+            world = World(cfg)
+            gt = GroundTruthMaps(world, self.map_resolution, self.mapper_config)
+            plan = planner.plan(gt.grid, nav2_to_cost(gt.costmap()), world.start[:2], world.goal)
+            if plan.found:
+                return world, gt
+            reasons.append(plan.reason)
+        raise RuntimeError(
+            f"no world with a reachable goal in {self.max_world_tries} tries: {reasons}"
+        )
+
+    def _sense(self) -> None:
+        if self.observation_mode == "ground_truth":
+            self._last_scan = None
+            return
+        self._last_scan = self.world.scan()
+        self.maps.update(self.world, self._last_scan)
+
+    def _distance(self, state) -> float:
+        return float(np.hypot(*(state.position[:2] - self.goal)))
+
+    def _observe(self, state) -> dict[str, np.ndarray]:
+        pose2d = state.pose2d
+        obs: dict[str, np.ndarray] = {}
+        if self.observation_mode == "lidar":
+            obs["lidar"] = self._lidar_obs.observe(self._last_scan.ranges)
+        else:
+            obs["grid"] = self._grid_obs.observe(self.maps, pose2d, float(state.position[2]))
+        obs["goal"] = self._goal_obs.observe(pose2d, self.goal)
+        obs["state"] = self._state_obs.observe(state)
+        return obs
+
+    def _blank_observation(self) -> dict[str, np.ndarray]:
+        return {k: np.zeros(s.shape, s.dtype) for k, s in self.observation_space.spaces.items()}
+
+    def _info(self, state, rewards: dict[str, float], success: bool) -> dict[str, Any]:
+        info: dict[str, Any] = dict(rewards)
+        info["success"] = bool(success)
+        info["sim_unstable"] = False
+        info["time"] = self._steps * self.control_dt
+        info["goal"] = self.goal.copy()
+        if state is not None:
+            info["pose"] = state.pose.copy()
+            info["distance_to_goal"] = self._distance(state)
+            info["collision"] = bool(state.touching_obstacle)
+            info["rolled_over"] = bool(state.rolled_over)
+        return info
+
+    # ------------------------------------------------------------------ privileged access
+    def costmap(self) -> tuple[Any, np.ndarray]:
+        """``(GridSpec, Nav2 uint8 costmap)`` of the env's current map (for classical
+        drivers; privileged in ``lidar`` mode, where the observation carries no map)."""
+        return self.maps.grid, self.maps.costmap()
+
+    def set_path(self, path_world: np.ndarray | None) -> None:
+        """Path to draw in renders, ``[K, 2]`` world metres (drivers call this)."""
+        self.path_world = None if path_world is None else np.asarray(path_world, dtype=float)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from envs.render import map_view
+
+        state = self.world.robot_state()
+        image = map_view(self.maps, state.pose2d, self.goal, self.path_world)
+        if self.render_third_person:
+            from envs.render import side_by_side
+            from sim.render import ChaseCamera
+
+            if self._camera is None:
+                self._camera = ChaseCamera(self.world, width=image.shape[1], height=image.shape[0])
+            image = side_by_side(image, self._camera.render())
+        return image
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None

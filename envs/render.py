@@ -1,0 +1,57 @@
+"""Bird's-eye render of the env's map with the robot, its planned path and the goal."""
+
+from __future__ import annotations
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from envs.images import raster_to_image
+
+
+def cost_colors(
+    cost: np.ndarray, lethal: np.ndarray, unknown: np.ndarray, known: np.ndarray
+) -> np.ndarray:
+    """``[nx, ny, 3]`` uint8: green (free) to orange (costly), dark red lethal, grey where
+    only free space is known, black never observed."""
+    c = np.clip(np.nan_to_num(cost), 0.0, 1.0)[..., None]
+    free = np.array([40, 170, 70], float)
+    costly = np.array([230, 150, 30], float)
+    rgb = free * (1 - c) + costly * c
+    rgb[unknown] = (70, 70, 70)
+    rgb[lethal] = (150, 20, 20)
+    rgb[~known] = (0, 0, 0)
+    return rgb.astype(np.uint8)
+
+
+def map_view(maps, pose2d, goal, path_world=None, size: int = 480) -> np.ndarray:
+    """``[size, size, 3]`` uint8 image of the whole map, north up."""
+    cost, lethal, unknown = maps.traversability()
+    rgb = raster_to_image(cost_colors(cost, lethal, unknown, maps.known()))
+    img = Image.fromarray(rgb).resize((size, size), Image.NEAREST)
+    grid = maps.grid
+    scale = size / np.asarray(grid.shape[:2], float)
+
+    def px(points):
+        p = (np.atleast_2d(points)[:, :2] - grid.lower[:2]) / grid.resolution
+        return np.column_stack([p[:, 0] * scale[0], size - p[:, 1] * scale[1]])
+
+    draw = ImageDraw.Draw(img)
+    if path_world is not None and len(path_world) > 1:
+        draw.line([tuple(p) for p in px(path_world)], fill=(60, 140, 255), width=2)
+    g = px(goal)[0]
+    draw.ellipse([g[0] - 5, g[1] - 5, g[0] + 5, g[1] + 5], outline=(255, 255, 255), width=2)
+    x, y, yaw = (float(v) for v in pose2d)
+    body = np.array([[0.8, 0.0], [-0.5, 0.45], [-0.5, -0.45]]) * 1.5
+    c, s = np.cos(yaw), np.sin(yaw)
+    tri = body @ np.array([[c, s], [-s, c]]) + [x, y]
+    draw.polygon([tuple(p) for p in px(tri)], fill=(255, 230, 0), outline=(0, 0, 0))
+    return np.asarray(img)
+
+
+def side_by_side(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Concatenate two RGB images horizontally (the right one resized to the left's height)."""
+    if right.shape[0] != left.shape[0]:
+        h = left.shape[0]
+        w = round(right.shape[1] * h / right.shape[0])
+        right = np.asarray(Image.fromarray(right).resize((w, h), Image.BILINEAR))
+    return np.concatenate([left, right], axis=1)

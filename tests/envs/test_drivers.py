@@ -1,0 +1,42 @@
+import numpy as np
+import pytest
+
+from envs.drivers import AStarDriver, RandomDriver, make_driver_by_name
+from envs.offroad_nav import OffRoadNavEnv
+
+from .conftest import SMALL_KW
+
+
+def _run(env, driver, seed, max_steps=400):
+    obs, info = env.reset(seed=seed)
+    driver.reset()
+    for _ in range(max_steps):
+        obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
+        if terminated or truncated:
+            break
+    return info
+
+
+@pytest.mark.parametrize("mode", ["ground_truth", "online", "lidar"])
+def test_astar_driver_reaches_goal_on_easy_world(mode):
+    env = OffRoadNavEnv(observation_mode=mode, **SMALL_KW)
+    info = _run(env, AStarDriver(env), seed=2)
+    assert info["success"], info
+    assert not info["rolled_over"]
+
+
+def test_random_driver_is_seeded_and_in_range():
+    a, b = RandomDriver(seed=3), RandomDriver(seed=3)
+    xs = [a.act({}, {}) for _ in range(50)]
+    ys = [b.act({}, {}) for _ in range(50)]
+    assert np.array_equal(xs, ys)
+    assert np.all(np.abs(xs) <= 1.0)
+    a.reset()
+    assert np.array_equal(a.act({}, {}), xs[0])
+
+
+def test_driver_names():
+    env = OffRoadNavEnv(**SMALL_KW)
+    assert isinstance(make_driver_by_name("astar", env), AStarDriver)
+    with pytest.raises(ValueError, match="driver 'bogus'"):
+        make_driver_by_name("bogus", env)

@@ -1,0 +1,130 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import envs
+from envs.offroad_nav import OBSERVATION_MODES, REWARD_KEYS, OffRoadNavEnv
+
+from .conftest import SMALL_KW
+
+
+@pytest.mark.parametrize("mode", OBSERVATION_MODES)
+def test_gymnasium_and_sb3_env_checkers_pass(mode):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = OffRoadNavEnv(observation_mode=mode, **SMALL_KW)
+    check_env(env, skip_render_check=True)
+    sb3_check_env(OffRoadNavEnv(observation_mode=mode, **SMALL_KW), warn=True)
+
+
+def test_registered_ids_and_time_limit():
+    env = gym.make(envs.ENV_ID, **SMALL_KW)
+    assert env.spec.max_episode_steps == envs.MAX_EPISODE_STEPS
+    env2 = gym.make("envs:OffRoadNav-v0", **SMALL_KW)
+    assert isinstance(env2.unwrapped, OffRoadNavEnv)
+    short = gym.make(envs.ENV_ID, max_episode_steps=3, observation_mode="ground_truth", **SMALL_KW)
+    short.reset(seed=0)
+    truncated = [short.step(np.zeros(2, np.float32))[3] for _ in range(3)]
+    assert truncated == [False, False, True]
+
+
+def test_observation_layout_and_reward_keys():
+    env = OffRoadNavEnv(**SMALL_KW)
+    obs, info = env.reset(seed=3)
+    assert obs["grid"].dtype == np.uint8 and obs["grid"].shape == (4, 64, 64)
+    assert obs["goal"][0] == pytest.approx(info["distance_to_goal"], abs=1e-4)
+    assert 10.0 - 1.0 <= info["distance_to_goal"] <= 15.0 + 1.0
+    # The robot's own cell is observed right after the first scan.
+    known = obs["grid"][3]
+    assert known[30:34, 30:34].all()
+    assert set(REWARD_KEYS) <= set(info)
+    obs2, reward, term, trunc, info2 = env.step(np.array([1.0, 0.0], np.float32))
+    assert {k for k in info if k.startswith("reward_")} == {
+        k for k in info2 if k.startswith("reward_")
+    }
+    assert reward == pytest.approx(sum(info2[k] for k in REWARD_KEYS))
+
+
+def test_reset_with_same_seed_is_bit_identical_and_other_seed_differs():
+    a, b = OffRoadNavEnv(**SMALL_KW), OffRoadNavEnv(**SMALL_KW)
+    oa, ia = a.reset(seed=11)
+    ob, ib = b.reset(seed=11)
+    for k in oa:
+        assert np.array_equal(oa[k], ob[k])
+    actions = np.random.default_rng(0).uniform(-1, 1, (15, 2)).astype(np.float32)
+    for act in actions:
+        ra = a.step(act)
+        rb = b.step(act)
+        for k in ra[0]:
+            assert np.array_equal(ra[0][k], rb[0][k])
+        assert ra[1] == rb[1]
+    assert np.array_equal(a.world.data.qpos, b.world.data.qpos)
+    assert np.array_equal(a.maps.mapper.occupancy2d.logodds, b.maps.mapper.occupancy2d.logodds)
+    oc, _ = a.reset(seed=12)
+    assert not np.array_equal(oc["grid"], oa["grid"]) or not np.array_equal(oc["goal"], oa["goal"])
+    # reset(seed) again on a used env reproduces the first episode.
+    od, _ = a.reset(seed=11)
+    for k in oa:
+        assert np.array_equal(oa[k], od[k])
+
+
+@pytest.mark.parametrize(
+    "action", [[np.nan, 0.0], [0.0, np.inf], [0.5], [[0.1, 0.2]], [0.1, 0.2, 0.3]]
+)
+def test_bad_actions_raise_before_mujoco(action):
+    env = OffRoadNavEnv(observation_mode="ground_truth", **SMALL_KW)
+    env.reset(seed=0)
+    qpos = env.world.data.qpos.copy()
+    t = env.world.data.time
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.array(action, dtype=np.float32))
+    assert np.array_equal(env.world.data.qpos, qpos) and env.world.data.time == t
+
+
+def test_out_of_range_actions_are_clipped():
+    a = OffRoadNavEnv(observation_mode="ground_truth", **SMALL_KW)
+    b = OffRoadNavEnv(observation_mode="ground_truth", **SMALL_KW)
+    a.reset(seed=1)
+    b.reset(seed=1)
+    for _ in range(5):
+        a.step(np.array([5.0, -7.0], np.float32))
+        b.step(np.array([1.0, -1.0], np.float32))
+    assert np.array_equal(a.world.data.qpos, b.world.data.qpos)
+
+
+def test_simulation_blow_up_truncates_and_reset_recovers():
+    env = OffRoadNavEnv(**SMALL_KW)
+    env.reset(seed=0)
+    env.world.data.qvel[env.world.robot.root_qvel : env.world.robot.root_qvel + 3] = 1e7
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+    assert truncated and not terminated
+    assert info["sim_unstable"] is True and info["sim_unstable_reason"]
+    assert env.observation_space.contains(obs)
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+    assert not info["sim_unstable"] and not truncated
+    assert np.all(np.isfinite(env.world.data.qpos))
+
+
+def test_render_rgb_array_with_third_person_view():
+    env = OffRoadNavEnv(render_mode="rgb_array", render_third_person=True, **SMALL_KW)
+    env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.shape[1] > frame.shape[0]  # map view and camera side by side
+    assert frame.std() > 10
+    env.close()
+
+
+def test_fixed_scenario_through_reset_options():
+    from sim.config import MissionConfig
+
+    cfg = SMALL_KW["world_config"].model_copy(
+        update={"seed": 5, "mission": MissionConfig(start=(-5.0, -5.0, 0.0), goal=(8.0, 3.0))}
+    )
+    env = OffRoadNavEnv(**SMALL_KW)
+    _, info = env.reset(seed=0, options={"world_config": cfg})
+    np.testing.assert_allclose(info["goal"], [8.0, 3.0])
+    np.testing.assert_allclose(info["pose"][:2], [-5.0, -5.0], atol=0.05)

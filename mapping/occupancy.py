@@ -123,7 +123,6 @@ class _LogOddsGrid:
         # 0: never observed; >= 1: observed; == scan id: updated by the current scan.
         self._stamp = np.zeros(spec.size, dtype=np.uint8)
         self._scan_id = 1
-        self._mark = np.zeros(0, dtype=np.uint8)
         self._strides = np.array(
             [int(np.prod(spec.shape[k + 1 :])) for k in range(spec.ndim)], dtype=np.int64
         )
@@ -136,7 +135,6 @@ class _LogOddsGrid:
     def _next_scan_id(self) -> int:
         if self._scan_id >= 255:
             self._stamp[self._stamp != 0] = 1
-            self._mark[:] = 0
             self._scan_id = 1
         self._scan_id += 1
         return self._scan_id
@@ -147,7 +145,6 @@ class _LogOddsGrid:
         cls: np.ndarray,
         max_range: float,
         z_ceiling: float,
-        discretize: bool = False,
         counts: np.ndarray | None = None,
     ) -> np.ndarray:
         m = self.model
@@ -171,8 +168,6 @@ class _LogOddsGrid:
             np.float32(m.l_min),
             np.float32(m.l_max),
             z_ceiling,
-            discretize,
-            self._mark,
             np.zeros((0, 1), np.uint8) if counts is None else counts,
             np.zeros(0, np.int64) if scan.labels is None else scan.labels,
         )
@@ -361,9 +356,11 @@ class VoxelGrid3D(_LogOddsGrid):
         max_range, min_range: Range limits, metres.
         num_labels: Number of label ids counted per voxel (0 disables counting).
         center_world: Initial robot position, metres, world frame.
-        discretize: Cast one beam per distinct occupied end voxel, to its centre, like
-            OctoMap's ``discretize`` option (faster; free space then follows the voxel
-            centres rather than the exact returns). Default: exact, one beam per return.
+        discretize: OctoMap's ``discretize`` option: the scan is first reduced to one
+            point per distinct voxel (returns past max range and no-returns included),
+            moved to the voxel centre, and one beam is cast per such point (faster; free
+            space then follows the voxel centres, and ``rays``/``hits`` in the stats count
+            the distinct voxels). Default: exact, one beam per return.
     """
 
     def __init__(
@@ -395,8 +392,6 @@ class VoxelGrid3D(_LogOddsGrid):
         self.traversable = as_lut(traversable, "traversable", bool)
         spec = GridSpec((0.0, 0.0, 0.0), resolution, shape)
         super().__init__(spec, model or LogOddsModel(), max_range, min_range)
-        if self.discretize:
-            self._mark = np.zeros(spec.size, dtype=np.uint8)
         self._spec = spec.with_origin(self._window_origin(np.asarray(center_world, float)))
         self.num_labels = int(num_labels)
         self._counts = np.zeros((spec.size, max(self.num_labels, 1)), dtype=np.uint8)
@@ -435,8 +430,6 @@ class VoxelGrid3D(_LogOddsGrid):
             return shift
         self._logodds = _shift(self._logodds.reshape(self._spec.shape), shift, 0).ravel()
         self._stamp = _shift(self._stamp.reshape(self._spec.shape), shift, 0).ravel()
-        if self._mark.size:
-            self._mark[:] = 0
         counts = self._counts.reshape(self._spec.shape + (self._counts.shape[1],))
         self._counts = _shift(counts, shift, 0).reshape(self._counts.shape)
         self._spec = self._spec.with_origin(new_origin)
@@ -483,7 +476,30 @@ class VoxelGrid3D(_LogOddsGrid):
                     f"labels must lie in [0, {self.num_labels}), got max {scan.labels.max()}"
                 )
             counts = self._counts
-        raw = self._cast(scan, cls, max_r, 0.0, self.discretize, counts)
+        if self.discretize and scan.points_world.shape[0]:
+            if counts is not None:
+                raycast.count_labels_kernel(
+                    scan.points_world,
+                    scan.hit,
+                    scan.labels,
+                    scan.origin_world,
+                    self.min_range,
+                    max_r,
+                    self._spec.lower,
+                    self._spec.resolution,
+                    np.asarray(self._spec.shape, dtype=np.int64),
+                    self._strides,
+                    counts,
+                )
+            centres, hit, _ = raycast.discretize_points(
+                scan.points_world, scan.hit, self._spec.lower, self._spec.resolution
+            )
+            cast = Scan(
+                centres, scan.origin_world, None, hit, scan.points_in, scan.nonfinite_dropped
+            )
+            raw = self._cast(cast, cls[: centres.shape[0]], max_r, 0.0)
+        else:
+            raw = self._cast(scan, cls, max_r, 0.0, counts)
         return self._stats(scan, raw)
 
     # ------------------------------------------------------------------ read-out

@@ -235,8 +235,6 @@ def insert_scan_kernel(
     lmin,
     lmax,
     z_ceiling,
-    discretize,
-    mark,
     counts,
     labels,
 ):
@@ -258,8 +256,9 @@ def insert_scan_kernel(
         max_range, min_range: Range limits, metres.
         l_hit, l_miss, lmin, lmax: Log-odds increments and clamping bounds.
         z_ceiling: 2D only: beams are clipped to ``z <= z_ceiling`` before clearing.
-        discretize: 3D only: like OctoMap's ``discretize`` option, cast one beam per
-            distinct occupied end cell, to the centre of that cell (faster, approximate).
+        counts: ``[cells, C]`` uint8 label counts, updated for every return inside max
+            range whose end cell is in the grid (empty ``[0, C]`` to skip).
+        labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants).
@@ -274,7 +273,6 @@ def insert_scan_kernel(
         g_o[a] = (origin[a] - lower[a]) * inv
     rng = np.empty(n)
     cell = np.full(n, -1, np.int64)
-    first = np.zeros(n if discretize else 0, np.bool_)
     count_labels = counts.shape[0] > 0
     nc = counts.shape[1]
     # pass 1: occupied endpoints
@@ -309,8 +307,6 @@ def insert_scan_kernel(
                 v = lmin
             logodds[idx] = v
             stats[STAT_OCC_CELLS] += 1
-            if discretize:
-                first[i] = True
     # pass 2: free cells along every beam
     # 2D: beams from the origin with the same x-y direction (same pseudo-angle to 1e-10)
     # cover the same cells up to the shorter one's length: only the longest is traversed.
@@ -331,19 +327,16 @@ def insert_scan_kernel(
         ex = points[i, 0]
         ey = points[i, 1]
         ez = points[i, 2]
-        truncated = False
         if max_range >= 0.0 and r > max_range:
             s = max_range / r
             ex = origin[0] + (ex - origin[0]) * s
             ey = origin[1] + (ey - origin[1]) * s
             ez = origin[2] + (ez - origin[2]) * s
-            truncated = True
             if hit[i]:
                 stats[STAT_BEYOND] += 1
             else:
                 stats[STAT_NO_RETURN] += 1
         elif not hit[i]:
-            truncated = True
             stats[STAT_NO_RETURN] += 1
         else:
             stats[STAT_HITS] += 1
@@ -351,24 +344,10 @@ def insert_scan_kernel(
                 include_end = True
             if cell[i] < 0:
                 stats[STAT_ENDPOINT_OUTSIDE] += 1
-            elif discretize and ndim == 3:
-                if not first[i]:
-                    continue
-                ex = lower[0] + (np.floor((ex - lower[0]) * inv) + 0.5) * resolution
-                ey = lower[1] + (np.floor((ey - lower[1]) * inv) + 0.5) * resolution
-                ez = lower[2] + (np.floor((ez - lower[2]) * inv) + 0.5) * resolution
         if ndim == 3:
             g_e[0] = (ex - lower[0]) * inv
             g_e[1] = (ey - lower[1]) * inv
             g_e[2] = (ez - lower[2]) * inv
-            if discretize and truncated:
-                k = point_cell(g_e, shape, strides, 3)
-                if k >= 0:
-                    if mark[k] == scan_id:
-                        continue
-                    mark[k] = scan_id
-                    for a in range(3):
-                        g_e[a] = np.floor(g_e[a]) + 0.5
             stats[STAT_FREE_CELLS] += traverse_update(
                 logodds, stamp, scan_id, g_o, g_e, shape, strides, 3, False, l_miss, lmin, lmax
             )
@@ -458,3 +437,95 @@ def insert_scan_kernel(
                 lmax,
             )
     return stats
+
+
+@njit(cache=True)
+def discretize_points(points, hit, lower, resolution):
+    """OctoMap's ``discretize``: one point per distinct cell, moved to the cell centre.
+
+    Cells are keyed on the infinite lattice of ``lower`` and ``resolution`` (so points
+    outside the grid are de-duplicated too). The first row of each cell is kept, with its
+    ``hit`` flag. Rows too far out for an integer key are kept as they are.
+
+    Returns:
+        ``(centres [M, 3], hit [M], rows [M])``: the kept rows' cell centres, flags and
+        indices into the input.
+    """
+    n = points.shape[0]
+    n_slots = 1
+    while n_slots < 2 * n:
+        n_slots *= 2
+    keys = np.empty((n_slots, 3), np.int64)
+    used = np.zeros(n_slots, np.bool_)
+    out = np.empty((n, 3))
+    out_hit = np.empty(n, np.bool_)
+    rows = np.empty(n, np.int64)
+    m = 0
+    inv = 1.0 / resolution
+    limit = 2.0**40
+    for i in range(n):
+        gx = np.floor((points[i, 0] - lower[0]) * inv)
+        gy = np.floor((points[i, 1] - lower[1]) * inv)
+        gz = np.floor((points[i, 2] - lower[2]) * inv)
+        if abs(gx) > limit or abs(gy) > limit or abs(gz) > limit:
+            out[m, 0] = points[i, 0]
+            out[m, 1] = points[i, 1]
+            out[m, 2] = points[i, 2]
+            out_hit[m] = hit[i]
+            rows[m] = i
+            m += 1
+            continue
+        kx = np.int64(gx)
+        ky = np.int64(gy)
+        kz = np.int64(gz)
+        h = (kx * np.int64(73856093)) ^ (ky * np.int64(19349663)) ^ (kz * np.int64(83492791))
+        h = (h * np.int64(-7046029254386353131)) & (n_slots - 1)
+        fresh = True
+        while used[h]:
+            if keys[h, 0] == kx and keys[h, 1] == ky and keys[h, 2] == kz:
+                fresh = False
+                break
+            h = (h + 1) & (n_slots - 1)
+        if not fresh:
+            continue
+        used[h] = True
+        keys[h, 0] = kx
+        keys[h, 1] = ky
+        keys[h, 2] = kz
+        out[m, 0] = lower[0] + (gx + 0.5) * resolution
+        out[m, 1] = lower[1] + (gy + 0.5) * resolution
+        out[m, 2] = lower[2] + (gz + 0.5) * resolution
+        out_hit[m] = hit[i]
+        rows[m] = i
+        m += 1
+    return out[:m].copy(), out_hit[:m].copy(), rows[:m].copy()
+
+
+@njit(cache=True)
+def count_labels_kernel(
+    points, hit, labels, origin, min_range, max_range, lower, resolution, shape, strides, counts
+):
+    """Add each return inside ``(min_range, max_range]`` to its cell's label counts."""
+    nc = counts.shape[1]
+    g = np.empty(3)
+    inv = 1.0 / resolution
+    ndim = shape.shape[0]
+    for i in range(points.shape[0]):
+        if not hit[i]:
+            continue
+        dx = points[i, 0] - origin[0]
+        dy = points[i, 1] - origin[1]
+        dz = points[i, 2] - origin[2]
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if r <= min_range or r > max_range:
+            continue
+        for a in range(ndim):
+            g[a] = (points[i, a] - lower[a]) * inv
+        k = point_cell(g, shape, strides, ndim)
+        if k < 0:
+            continue
+        lab = labels[i]
+        if counts[k, lab] == 255:
+            for c in range(nc):
+                counts[k, c] = counts[k, c] >> 1
+        counts[k, lab] += 1

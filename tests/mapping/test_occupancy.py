@@ -191,7 +191,8 @@ def test_discretize_casts_one_beam_per_end_voxel():
     b = voxels(discretize=False)
     b.insert_scan(np.array([[2.1, 0.1, 0.1]]), origin)  # the voxel centre
     np.testing.assert_array_equal(a.state(), b.state())
-    assert st_.hits == 3 and st_.occupied_updates == 1
+    # in discretize mode the counters count distinct end voxels
+    assert st_.points_in == 3 and st_.hits == 1 and st_.occupied_updates == 1
 
 
 @given(

@@ -9,7 +9,7 @@ both cells it squeezes between to be passable. The start cell's own cost is neve
 
 Heuristic: octile distance (Chebyshev in ``unit_diagonal`` mode) times the cheapest possible
 step, ``resolution * (1 + w * min cost)``; it is consistent, so every cell is expanded once
-and the result is optimal.
+and the result is optimal. The open list is a 4-ary heap on f with lazy deletion.
 """
 
 from __future__ import annotations
@@ -20,71 +20,13 @@ import numpy as np
 from numba import njit
 
 from mapping.grid import GridSpec
-from planning.costs import validate_cost
+from planning.costs import validate_cost_min
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
 from planning.result import PlanResult
 
 SQRT2 = math.sqrt(2.0)
 _DX = (-1, -1, -1, 0, 0, 1, 1, 1)
 _DY = (-1, 0, 1, -1, 1, -1, 0, 1)
-
-
-@njit(error_model="numpy", cache=True)
-def _less(fa, ga, fb, gb):
-    # Lower f first; among equal f, the deeper node (larger g) first.
-    return fa < fb or (fa == fb and ga > gb)
-
-
-@njit(error_model="numpy", cache=True)
-def _sift_up(hf, hg, hn, pos, i, f, g, n):
-    # Moves entry (f, g, n) up from slot i and stores it; keeps ``pos`` in sync.
-    while i > 0:
-        p = (i - 1) >> 1
-        if _less(f, g, hf[p], hg[p]):
-            hf[i] = hf[p]
-            hg[i] = hg[p]
-            m = hn[p]
-            hn[i] = m
-            pos[m] = i
-            i = p
-        else:
-            break
-    hf[i] = f
-    hg[i] = g
-    hn[i] = n
-    pos[n] = i
-
-
-@njit(error_model="numpy", cache=True)
-def _heap_pop(hf, hg, hn, pos, size):
-    # Removes the root of a heap of ``size`` (> 0) entries; returns its node.
-    top = hn[0]
-    size -= 1
-    f = hf[size]
-    g = hg[size]
-    n = hn[size]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= size:
-            break
-        if c + 1 < size and _less(hf[c + 1], hg[c + 1], hf[c], hg[c]):
-            c += 1
-        if _less(hf[c], hg[c], f, g):
-            hf[i] = hf[c]
-            hg[i] = hg[c]
-            m = hn[c]
-            hn[i] = m
-            pos[m] = i
-            i = c
-        else:
-            break
-    if size > 0:
-        hf[i] = f
-        hg[i] = g
-        hn[i] = n
-        pos[n] = i
-    return top
 
 
 @njit(error_model="numpy", cache=True)
@@ -110,44 +52,68 @@ def _astar_kernel(
     state,
     g,
     par,
-    hf,
-    hg,
+    hk,
     hn,
-    pos,
 ):
     """A* from flat ``start`` to flat ``goal`` on ``cost`` ``[nx, ny]``.
 
-    Work arrays, all ``[nx * ny]``: ``state`` (uint8, all zero: 0 new, 1 open, 2 closed),
-    ``g`` (float64), ``par`` (int64), the indexed binary heap ``hf``/``hg`` (float64 f and g
-    keys), ``hn`` (int64 nodes) and ``pos`` (int64 heap slot of each open node). Only
-    entries the search writes are read, so they may be uninitialised. Returns
-    ``(found, total_cost, expansions, path_flat)``.
+    Work arrays: ``state`` (``[nx * ny]`` uint8, all zero: 0 new, 1 open, 2 closed), ``g``
+    (float64) and ``par`` (int64), and a 4-ary min-heap on f with lazy deletion, ``hk``
+    (float64 keys) and ``hn`` (int64 nodes). Only entries the search writes are read, so
+    they may be uninitialised. Returns ``(status, total_cost, expansions, path_flat)`` with
+    status 1 found, 0 unreachable, -1 heap capacity exceeded (rerun with ``8 nx ny``).
     """
     nx, ny = cost.shape
     flat = cost.reshape(nx * ny)
+    cap = hn.size
     gx = goal // ny
     gy = goal % ny
-    sx = start // ny
-    sy = start % ny
     g[start] = 0.0
     par[start] = -1
     state[start] = 1
-    _sift_up(hf, hg, hn, pos, 0, h_scale * octile(sx - gx, sy - gy, diag_step), 0.0, start)
+    hk[0] = 0.0
+    hn[0] = start
     size = 1
     straight = resolution
     diag = resolution * diag_step
+    dm1 = diag_step - 1.0
+    # floor(u / ny) without an integer division; exact for u < 2**40.
     inv_ny = 1.0 / ny
     expansions = 0
     found = False
     while size > 0:
-        u = _heap_pop(hf, hg, hn, pos, size)
+        # Pop the root of the 4-ary heap.
+        u = hn[0]
         size -= 1
+        kf = hk[size]
+        kn = hn[size]
+        i = 0
+        while True:
+            c = 4 * i + 1
+            if c >= size:
+                break
+            m = c
+            mk = hk[c]
+            e = min(c + 4, size)
+            for q in range(c + 1, e):
+                if hk[q] < mk:
+                    mk = hk[q]
+                    m = q
+            if mk < kf:
+                hk[i] = mk
+                hn[i] = hn[m]
+                i = m
+            else:
+                break
+        hk[i] = kf
+        hn[i] = kn
+        if state[u] == 2:
+            continue  # stale entry
         state[u] = 2
         if u == goal:
             found = True
             break
         expansions += 1
-        # floor(u / ny) without an integer division; exact for u < 2**40.
         ux = int((u + 0.5) * inv_ny)
         uy = u - ux * ny
         gu = g[u]
@@ -177,20 +143,31 @@ def _astar_kernel(
                 else:
                     step = straight
                 ng = gu + step * (1.0 + cost_weight * cv)
-                if sv == 0:
+                if sv == 0 or ng < g[v]:
+                    if size == cap:
+                        return -1, np.inf, expansions, np.empty(0, np.int64)
                     g[v] = ng
                     par[v] = u
                     state[v] = 1
-                    fv = ng + h_scale * octile(vx - gx, vy - gy, diag_step)
-                    _sift_up(hf, hg, hn, pos, size, fv, ng, v)
+                    ax = abs(vx - gx)
+                    ay = abs(vy - gy)
+                    h = ax + dm1 * ay if ax > ay else ay + dm1 * ax
+                    f = ng + h_scale * h
+                    # Push: sift up from the new last slot.
+                    j = size
                     size += 1
-                elif ng < g[v]:
-                    g[v] = ng
-                    par[v] = u
-                    fv = ng + h_scale * octile(vx - gx, vy - gy, diag_step)
-                    _sift_up(hf, hg, hn, pos, pos[v], fv, ng, v)
+                    while j > 0:
+                        p = (j - 1) >> 2
+                        if f < hk[p]:
+                            hk[j] = hk[p]
+                            hn[j] = hn[p]
+                            j = p
+                        else:
+                            break
+                    hk[j] = f
+                    hn[j] = v
     if not found:
-        return False, np.inf, expansions, np.empty(0, np.int64)
+        return 0, np.inf, expansions, np.empty(0, np.int64)
     k = 1
     n = goal
     while par[n] >= 0:
@@ -201,16 +178,7 @@ def _astar_kernel(
     for i in range(k - 1, -1, -1):
         path[i] = n
         n = par[n]
-    return True, g[goal], expansions, path
-
-
-@njit(error_model="numpy", cache=True)
-def _min_finite(flat):
-    m = np.inf
-    for i in range(flat.size):
-        if flat[i] < m:
-            m = flat[i]
-    return m
+    return 1, g[goal], expansions, path
 
 
 class AStarPlanner:
@@ -259,19 +227,19 @@ class AStarPlanner:
             OutsideMapError: start or goal outside the map.
             ValueError: bad cost array.
         """
-        cost = validate_cost(cost, spec)
+        cost, min_cost = validate_cost_min(cost, spec)
         start = world_to_cell(spec, start_world, "start")
         goal = world_to_cell(spec, goal_world, "goal")
-        return self._plan(spec, cost, start, goal)
+        return self._plan(spec, cost, min_cost, start, goal)
 
     def plan_cells(self, spec: GridSpec, cost: np.ndarray, start_cell, goal_cell) -> PlanResult:
         """Plan between two grid cells ``(ix, iy)``; see :meth:`plan`."""
-        cost = validate_cost(cost, spec)
+        cost, min_cost = validate_cost_min(cost, spec)
         start = check_cell(spec.shape, start_cell, "start")
         goal = check_cell(spec.shape, goal_cell, "goal")
-        return self._plan(spec, cost, start, goal)
+        return self._plan(spec, cost, min_cost, start, goal)
 
-    def _plan(self, spec, cost, start, goal) -> PlanResult:
+    def _plan(self, spec, cost, min_cost, start, goal) -> PlanResult:
         radius_cells = self.snap_radius / spec.resolution
         s, why = resolve_endpoint(cost, start, radius_cells, "start")
         if s is None:
@@ -281,35 +249,30 @@ class AStarPlanner:
             return PlanResult.no_path(why, 0, s, goal)
         nx, ny = cost.shape
         n = nx * ny
-        min_cost = _min_finite(cost.ravel())
         if not math.isfinite(min_cost):
             min_cost = 0.0
         h_scale = spec.resolution * (1.0 + self.cost_weight * min_cost)
         # calloc'ed / uninitialised work arrays: only pages the search touches are mapped.
-        state = np.zeros(n, np.uint8)
-        g = np.empty(n, np.float64)
-        par = np.empty(n, np.int32)
-        hf = np.empty(n, np.float64)
-        hg = np.empty(n, np.float64)
-        hn = np.empty(n, np.int32)
-        pos = np.empty(n, np.int32)
-        found, total, expansions, path = _astar_kernel(
-            cost,
-            s[0] * ny + s[1],
-            gcell[0] * ny + gcell[1],
-            self.cost_weight,
-            spec.resolution,
-            self.diag_step,
-            self.corner_cutting,
-            h_scale,
-            state,
-            g,
-            par,
-            hf,
-            hg,
-            hn,
-            pos,
-        )
+        # Lazy deletion pushes at most 8 entries per cell; start smaller, rerun if needed.
+        for cap in (2 * n + 16, 8 * n + 16):
+            status, total, expansions, path = _astar_kernel(
+                cost,
+                s[0] * ny + s[1],
+                gcell[0] * ny + gcell[1],
+                self.cost_weight,
+                spec.resolution,
+                self.diag_step,
+                self.corner_cutting,
+                h_scale,
+                np.zeros(n, np.uint8),
+                np.empty(n, np.float64),
+                np.empty(n, np.int64),
+                np.empty(cap, np.float64),
+                np.empty(cap, np.int64),
+            )
+            if status >= 0:
+                break
+        found = status == 1
         if not found:
             return PlanResult.no_path(
                 f"goal cell {gcell} is not reachable from start cell {s}", expansions, s, gcell

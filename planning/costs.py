@@ -8,6 +8,7 @@ expensive graded Nav2 cell), ``np.inf`` marks an impassable cell.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from mapping.costmap import (
     INSCRIBED_INFLATED_OBSTACLE,
@@ -56,6 +57,40 @@ def nav2_to_cost(
     return lut[arr]
 
 
+@njit(cache=True)
+def _scan(flat):
+    """(first NaN index or -1, first negative index or -1, minimum finite value)."""
+    nan_at = -1
+    neg_at = -1
+    m = np.inf
+    for i in range(flat.size):
+        v = flat[i]
+        if v < m:
+            m = v
+        if v != v and nan_at < 0:
+            nan_at = i
+        if v < 0.0 and neg_at < 0:
+            neg_at = i
+    return nan_at, neg_at, m
+
+
+def validate_cost_min(
+    cost: np.ndarray, spec: GridSpec | None = None, name: str = "cost"
+) -> tuple[np.ndarray, float]:
+    """:func:`validate_cost` plus the minimum finite cost (``inf`` if none), in one pass."""
+    arr = _check_layout(cost, spec, name)
+    nan_at, neg_at, m = _scan(arr.reshape(-1))
+    if nan_at >= 0:
+        bad = np.unravel_index(nan_at, arr.shape)
+        raise ValueError(f"{name} contains NaN, first at cell {tuple(int(v) for v in bad)}")
+    if neg_at >= 0:
+        bad = np.unravel_index(neg_at, arr.shape)
+        raise ValueError(
+            f"{name} must be >= 0, got {arr[bad]!r} at cell {tuple(int(v) for v in bad)}"
+        )
+    return arr, float(m)
+
+
 def validate_cost(cost: np.ndarray, spec: GridSpec | None = None, name: str = "cost") -> np.ndarray:
     """Check a float cost array and return it as C-contiguous float64 (no copy if it is one).
 
@@ -67,6 +102,10 @@ def validate_cost(cost: np.ndarray, spec: GridSpec | None = None, name: str = "c
     Raises:
         ValueError: wrong dtype (not floating), wrong shape, NaN or negative values.
     """
+    return validate_cost_min(cost, spec, name)[0]
+
+
+def _check_layout(cost: np.ndarray, spec: GridSpec | None, name: str) -> np.ndarray:
     arr = np.asarray(cost)
     if not np.issubdtype(arr.dtype, np.floating):
         raise ValueError(
@@ -79,16 +118,7 @@ def validate_cost(cost: np.ndarray, spec: GridSpec | None = None, name: str = "c
             raise ValueError(f"spec must be a 2D GridSpec, got shape {spec.shape}")
         if tuple(arr.shape) != tuple(spec.shape):
             raise ValueError(f"{name} has shape {arr.shape} but the grid has shape {spec.shape}")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if np.isnan(arr).any():
-        bad = np.argwhere(np.isnan(arr))[0]
-        raise ValueError(f"{name} contains NaN, first at cell {tuple(int(v) for v in bad)}")
-    if (arr < 0.0).any():
-        bad = np.argwhere(arr < 0.0)[0]
-        raise ValueError(
-            f"{name} must be >= 0, got {arr[tuple(bad)]!r} at cell {tuple(int(v) for v in bad)}"
-        )
-    return arr
+    return np.ascontiguousarray(arr, dtype=np.float64)
 
 
 def impassable_mask(cost: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from mapping.grid import GridSpec
-from planning.astar import SQRT2, octile
+from planning.astar import SQRT2, AStarPlanner, octile
 from planning.costs import validate_cost
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
 from planning.result import PlanResult
@@ -216,7 +216,11 @@ def _compute_shortest_path(
         ks1 = s_min + km  # h(start, start) == 0
         t1 = k1[0]
         t2 = k2[0]
-        if not (_key_less(t1, t2, ks1, s_min) or rhs[start] > g[start]):
+        # Process keys up to and including ties with the start's key (within rounding),
+        # and until the start itself is consistent: then every cell a greedy descent from
+        # the start can step on has its final g.
+        tol = 1e-9 * max(1.0, abs(ks1))
+        if not (t1 <= ks1 + tol or rhs[start] != g[start]):
             break
         u = hn[0]
         m = min(g[u], rhs[u])
@@ -703,9 +707,14 @@ class DStarLite:
             flat, nx, ny, self._g, self._start, self._goal, w, res, diag_step, cc
         )
         if path.size == 0:
-            return PlanResult.no_path(
-                f"goal cell {goal} is not reachable from start cell {s}", expansions, s, goal
-            )
+            # Defensive: should the descent ever fail, answer with a from-scratch search.
+            fallback = AStarPlanner(
+                cost_weight=self.cost_weight,
+                unit_diagonal=self.unit_diagonal,
+                corner_cutting=self.corner_cutting,
+            ).plan_cells(self.spec, self._cost, s, goal)
+            fallback.stats["fallback"] = "astar"
+            return fallback
         cells = np.stack([path // ny, path % ny], axis=1)
         return PlanResult(
             found=True,

@@ -16,6 +16,7 @@ def check_against_astar(dstar, spec, cost, start, corner_cutting, unit_diagonal,
         cost_weight=w, corner_cutting=corner_cutting, unit_diagonal=unit_diagonal
     ).plan_cells(spec, cost, start, dstar.goal_cell)
     assert res.found == ref.found, (res.reason, ref.reason)
+    assert "fallback" not in res.stats  # the incremental search itself found it
     if ref.found:
         assert res.cost == pytest.approx(ref.cost, rel=1e-9, abs=1e-12)
         assert tuple(res.cells[0]) == tuple(start)
@@ -25,7 +26,7 @@ def check_against_astar(dstar, spec, cost, start, corner_cutting, unit_diagonal,
     return res
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**31 - 1),
     nx=st.integers(2, 14),

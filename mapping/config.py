@@ -42,6 +42,7 @@ class OccupancyConfig(_Section):
     max_ground_slope_deg: float = Field(20.0, ge=0.0, lt=90.0)
     obstacle_height: float = Field(0.2, gt=0.0, allow_inf_nan=False)
     clearance_height: float = Field(1.5, gt=0.0, allow_inf_nan=False)
+    discretize: bool = True
 
     @model_validator(mode="after")
     def _check(self) -> OccupancyConfig:

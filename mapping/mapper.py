@@ -142,6 +142,7 @@ class Mapper:
                 max_ground_slope=ground["max_ground_slope"],
                 obstacle_height=occ.obstacle_height,
                 clearance_height=occ.clearance_height,
+                discretize=occ.discretize,
             )
         vox = cfg.voxels
         voxels = None

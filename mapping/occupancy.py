@@ -123,6 +123,7 @@ class _LogOddsGrid:
         # 0: never observed; >= 1: observed; == scan id: updated by the current scan.
         self._stamp = np.zeros(spec.size, dtype=np.uint8)
         self._scan_id = 1
+        self._mark = np.zeros(0, dtype=np.uint8)
         self._strides = np.array(
             [int(np.prod(spec.shape[k + 1 :])) for k in range(spec.ndim)], dtype=np.int64
         )
@@ -135,6 +136,7 @@ class _LogOddsGrid:
     def _next_scan_id(self) -> int:
         if self._scan_id >= 255:
             self._stamp[self._stamp != 0] = 1
+            self._mark[:] = 0
             self._scan_id = 1
         self._scan_id += 1
         return self._scan_id
@@ -170,6 +172,7 @@ class _LogOddsGrid:
             z_ceiling,
             np.zeros((0, 1), np.uint8) if counts is None else counts,
             np.zeros(0, np.int64) if scan.labels is None else scan.labels,
+            self._mark,
         )
 
     @staticmethod
@@ -224,6 +227,7 @@ class _LogOddsGrid:
         """Forget everything (all cells unknown)."""
         self._logodds[:] = 0.0
         self._stamp[:] = 0
+        self._mark[:] = 0
         self._scan_id = 1
 
     @property
@@ -250,6 +254,11 @@ class OccupancyGrid2D(_LogOddsGrid):
         max_ground_slope: Steepest slope still taken as ground, radians.
         obstacle_height: Minimum height above ground of an obstacle, metres.
         clearance_height: Robot clearance above ground / above the robot base, metres.
+        discretize: Like OctoMap's ``discretize``: one beam per distinct end cell (and
+            end class: ground or obstacle), cast to the x-y centre of that cell (faster;
+            free space then follows the cell centres). Default: one beam per return.
+            Either way, beams from the origin with the same x-y direction share one
+            traversal (the longest), which is exact since they cover the same cells.
     """
 
     def __init__(
@@ -262,6 +271,7 @@ class OccupancyGrid2D(_LogOddsGrid):
         max_ground_slope: float = math.radians(20.0),
         obstacle_height: float = 0.2,
         clearance_height: float = 1.5,
+        discretize: bool = False,
     ):
         if grid.ndim != 2:
             raise ValueError(f"grid must be 2D, got shape {grid.shape}")
@@ -279,6 +289,9 @@ class OccupancyGrid2D(_LogOddsGrid):
         self.max_ground_slope = float(max_ground_slope)
         self.obstacle_height = float(obstacle_height)
         self.clearance_height = float(clearance_height)
+        self.discretize = bool(discretize)
+        if self.discretize:
+            self._mark = np.zeros(2 * grid.size, dtype=np.uint8)
 
     @property
     def grid(self) -> GridSpec:

@@ -203,6 +203,63 @@ def traverse_update(
 
 
 @njit(cache=True)
+def traverse_update_2d(
+    logodds, stamp, scan_id, g_origin, g_end, shape, strides, include_end, delta, lmin, lmax
+):
+    """2D specialisation of :func:`traverse_update` (same arguments, without ``ndim``)."""
+    ox = g_origin[0]
+    oy = g_origin[1]
+    ex = g_end[0]
+    ey = g_end[1]
+    nx = shape[0]
+    ny = shape[1]
+    dx = ex - ox
+    dy = ey - oy
+    ix = 1.0 / dx if dx != 0.0 else 0.0
+    iy = 1.0 / dy if dy != 0.0 else 0.0
+    if not (
+        ox >= 0.0 and ox < nx and oy >= 0.0 and oy < ny
+        and ex >= 0.0 and ex < nx and ey >= 0.0 and ey < ny
+    ):  # fmt: skip
+        t0, t1 = _clip_axis(ox, dx, ix, nx, 0.0, 1.0)
+        t0, t1 = _clip_axis(oy, dy, iy, ny, t0, t1)
+        if t0 > t1:
+            return 0
+        if t1 < 1.0:
+            include_end = True
+            ex, ey = ox + t1 * dx, oy + t1 * dy
+        sx0, sy0 = (ox + t0 * dx, oy + t0 * dy) if t0 > 0.0 else (ox, oy)
+    else:
+        sx0, sy0 = ox, oy
+    cx = _cell(sx0, nx)
+    cy = _cell(sy0, ny)
+    sx, tx, ddx, rx = _axis_setup(ox, dx, ix, cx, _cell(ex, nx), strides[0])
+    sy, ty, ddy, ry = _axis_setup(oy, dy, iy, cy, _cell(ey, ny), strides[1])
+    idx = cx * strides[0] + cy * strides[1]
+    n_updated = 0
+    for _ in range(rx + ry):
+        if stamp[idx] != scan_id:
+            stamp[idx] = scan_id
+            v = logodds[idx] + delta
+            logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+            n_updated += 1
+        if tx < ty:
+            idx += sx
+            rx -= 1
+            tx = tx + ddx if rx > 0 else np.inf
+        else:
+            idx += sy
+            ry -= 1
+            ty = ty + ddy if ry > 0 else np.inf
+    if include_end and stamp[idx] != scan_id:
+        stamp[idx] = scan_id
+        v = logodds[idx] + delta
+        logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+        n_updated += 1
+    return n_updated
+
+
+@njit(cache=True)
 def point_cell(g, shape, strides, ndim):
     """Flat index of the cell containing grid-coordinate point ``g``, or -1 if outside."""
     idx = 0
@@ -237,6 +294,7 @@ def insert_scan_kernel(
     z_ceiling,
     counts,
     labels,
+    mark,
 ):
     """OctoMap-style scan insertion into a dense 2D or 3D log-odds grid.
 
@@ -259,6 +317,10 @@ def insert_scan_kernel(
         counts: ``[cells, C]`` uint8 label counts, updated for every return inside max
             range whose end cell is in the grid (empty ``[0, C]`` to skip).
         labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
+        mark: 2D only: ``[2 * cells]`` uint8 marks enabling OctoMap-style
+            discretisation of returns (one beam per end cell and end class, cast to the
+            cell centre; ``mark[2k + ground] == scan_id`` once cast); empty to cast every
+            beam exactly.
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants).
@@ -369,6 +431,34 @@ def insert_scan_kernel(
             continue
         if t1 < 1.0:
             include_end = True
+        if (
+            mark.shape[0] > 0
+            and t0 == 0.0
+            and t1 >= 1.0
+            and hit[i]
+            and cell[i] >= 0
+            and (r <= max_range or max_range < 0.0)
+        ):
+            mk = 2 * cell[i] + (1 if include_end else 0)
+            if mark[mk] == scan_id:
+                continue
+            mark[mk] = scan_id
+            g_e[0] = np.floor((ex - lower[0]) * inv) + 0.5
+            g_e[1] = np.floor((ey - lower[1]) * inv) + 0.5
+            stats[STAT_FREE_CELLS] += traverse_update_2d(
+                logodds,
+                stamp,
+                scan_id,
+                g_o,
+                g_e,
+                shape,
+                strides,
+                include_end,
+                l_miss,
+                lmin,
+                lmax,
+            )
+            continue
         wx = t1 * (ex - ox)
         wy = t1 * (ey - oy)
         if t0 > 0.0 or (wx == 0.0 and wy == 0.0):
@@ -376,7 +466,7 @@ def insert_scan_kernel(
             g_o2[1] = (oy + t0 * (ey - oy) - lower[1]) * inv
             g_e[0] = (ox + wx - lower[0]) * inv
             g_e[1] = (oy + wy - lower[1]) * inv
-            stats[STAT_FREE_CELLS] += traverse_update(
+            stats[STAT_FREE_CELLS] += traverse_update_2d(
                 logodds,
                 stamp,
                 scan_id,
@@ -384,7 +474,6 @@ def insert_scan_kernel(
                 g_e,
                 shape,
                 strides,
-                2,
                 include_end,
                 l_miss,
                 lmin,
@@ -422,7 +511,7 @@ def insert_scan_kernel(
                 continue
             g_e[0] = (seg[j, 0] - lower[0]) * inv
             g_e[1] = (seg[j, 1] - lower[1]) * inv
-            stats[STAT_FREE_CELLS] += traverse_update(
+            stats[STAT_FREE_CELLS] += traverse_update_2d(
                 logodds,
                 stamp,
                 scan_id,
@@ -430,7 +519,6 @@ def insert_scan_kernel(
                 g_e,
                 shape,
                 strides,
-                2,
                 seg[j, 3] > 0.5,
                 l_miss,
                 lmin,

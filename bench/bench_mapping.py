@@ -1,0 +1,265 @@
+"""Mapping benchmark: VoxelGrid3D vs OctoMap, and the full Mapper per-scan budget.
+
+Prints Markdown tables. Run from the repository root::
+
+    python bench/bench_mapping.py            # everything
+    python bench/bench_mapping.py --quick    # fewer repetitions
+
+1. Five OS1-64-like scans (64 x 1024 beams, -22.5..+22.5 deg, max range 50 m) of a
+   synthetic outdoor scene (ground plane plus boxes), fed to OctoMap (pyoctomap,
+   ``insertPointCloud`` with ``lazy_eval`` and ``discretize``, then
+   ``updateInnerOccupancy``) and to :class:`mapping.occupancy.VoxelGrid3D` at 0.2 m
+   (500 x 500 x 50) and 0.5 m (200 x 200 x 20), side by side in this run.
+2. The full :class:`mapping.mapper.Mapper` update for VLP-16 scans (16 x 1800 beams,
+   -15..+15 deg) while the robot drives at 1 m/s with 10 Hz scans, per layer.
+3. Map memory, and numba first-call compile time in fresh processes (cold and warm
+   cache).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from mapping.config import MapperConfig  # noqa: E402
+from mapping.grid import GridSpec  # noqa: E402
+from mapping.mapper import Mapper  # noqa: E402
+from mapping.occupancy import VoxelGrid3D  # noqa: E402
+
+
+# ---------------------------------------------------------------------- scene
+def beam_directions(n_el: int, n_az: int, el_min_deg: float, el_max_deg: float) -> np.ndarray:
+    el = np.deg2rad(np.linspace(el_min_deg, el_max_deg, n_el))
+    az = np.linspace(-np.pi, np.pi, n_az, endpoint=False)
+    e, a = np.meshgrid(el, az, indexing="ij")
+    return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], -1).reshape(-1, 3)
+
+
+def make_boxes(rng: np.random.Generator, n: int = 80, extent: float = 45.0):
+    boxes = []
+    for _ in range(n):
+        c = rng.uniform(-extent, extent, 2)
+        s = rng.uniform(0.4, 3.0, 3)
+        label = int(rng.choice([2, 3, 4]))  # rock, bush, trunk
+        boxes.append(
+            (
+                (c[0] - s[0] / 2, c[1] - s[1] / 2, 0.0),
+                (c[0] + s[0] / 2, c[1] + s[1] / 2, s[2]),
+                label,
+            )
+        )
+    return boxes
+
+
+def cast(origin, directions, boxes, max_range, rng, noise=0.01):
+    """Ray-cast ground plane z=0 (label 1) plus boxes; no-returns at max range."""
+    o = np.asarray(origin, dtype=float)
+    d = directions
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d[:, 2] < 0, -o[2] / d[:, 2], np.inf)
+    lab = np.ones(d.shape[0], dtype=np.int64)
+    for lo, hi, label in boxes:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (np.asarray(lo) - o) / d
+            t2 = (np.asarray(hi) - o) / d
+        tn = np.nanmax(np.minimum(t1, t2), axis=1)
+        tf = np.nanmin(np.maximum(t1, t2), axis=1)
+        ok = (tf >= tn) & (tn > 0) & (tn < t)
+        t[ok] = tn[ok]
+        lab[ok] = label
+    hit = t <= max_range
+    t = np.where(hit, t, max_range)
+    lab[~hit] = 0
+    pts = o + d * t[:, None]
+    pts[hit] += rng.normal(0.0, noise, (int(hit.sum()), 3))
+    return pts, lab, hit
+
+
+# ---------------------------------------------------------------------- 1. OctoMap
+def bench_octomap_vs_voxels(reps: int) -> list[str]:
+    import pyoctomap
+
+    rng = np.random.default_rng(0)
+    boxes = make_boxes(rng)
+    d = beam_directions(64, 1024, -22.5, 22.5)
+    scans = []
+    for k in range(5):
+        origin = np.array([0.1 * k + 0.03, 0.02 * k + 0.01, 0.8])
+        pts, _, hit = cast(origin, d, boxes, 50.0, rng)
+        scans.append((np.ascontiguousarray(pts[hit]), origin))  # returns only, like OctoMap
+    n_rays = sum(p.shape[0] for p, _ in scans)
+
+    def run_octomap(res):
+        tree = pyoctomap.OcTree(res)
+        t = time.perf_counter()
+        for pts, origin in scans:
+            tree.insertPointCloud(pts, origin, max_range=50.0, lazy_eval=True, discretize=True)
+        tree.updateInnerOccupancy()
+        return time.perf_counter() - t
+
+    def run_ours(res, shape, discretize):
+        grid = VoxelGrid3D(
+            res,
+            shape,
+            z_below=5.0,
+            max_range=50.0,
+            discretize=discretize,
+            num_labels=0,
+            center_world=(0.0, 0.0, 0.8),
+        )
+        grid.insert_scan(scans[0][0][:10], scans[0][1])  # compile outside the timing
+        grid.reset()
+        t = time.perf_counter()
+        for pts, origin in scans:
+            grid.insert_scan(pts, origin)
+        return time.perf_counter() - t, grid.nbytes
+
+    rows = [
+        "### 3D occupancy: 5 OS1-64-like scans "
+        f"({n_rays / 5:.0f} returns each, max range 50 m), one core",
+        "",
+        "| resolution | window | implementation | time per scan (ms) | rays/s (M) | x OctoMap |",
+        "|---|---|---|---|---|---|",
+    ]
+    memory = []
+    for res, shape in ((0.2, (500, 500, 50)), (0.5, (200, 200, 20))):
+        t_oct = min(run_octomap(res) for _ in range(reps))
+        rows.append(
+            f"| {res} m | unbounded | OctoMap (lazy_eval, discretize) | "
+            f"{1e3 * t_oct / 5:.1f} | {n_rays / t_oct / 1e6:.3f} | 1.0 |"
+        )
+        for discretize in (True, False):
+            results = [run_ours(res, shape, discretize) for _ in range(reps)]
+            t_ours = min(r[0] for r in results)
+            name = "VoxelGrid3D discretize (as OctoMap)" if discretize else "VoxelGrid3D exact"
+            rows.append(
+                f"| {res} m | {'x'.join(map(str, shape))} | {name} | {1e3 * t_ours / 5:.1f} | "
+                f"{n_rays / t_ours / 1e6:.3f} | {t_oct / t_ours:.1f} |"
+            )
+        memory.append(
+            (f"VoxelGrid3D {res} m {'x'.join(map(str, shape))} (no labels)", results[0][1])
+        )
+    return rows, memory
+
+
+# ---------------------------------------------------------------------- 2. Mapper
+def bench_mapper(n_scans: int) -> tuple[list[str], list[tuple[str, int]]]:
+    rng = np.random.default_rng(1)
+    boxes = make_boxes(rng, n=60, extent=40.0)
+    d = beam_directions(16, 1800, -15.0, 15.0)
+    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
+    mapper = Mapper.from_config(MapperConfig(), grid)
+    warmup = 3
+    per_layer: dict[str, list[float]] = {}
+    totals = []
+    n_rays = 0
+    for k in range(warmup + n_scans):
+        x = 0.1 * k  # 1 m/s at 10 Hz
+        pose = np.array([x, 0.3 * np.sin(0.05 * k), 0.0, 0.0, 0.0, 0.02 * k])
+        origin = pose[:3] + np.array([0.0, 0.0, 0.7])
+        pts, lab, hit = cast(origin, d, boxes, 50.0, rng)
+        t = time.perf_counter()
+        stats = mapper.update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
+        dt = time.perf_counter() - t
+        if k >= warmup:
+            totals.append(dt)
+            n_rays = pts.shape[0]
+            for name, v in stats.timings_s.items():
+                per_layer.setdefault(name, []).append(v)
+    rows = [
+        f"### Mapper.update, VLP-16 scans ({n_rays} rays, 16 x 1800, 50 m), "
+        f"robot at 1 m/s, 10 Hz; {n_scans} scans after {warmup} warm-up",
+        "",
+        "Default MapperConfig: 2D layers on a 500 x 500 grid at 0.2 m; voxels 0.5 m "
+        "240 x 240 x 16 (discretize).",
+        "",
+        "| stage | mean (ms) | median (ms) | max (ms) |",
+        "|---|---|---|---|",
+    ]
+    for name, v in per_layer.items():
+        a = 1e3 * np.asarray(v)
+        rows.append(f"| {name} | {a.mean():.2f} | {np.median(a):.2f} | {a.max():.2f} |")
+    a = 1e3 * np.asarray(totals)
+    rows.append(f"| **total** | **{a.mean():.2f}** | **{np.median(a):.2f}** | **{a.max():.2f}** |")
+    memory = [(f"Mapper.{name}", nbytes) for name, nbytes in mapper.nbytes().items()]
+    return rows, memory
+
+
+# ---------------------------------------------------------------------- 3. compile
+_COMPILE_SNIPPET = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from mapping.config import MapperConfig
+from mapping.grid import GridSpec
+from mapping.mapper import Mapper
+from mapping.occupancy import VoxelGrid3D
+t1 = time.perf_counter()
+m = Mapper.from_config(MapperConfig(), GridSpec((-10.0, -10.0), 0.2, (100, 100)))
+pts = np.array([[3.0, 0.1, 0.0], [2.0, 1.0, 0.5], [5.0, -1.0, 3.0]])
+m.update(pts, np.array([0.0, 0.0, 0.7]), labels=np.array([1, 2, 5]),
+         hit=np.array([True, True, False]))
+VoxelGrid3D(0.2, (20, 20, 10), discretize=False).insert_scan(pts, np.zeros(3))
+m.voxels.to_orad(np.zeros(4))
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def bench_compile() -> list[str]:
+    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+    rows = [
+        "### numba first call (fresh process: import, then first Mapper.update + exact insert)",
+        "",
+        "| cache | import (s) | first calls (s) |",
+        "|---|---|---|",
+    ]
+    with tempfile.TemporaryDirectory() as cache_dir:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+        for label in ("cold (empty cache)", "warm (cached)"):
+            out = subprocess.run(
+                [sys.executable, "-c", _COMPILE_SNIPPET],
+                cwd=root,
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            t_import, t_first = (float(v) for v in out.stdout.split())
+            rows.append(f"| {label} | {t_import:.2f} | {t_first:.2f} |")
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions and scans")
+    parser.add_argument("--skip-compile", action="store_true", help="skip the compile-time runs")
+    args = parser.parse_args()
+    reps = 1 if args.quick else 3
+    rows3d, mem3d = bench_octomap_vs_voxels(reps)
+    rows_mapper, mem_mapper = bench_mapper(10 if args.quick else 40)
+    print("\n".join(rows3d))
+    print()
+    print("\n".join(rows_mapper))
+    print()
+    print("### Memory (bytes), bounded by each map's window")
+    print()
+    print("| map | bytes |")
+    print("|---|---|")
+    for name, nbytes in mem3d + mem_mapper:
+        print(f"| {name} | {nbytes:,} |")
+    if not args.skip_compile:
+        print()
+        print("\n".join(bench_compile()))
+
+
+if __name__ == "__main__":
+    main()

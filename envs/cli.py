@@ -19,6 +19,106 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _env_kwargs(args: argparse.Namespace) -> dict:
+    from sim.config import WorldConfig
+
+    kw: dict = {"observation_mode": args.mode}
+    if getattr(args, "config", None):
+        kw["world_config"] = WorldConfig.from_yaml(args.config)
+    if getattr(args, "goal_distance", None):
+        kw["goal_distance"] = tuple(args.goal_distance)
+    return kw
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from envs.demo import run_demo
+
+    run_demo(
+        seed=args.seed,
+        out=args.out,
+        max_steps=args.max_steps,
+        env_kwargs=_env_kwargs(args),
+        third_person=not args.no_render,
+    )
+    return 0
+
+
+def _write_table(rows: list[dict], out: str, title: str) -> str:
+    """Markdown summary + per-episode CSV; returns the Markdown."""
+    import csv
+    import io
+    from pathlib import Path
+
+    from mapping.atomic import atomic_write_bytes
+
+    n = len(rows)
+    mean = lambda k: sum(float(r[k]) for r in rows) / max(n, 1)  # noqa: E731
+    md = [
+        f"## {title}",
+        "",
+        "| episodes | success | SPL | time [s] | collisions | path [m] |",
+        "|---|---|---|---|---|---|",
+        f"| {n} | {mean('success'):.2f} | {mean('spl'):.2f} | {mean('time'):.1f} | "
+        f"{mean('collisions'):.1f} | {mean('path_length'):.1f} |",
+        "",
+        "| episode | seed | success | SPL | time [s] | collisions | path [m] | status |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        md.append(
+            f"| {r['episode']} | {r['seed']} | {r['success']} | {r['spl']:.2f} | "
+            f"{r['time']:.1f} | {r['collisions']} | {r['path_length']:.1f} | "
+            f"{r['status']} |"
+        )
+    text = "\n".join(md) + "\n"
+    buf = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    atomic_write_bytes(Path(out) / "metrics.md", text.encode())
+    atomic_write_bytes(Path(out) / "metrics.csv", buf.getvalue().encode())
+    return text
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import envs
+    from envs.drivers import make_driver_by_name
+    from envs.train import evaluate
+
+    env = gym.make(envs.ENV_ID, **_env_kwargs(args))
+    driver = make_driver_by_name(args.driver, env, seed=args.seed)
+    rows = evaluate(env, driver, args.episodes, seed=args.seed, progress=True)
+    print(_write_table(rows, args.out, f"{args.driver} on OffRoadNav-v0 ({args.mode})"))
+    print(f"wrote {args.out}/metrics.md and {args.out}/metrics.csv")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from envs.train import train_ppo
+
+    if args.algo != "ppo":
+        raise ValueError(f"--algo {args.algo!r}: only 'ppo' is supported")
+    train_ppo(
+        timesteps=args.timesteps,
+        out=args.out,
+        env_kwargs=_env_kwargs(args),
+        n_envs=args.n_envs,
+        seed=args.seed,
+        curriculum=not args.no_curriculum,
+        subprocess=args.n_envs > 1,
+    )
+    print(f"wrote {args.out}/model.zip and checkpoints in {args.out}/checkpoints")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    args.driver = f"ppo:{args.model}"
+    return _cmd_run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="offroad", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -28,6 +128,50 @@ def build_parser() -> argparse.ArgumentParser:
     snap.add_argument("--config", help="WorldConfig YAML file (default: the built-in world)")
     snap.add_argument("--no-render", action="store_true", help="skip the MuJoCo render")
     snap.set_defaults(func=_cmd_snapshot)
+
+    def env_args(p, out_default):
+        p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+        p.add_argument("--out", default=out_default, help="output folder")
+        p.add_argument("--config", help="WorldConfig YAML file (default: the built-in world)")
+        p.add_argument(
+            "--mode",
+            default="online",
+            choices=["online", "ground_truth", "lidar"],
+            help="observation mode (default online)",
+        )
+        p.add_argument(
+            "--goal-distance",
+            type=float,
+            nargs=2,
+            metavar=("MIN", "MAX"),
+            help="goal distance range in metres (default 30 60)",
+        )
+
+    demo = sub.add_parser("demo", help="one closed-loop A* episode: GIF, map PNGs, metrics.json")
+    env_args(demo, "out/demo")
+    demo.add_argument("--max-steps", type=int, default=1500, help="step budget (0.1 s each)")
+    demo.add_argument("--no-render", action="store_true", help="skip the third-person view")
+    demo.set_defaults(func=_cmd_demo)
+
+    run = sub.add_parser("run", help="run a driver for N episodes, write a metrics table")
+    env_args(run, "out/run")
+    run.add_argument("--driver", default="astar", help="astar | random | ppo:PATH")
+    run.add_argument("--episodes", type=int, default=5)
+    run.set_defaults(func=_cmd_run)
+
+    train = sub.add_parser("train", help="train a learned driver (PPO)")
+    env_args(train, "out/train")
+    train.add_argument("--algo", default="ppo")
+    train.add_argument("--timesteps", type=int, default=100_000)
+    train.add_argument("--n-envs", type=int, default=1)
+    train.add_argument("--no-curriculum", action="store_true")
+    train.set_defaults(func=_cmd_train)
+
+    ev = sub.add_parser("eval", help="evaluate a trained PPO model")
+    env_args(ev, "out/eval")
+    ev.add_argument("--model", required=True, help="path to model.zip")
+    ev.add_argument("--episodes", type=int, default=5)
+    ev.set_defaults(func=_cmd_eval)
     return parser
 
 

@@ -35,6 +35,26 @@ def default_env_world() -> WorldConfig:
     return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=450))
 
 
+def shortest_drive(world, maps, resolution, mapper_config, tolerance) -> float:
+    """Ground-truth shortest path length from start to goal, less ``tolerance`` (metres)."""
+    from planning.astar import AStarPlanner
+    from planning.costs import nav2_to_cost
+    from planning.smoothing import shortcut_path
+
+    gt = (
+        maps
+        if isinstance(maps, GroundTruthMaps)
+        else GroundTruthMaps(world, resolution, mapper_config)
+    )
+    cost = nav2_to_cost(gt.costmap())
+    plan = AStarPlanner(snap_radius=1.0).plan(gt.grid, cost, world.start[:2], world.goal)
+    if not plan.found:
+        return float("inf")
+    path = shortcut_path(gt.grid, ~np.isfinite(cost), plan.points_world)
+    length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    return max(length - tolerance, 0.0)
+
+
 class OffRoadNavEnv(gym.Env):
     """Navigate to a goal 30–60 m away over a freshly seeded off-road world.
 
@@ -193,6 +213,7 @@ class OffRoadNavEnv(gym.Env):
         from sim.world import World
 
         gt = None
+        self._shortest = None
         if "world_config" in options:
             cfg = options["world_config"]
             cfg = cfg if isinstance(cfg, WorldConfig) else WorldConfig.model_validate(cfg)
@@ -322,6 +343,26 @@ class OffRoadNavEnv(gym.Env):
         """``(GridSpec, Nav2 uint8 costmap)`` of the env's current map (for classical
         drivers; privileged in ``lidar`` mode, where the observation carries no map)."""
         return self.maps.grid, self.maps.costmap()
+
+    def set_goal_distance(self, goal_distance: tuple[float, float]) -> None:
+        """Goal distance range (metres) for the next sampled episodes (curriculum hook)."""
+        lo, hi = float(goal_distance[0]), float(goal_distance[1])
+        if not 0 <= lo <= hi:
+            raise ValueError(
+                f"goal_distance must be (min, max) with 0 <= min <= max, got {goal_distance}"
+            )
+        self.goal_distance = (lo, hi)
+
+    def shortest_path_length(self) -> float:
+        """Shortest drive (metres) from the start to within ``goal_tolerance`` of the goal on
+        the ground-truth map: the A* path, line-of-sight shortcut over passable cells, less
+        the tolerance; inf if there is none. Computed once per episode (the SPL reference).
+        """
+        if self._shortest is None:
+            self._shortest = shortest_drive(
+                self.world, self.maps, self.map_resolution, self.mapper_config, self.goal_tolerance
+            )
+        return float(self._shortest)
 
     def set_path(self, path_world: np.ndarray | None) -> None:
         """Path to draw in renders, ``[K, 2]`` world metres (drivers call this)."""

@@ -1,0 +1,133 @@
+"""``offroad demo``: one closed-loop episode with the A* driver, recorded.
+
+Writes into the output folder:
+
+| file | content |
+|---|---|
+| ``episode.gif`` | bird's-eye map (robot, path, goal) beside a third-person MuJoCo view |
+| ``occupancy.png`` | final 2D occupancy probability (white free, black occupied, grey unknown) |
+| ``traversability.png`` | final traversability (green to orange cost, red lethal, black unknown) |
+| ``semantic_bev.png`` | final majority label per cell, in the class colours |
+| ``metrics.json`` | success, SPL, time, path length, collisions, driver status |
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from envs.images import colorize_labels, raster_to_image, save_png
+from envs.render import cost_colors
+from mapping.atomic import atomic_write_bytes
+
+
+def _map_pngs(env, out: Path) -> list[Path]:
+    maps = env.maps
+    prob = maps.occupancy()
+    known = maps.known()
+    occ = np.where(known, 255 - np.rint(prob * 255), 128).astype(np.uint8)
+    cost, lethal, unknown = maps.traversability()
+    paths = [
+        save_png(out / "occupancy.png", raster_to_image(np.stack([occ] * 3, axis=-1))),
+        save_png(
+            out / "traversability.png", raster_to_image(cost_colors(cost, lethal, unknown, known))
+        ),
+    ]
+    from sim.semantics import color_lut
+
+    if hasattr(maps, "mapper") and maps.mapper.semantics2d is not None:
+        labels = np.asarray(maps.mapper.semantics2d.label)
+    else:
+        labels = maps.labels
+    labels = np.where(labels < 0, 0, labels).astype(np.int64)
+    paths.append(
+        save_png(out / "semantic_bev.png", raster_to_image(colorize_labels(labels, color_lut())))
+    )
+    return paths
+
+
+def run_demo(
+    *,
+    seed: int = 0,
+    out: str | Path = "out/demo",
+    max_steps: int = 1500,
+    frame_every: int = 5,
+    env_kwargs: dict | None = None,
+    third_person: bool = True,
+    log: Callable[[str], None] = print,
+) -> dict:
+    """Run the demo episode; returns the metrics written to ``metrics.json``."""
+    import imageio.v3 as iio
+
+    from envs.drivers import AStarDriver
+    from envs.offroad_nav import OffRoadNavEnv
+
+    out = Path(out)
+    t0 = time.perf_counter()
+    env = OffRoadNavEnv(
+        render_mode="rgb_array", render_third_person=third_person, **(env_kwargs or {})
+    )
+    obs, info = env.reset(seed=seed)
+    driver = AStarDriver(env)
+    shortest = env.shortest_path_length()
+    log(
+        f"world built in {time.perf_counter() - t0:.1f} s: start "
+        f"({info['pose'][0]:.1f}, {info['pose'][1]:.1f}), goal ({info['goal'][0]:.1f}, "
+        f"{info['goal'][1]:.1f}), {info['distance_to_goal']:.1f} m away "
+        f"(ground-truth path {shortest:.1f} m)"
+    )
+    frames = [env.render()]
+    length, collisions = 0.0, 0
+    prev = info["pose"][:2].copy()
+    t1 = time.perf_counter()
+    for step in range(1, max_steps + 1):
+        obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
+        length += float(np.hypot(*(info["pose"][:2] - prev)))
+        prev = info["pose"][:2].copy()
+        collisions += int(info["collision"])
+        if step % frame_every == 0:
+            frames.append(env.render())
+        if step % 100 == 0:
+            log(
+                f"t={info['time']:6.1f} s  distance to goal {info['distance_to_goal']:5.1f} m  "
+                f"driver {driver.status}"
+            )
+        if terminated or truncated or driver.status in ("no_path", "stuck"):
+            break
+    frames.append(env.render())
+    wall = time.perf_counter() - t1
+    success = bool(info["success"])
+    metrics = {
+        "seed": seed,
+        "success": success,
+        "driver_status": str(driver.status),
+        "driver_reason": driver.last.reason if driver.last else "",
+        "time_s": float(info["time"]),
+        "steps": step,
+        "path_length_m": length,
+        "shortest_path_m": shortest,
+        "spl": float(success * shortest / max(length, shortest)) if np.isfinite(shortest) else 0.0,
+        "collision_steps": collisions,
+        "final_distance_m": float(info["distance_to_goal"]),
+        "wall_time_s": wall,
+        "steps_per_s": step / wall if wall > 0 else 0.0,
+    }
+    buf = io.BytesIO()
+    iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
+    written = [atomic_write_bytes(out / "episode.gif", buf.getvalue())]
+    written += _map_pngs(env, out)
+    written.append(atomic_write_bytes(out / "metrics.json", json.dumps(metrics, indent=2).encode()))
+    env.close()
+    log(
+        f"{'reached the goal' if success else 'did not reach the goal'} in "
+        f"{metrics['time_s']:.1f} s simulated ({wall:.1f} s wall); path {length:.1f} m, "
+        f"SPL {metrics['spl']:.2f}, {collisions} collision steps"
+    )
+    for path in written:
+        log(f"wrote {path}")
+    return metrics

@@ -1,0 +1,102 @@
+import json
+
+import numpy as np
+
+from envs.cli import main
+from envs.demo import run_demo
+from envs.drivers import PolicyDriver
+from envs.offroad_nav import OffRoadNavEnv
+from envs.train import curriculum_distance, evaluate, train_ppo
+
+from .conftest import SMALL_KW
+
+
+def test_curriculum_widens_goal_distance():
+    assert curriculum_distance(0.0, (5, 10), (30, 60), 0.5) == (5, 10)
+    assert curriculum_distance(0.25, (5, 10), (30, 60), 0.5) == (17.5, 35.0)
+    assert curriculum_distance(0.9, (5, 10), (30, 60), 0.5) == (30, 60)
+
+
+def test_ppo_smoke_train_save_load_and_drive(tmp_path):
+    kw = dict(SMALL_KW, observation_mode="ground_truth")
+    train_ppo(
+        timesteps=256,
+        out=tmp_path,
+        env_kwargs=kw,
+        n_steps=128,
+        batch_size=64,
+        checkpoint_every=128,
+        progress_bar=False,
+    )
+    assert (tmp_path / "model.zip").exists()
+    assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
+    driver = PolicyDriver(tmp_path / "model.zip")
+    env = OffRoadNavEnv(**kw)
+    obs, info = env.reset(seed=0)
+    a = driver.act(obs, info)
+    assert a.shape == (2,) and np.all(np.abs(a) <= 1.0)
+    env.step(a)
+
+
+def test_evaluate_reports_metrics():
+    env = OffRoadNavEnv(observation_mode="ground_truth", **SMALL_KW)
+    from envs.drivers import AStarDriver
+
+    rows = evaluate(env, AStarDriver(env), episodes=1, seed=2)
+    (row,) = rows
+    assert row["success"] and 0.5 < row["spl"] <= 1.0
+    assert row["path_length"] >= 0.9 * row["shortest_path"]
+
+
+def test_demo_end_to_end_writes_its_files(tmp_path):
+    lines = []
+    metrics = run_demo(
+        seed=2, out=tmp_path, max_steps=30, frame_every=10, env_kwargs=SMALL_KW, log=lines.append
+    )
+    for name in (
+        "episode.gif",
+        "occupancy.png",
+        "traversability.png",
+        "semantic_bev.png",
+        "metrics.json",
+    ):
+        assert (tmp_path / name).stat().st_size > 0
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["steps"] == metrics["steps"] <= 30
+    assert any("wrote" in line for line in lines)
+
+
+def test_cli_run_writes_tables(tmp_path, capsys, monkeypatch):
+    import yaml
+
+    cfg = tmp_path / "world.yaml"
+    cfg.write_text(yaml.safe_dump(SMALL_KW["world_config"].model_dump(mode="json")))
+    rc = main(
+        [
+            "run",
+            "--driver",
+            "random",
+            "--episodes",
+            "1",
+            "--mode",
+            "ground_truth",
+            "--config",
+            str(cfg),
+            "--goal-distance",
+            "10",
+            "15",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert rc == 0
+    assert (tmp_path / "metrics.csv").read_text().startswith("episode,")
+    assert "| episodes | success |" in (tmp_path / "metrics.md").read_text()
+
+
+def test_cli_reports_bad_config_cleanly(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("terrain: {size: -1}\n")
+    assert main(["snapshot", "--config", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "terrain.size" in err and "-1" in err

@@ -5,7 +5,9 @@ Per cell (ETH traversability_estimation, Wermelinger et al. 2016):
 * slope: ``acos(n_z)`` of the least-squares plane through the elevation means in a
   square window of radius ``slope_window_radius``;
 * roughness: standard deviation of the residuals of that plane fit;
-* step: ``max - min`` of the elevation means in a window of radius ``step_window_radius``;
+* step: the largest height difference between the cell and a cell of its window (radius
+  ``step_window_radius``), i.e. ``max(max - h, h - min)`` over the window's elevation
+  means (``max - min`` where the cell itself has no data);
 * semantic cost: ``cost[label]`` of the cell's majority label;
 * occupancy: the 2D occupancy state.
 
@@ -27,9 +29,12 @@ wheel radius 0.165 m, climbs at most ~25 deg):
   well under its radius);
 * ``roughness_critical = 0.05 m`` (ETH's default).
 
-On a grid of resolution ``res`` the step window also sees a plain slope as a step of
-``2 * res * tan(slope)`` (0.15 m at 0.2 m cells and 20 deg): the step layer adds cost on
-slopes and makes slopes beyond ~17 deg lethal at that resolution.
+Measuring the step from the cell itself (rather than ``max - min`` over the whole window)
+keeps a plain slope from reading as a step: a neighbour one diagonal away rises only
+``sqrt(2) * res * tan(slope)`` (0.10 m at 0.2 m cells and 20 deg), so the slope layer,
+not the step layer, decides on smooth slopes up to about 23 deg at that resolution.
+Obstacle tops win in the elevation map (see :mod:`mapping.elevation`), so a cell that a
+step edge crosses reads as the top and the full step height is seen next to it.
 
 Only cells within the window radius of the cells touched by the latest scan are
 recomputed (numba).
@@ -159,7 +164,13 @@ def _recompute_kernel(
                             zlo = zq
                         if zq > zhi:
                             zhi = zq
-                h_val = zhi - zlo if zhi >= zlo else 0.0
+                if zhi < zlo:
+                    h_val = 0.0
+                elif count[k] > 0:
+                    zc = mean[k]
+                    h_val = max(zhi - zc, zc - zlo)
+                else:
+                    h_val = zhi - zlo
                 lab = label[k]
                 has_lab = lab >= 0 and lab < nlab
                 passable = has_lab and passable_lut[lab]

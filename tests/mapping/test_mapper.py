@@ -1,0 +1,199 @@
+"""The Mapper pipeline, its configuration and its handling of bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mapping.config import MapperConfig
+from mapping.costmap import LETHAL_OBSTACLE
+from mapping.grid import GridSpec
+from mapping.mapper import Mapper
+
+GRID = GridSpec((-15.0, -15.0), 0.2, (150, 150))
+
+
+def small_config(**overrides) -> MapperConfig:
+    data = {"voxels": {"shape": (60, 60, 16)}, "occupancy": {"max_range": 20.0}}
+    for k, v in overrides.items():
+        data.setdefault(k, {}).update(v)
+    return MapperConfig.model_validate(data)
+
+
+def field_boxes(rng, x0, y0, label, n=12, height=(0.4, 0.9)):
+    boxes = []
+    for _ in range(n):
+        c = rng.uniform([x0, y0], [x0 + 3.0, y0 + 3.0])
+        s = rng.uniform(0.3, 0.6)
+        h = rng.uniform(*height)
+        boxes.append(((c[0] - s / 2, c[1] - s / 2, 0.0), (c[0] + s / 2, c[1] + s / 2, h), label))
+    return boxes
+
+
+def scan_sequence(lidar, boxes, n=6):
+    d = lidar.beam_directions(32, 720, -25, 15)
+    for k in range(n):
+        origin = np.array([0.13 * k + 0.01, 0.07 * k - 0.02, 0.7])
+        pts, lab, hit = lidar.cast(
+            origin, d, planes=[((0, 0, 1), 0.0, lidar.TERRAIN)], boxes=boxes, max_range=20.0
+        )
+        yield pts, lab, hit, origin
+
+
+def footprint_cells(boxes):
+    mask = np.zeros(GRID.shape, bool)
+    for lo, hi, _ in boxes:
+        i0, _ = GRID.world_to_index(np.array(lo[:2]))
+        i1, _ = GRID.world_to_index(np.array(hi[:2]))
+        mask[i0[0] : i1[0] + 1, i0[1] : i1[1] + 1] = True
+    return mask
+
+
+def test_bush_field_traversable_rock_field_not(lidar):
+    rng = np.random.default_rng(7)
+    bushes = field_boxes(rng, 3.0, 1.5, lidar.BUSH)
+    rocks = field_boxes(rng, 3.0, -4.5, lidar.ROCK)
+    m = Mapper.from_config(small_config(), GRID)
+    for pts, lab, hit, origin in scan_sequence(lidar, bushes + rocks):
+        stats = m.update(
+            pts, origin, labels=lab, hit=hit, robot_pose=np.r_[origin[:2], 0.0, 0, 0, 0]
+        )
+    assert stats.ground["obstacle"] > 100
+    tr = m.traversability
+    bush_cells = footprint_cells(bushes) & ~tr.unknown
+    rock_cells = footprint_cells(rocks) & (m.semantics2d.label == lidar.ROCK)
+    assert bush_cells.sum() > 30 and rock_cells.sum() > 30
+    # vegetation: occupied in the LiDAR ...
+    assert (m.occupancy2d.state()[footprint_cells(bushes)] == 1).sum() > 10
+    # ... but drivable
+    assert tr.lethal[bush_cells].mean() < 0.05
+    assert np.median(tr.cost[bush_cells]) < 0.5
+    assert tr.lethal[rock_cells].all()
+    cm = m.costmap()
+    assert (cm[rock_cells] == LETHAL_OBSTACLE).all()
+    assert (cm[bush_cells] < LETHAL_OBSTACLE).mean() > 0.95
+    # the same field without labels: geometry alone turns the bushes into obstacles
+    m2 = Mapper.from_config(small_config(), GRID)
+    for pts, _, hit, origin in scan_sequence(lidar, bushes):
+        m2.update(pts, origin, hit=hit)
+    assert m2.traversability.lethal[footprint_cells(bushes)].mean() > 0.2
+
+
+def test_nan_inf_dropped_counted_never_written(lidar):
+    m = Mapper.from_config(small_config(), GRID)
+    pts, lab, hit, origin = next(scan_sequence(lidar, []))
+    pts = pts.copy()
+    pts[::7] = np.nan
+    pts[3::11, 1] = np.inf
+    n_bad = int((~np.isfinite(pts).all(axis=1)).sum())
+    stats = m.update(pts, origin, labels=lab, hit=hit)
+    assert stats.scan.nonfinite_dropped == n_bad and stats.scan.points_in == len(pts)
+    for arr in (
+        m.occupancy2d.logodds,
+        m.voxels.logodds,
+        m.elevation.mean,
+        m.elevation.variance,
+        m.traversability.cost,
+        m.traversability.slope,
+    ):
+        assert np.isfinite(arr).all()
+
+
+def test_empty_scan_and_origin_outside_window():
+    m = Mapper.from_config(small_config(), GRID)
+    stats = m.update(np.zeros((0, 3)), np.zeros(3))
+    assert stats.scan.points_in == 0
+    assert not m.occupancy2d.known().any() and m.traversability.unknown.all()
+    far = np.array([100.0, 100.0, 0.7])
+    pts = far + np.array([[1.0, 0.0, -0.7], [0.0, 2.0, -0.7], [-50.0, -50.0, -0.7]])
+    m.update(pts, far)
+    assert np.isfinite(m.occupancy2d.logodds).all()
+    assert m.voxels.spec.contains(np.array([far]))[0]  # the window follows the robot
+    # a beam from outside that crosses the 2D map only clears it
+    assert not (m.occupancy2d.state() == 1).any()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"points_world": np.zeros((4, 2))}, "points_world"),
+        ({"points_world": [["a", "b", "c"]]}, "points_world"),
+        ({"origin_world": np.zeros(4)}, "origin_world"),
+        ({"labels": np.zeros(3, int)}, "labels"),
+        ({"labels": np.full(4, 9)}, "labels"),
+        ({"hit": np.ones(4)}, "hit"),
+        ({"robot_pose": np.zeros(3)}, "robot_pose"),
+        ({"robot_pose": np.full(6, np.nan)}, "robot_pose"),
+    ],
+)
+def test_bad_input_names_argument(kwargs, match):
+    args = {"points_world": np.ones((4, 3)), "origin_world": np.zeros(3)}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        Mapper.from_config(small_config(), GRID).update(**args)
+
+
+def test_deterministic_and_reset(lidar):
+    rng = np.random.default_rng(1)
+    boxes = field_boxes(rng, 2.0, -1.0, lidar.ROCK, n=5)
+    runs = []
+    for _ in range(2):
+        m = Mapper.from_config(small_config(), GRID)
+        for pts, lab, hit, origin in scan_sequence(lidar, boxes, n=3):
+            m.update(pts, origin, labels=lab, hit=hit)
+        runs.append(m)
+    a, b = runs
+    for get in (
+        lambda m: m.occupancy2d.logodds,
+        lambda m: m.voxels.logodds,
+        lambda m: m.elevation.mean,
+        lambda m: m.traversability.cost,
+        lambda m: m.costmap(),
+        lambda m: m.voxels.to_orad(np.zeros(4)),
+    ):
+        np.testing.assert_array_equal(get(a), get(b))
+    a.reset()
+    assert not a.occupancy2d.known().any() and not a.voxels.known().any()
+    assert a.traversability.unknown.all() and (a.costmap() == 255).all()
+
+
+def test_self_hits_dropped_by_label():
+    m = Mapper.from_config(small_config(), GRID)
+    pts = np.array([[0.3, 0.0, 0.5], [3.0, 0.0, 0.0]])
+    stats = m.update(pts, np.array([0.0, 0.0, 0.7]), labels=np.array([8, 1]))
+    assert stats.scan.label_dropped == 1
+    assert not (m.voxels.state() == 1)[tuple(m.voxels.spec.world_to_index(pts[0])[0])]
+
+
+def test_layers_can_be_switched_off(lidar):
+    cfg = small_config(
+        voxels={"enabled": False}, costmap={"enabled": False}, traversability={"enabled": False}
+    )
+    m = Mapper.from_config(cfg, GRID)
+    assert m.voxels is None and m.traversability is None
+    pts, lab, hit, origin = next(scan_sequence(lidar, []))
+    stats = m.update(pts, origin, labels=lab, hit=hit)
+    assert stats.voxels is None and m.elevation.valid.any()
+    with pytest.raises(RuntimeError, match="costmap"):
+        m.costmap()
+
+
+def test_config_yaml(tmp_path):
+    path = tmp_path / "mapper.yaml"
+    path.write_text("occupancy:\n  max_range: 30.0\nvoxels:\n  resolution: 0.25\n")
+    cfg = MapperConfig.from_yaml(path)
+    assert cfg.occupancy.max_range == 30.0 and cfg.voxels.resolution == 0.25
+    m = Mapper.from_config(cfg, GRID)
+    assert m.occupancy2d.max_range == 30.0 and m.voxels.spec.resolution == 0.25
+    path.write_text("occupancy:\n  max_rnage: 30.0\n")
+    with pytest.raises(ValueError, match=r"mapper\.yaml.*occupancy\.max_rnage"):
+        MapperConfig.from_yaml(path)
+    path.write_text("occupancy:\n  p_hit: 1.5\n")
+    with pytest.raises(ValueError, match=r"occupancy\.p_hit"):
+        MapperConfig.from_yaml(path)
+    path.write_text("traversability:\n  semantic_cost: [0.0, 0.5]\n")
+    with pytest.raises(ValueError, match="semantic_cost"):
+        MapperConfig.from_yaml(path)
+    path.write_text("elevation:\n  enabled: false\n")
+    with pytest.raises(ValueError, match="elevation"):
+        MapperConfig.from_yaml(path)

@@ -1,0 +1,97 @@
+"""Semantic voxels: majority labels, ORAD-3D export, bird's-eye images."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mapping.occupancy import VoxelGrid3D
+from mapping.semantic import (
+    BEV_DRIVABLE,
+    BEV_NON_DRIVABLE,
+    accumulate_labels,
+    flu_to_orad_index,
+    majority_label,
+    world_to_flu,
+)
+
+
+def hit_voxel(v, point_world, labels, origin=(0.05, 0.05, 0.3)):
+    p = np.repeat(np.asarray(point_world, float)[None], len(labels), axis=0)
+    v.insert_scan(p, np.asarray(origin, float), labels=np.asarray(labels))
+
+
+def test_majority_label_and_bounded_counts():
+    counts = np.zeros((2, 4), np.uint8)
+    idx = np.array([0] * 300 + [1] * 3)
+    labels = np.array([2] * 200 + [1] * 100 + [3, 3, 0])
+    accumulate_labels(counts, idx, labels)
+    assert counts.max() <= 255
+    np.testing.assert_array_equal(majority_label(counts), [2, 3])
+    assert counts[0, 2] > counts[0, 1] > 0  # ratio kept by halving
+    assert majority_label(np.zeros((1, 4), np.uint8))[0] == -1
+
+
+def test_voxel_labels_follow_majority():
+    v = VoxelGrid3D(0.5, (40, 40, 12), z_below=3.0)
+    hit_voxel(v, (4.1, 1.1, 0.2), [2, 2, 4])
+    hit_voxel(v, (4.1, 1.1, 0.2), [4, 4, 4])
+    idx = tuple(v.spec.world_to_index(np.array([4.1, 1.1, 0.2]))[0])
+    assert v.labels()[idx] == 4
+    assert v.class_counts[idx][2] == 2 and v.class_counts[idx][4] == 4
+    assert (v.labels() >= 0).sum() == 1  # only occupied voxels carry a label
+
+
+@pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0, 0.0), (5.0, 2.0, 0.0, math.pi / 2)])
+def test_to_orad_axes(pose):
+    flu = np.array([10.25, -3.25, 0.25])  # forward 10.25, 3.25 to the right, 0.25 up
+    c, s = math.cos(pose[3]), math.sin(pose[3])
+    world = np.array(
+        [pose[0] + c * flu[0] - s * flu[1], pose[1] + s * flu[0] + c * flu[1], pose[2] + flu[2]]
+    )
+    v = VoxelGrid3D(0.5, (240, 240, 16), z_below=3.0)
+    hit_voxel(v, world, [2, 2, 1], origin=(pose[0] + 0.05, pose[1] + 0.05, 0.6))
+    orad = v.to_orad(np.array(pose))
+    assert orad.dtype == np.int32 and orad.shape == (1, 4)
+    ix = math.floor((-flu[1] + 25) / 0.5)
+    iy = math.floor(flu[0] / 0.5)
+    iz = math.floor((flu[2] + 3) / 0.5)
+    np.testing.assert_array_equal(orad[0], [ix, iy, iz, 2])
+    assert (ix, iy, iz) == (56, 20, 6)
+
+
+def test_orad_bounds_and_transform():
+    idx, ok = flu_to_orad_index(
+        np.array(
+            [[0.0, 0.0, 0.0], [-0.1, 0, 0], [49.9, 24.9, 4.9], [50.0, 0.0, 0.0], [1.0, -25.1, 0.0]]
+        )
+    )
+    np.testing.assert_array_equal(ok, [True, False, True, False, False])
+    np.testing.assert_array_equal(idx[0], [50, 0, 6])
+    np.testing.assert_array_equal(idx[2], [0, 99, 15])
+    pts = world_to_flu(
+        np.array([[1.0, 1.0, 1.0]]), np.array([1.0, 0.0, 0.0, 0.1, 0.2, math.pi / 2])
+    )
+    np.testing.assert_allclose(pts, [[1.0, 0.0, 1.0]], atol=1e-12)  # yaw only by default
+    with pytest.raises(ValueError, match="robot_pose"):
+        world_to_flu(np.zeros((1, 3)), np.zeros(3))
+
+
+def test_bev_image_colours():
+    v = VoxelGrid3D(0.5, (20, 20, 12), z_below=3.0)
+    origin = (0.05, 0.05, 1.0)
+    hit_voxel(v, (2.2, 0.2, 0.1), [1], origin)  # terrain
+    hit_voxel(v, (2.2, 0.2, 2.6), [5], origin)  # canopy above it: still drivable
+    hit_voxel(v, (0.2, 2.2, 0.1), [1], origin)
+    hit_voxel(v, (0.2, 2.2, 0.6), [4], origin)  # trunk: not drivable
+    img = v.bev_image()
+    assert img.shape == (20, 20, 3) and img.dtype == np.uint8
+    a = tuple(v.spec.world_to_index(np.array([2.2, 0.2, 0.1]))[0][:2])
+    b = tuple(v.spec.world_to_index(np.array([0.2, 2.2, 0.1]))[0][:2])
+    assert tuple(img[a]) == BEV_DRIVABLE and tuple(img[b]) == BEV_NON_DRIVABLE
+    assert (img.sum(axis=2) == 0).sum() == 20 * 20 - 2
+    robot = v.bev_image(robot_pose=np.array([0.0, 0.0, 0.0, 0.0]))
+    assert robot.shape == (100, 100, 3)
+    assert (np.all(robot == BEV_DRIVABLE, axis=2)).sum() == 1

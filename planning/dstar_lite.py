@@ -301,6 +301,13 @@ def _compute_shortest_path(
 
 
 @njit(cache=True)
+def _grow(arr, n):
+    out = np.empty(2 * arr.size, arr.dtype)
+    out[:n] = arr[:n]
+    return out
+
+
+@njit(cache=True)
 def _apply_changes(
     flat,
     nx,
@@ -361,7 +368,8 @@ def _apply_changes(
                         mark[s] = 1
                         full[nf] = s
                         nf += 1
-    # Pass 2: edges into each changed cell.
+    # Pass 2: edges into each changed cell. Cells whose rhs only dropped are collected
+    # (mark 2) so that each is re-queued once, however many of its edges changed.
     for i in range(changed.size):
         v = changed[i]
         gv = g[v]
@@ -382,7 +390,7 @@ def _apply_changes(
                 if (dx == 0 and dy == 0) or sy < 0 or sy >= ny:
                     continue
                 s = sx * ny + sy
-                if s == goal or mark[s] != 0:
+                if s == goal or mark[s] == 1:
                     continue
                 # Side cells did not flip passability (else s would be marked), so the
                 # side test is the same before and after.
@@ -391,41 +399,31 @@ def _apply_changes(
                 if c_new < c_old:
                     if c_new + gv < rhs[s]:
                         rhs[s] = c_new + gv
-                        _update_vertex(
-                            s,
-                            sx,
-                            sy,
-                            g,
-                            rhs,
-                            k1,
-                            k2,
-                            hn,
-                            pos,
-                            meta,
-                            stx,
-                            sty,
-                            km,
-                            diag_step,
-                            h_scale,
-                        )
+                        if mark[s] == 0:
+                            mark[s] = 2
+                            if nf == full.size:
+                                full = _grow(full, nf)
+                            full[nf] = s
+                            nf += 1
                 elif c_new > c_old and rhs[s] >= (c_old + gv) * (1.0 - 1e-12):
+                    if mark[s] == 0:
+                        if nf == full.size:
+                            full = _grow(full, nf)
+                        full[nf] = s
+                        nf += 1
                     mark[s] = 1
-                    if nf == full.size:
-                        grown = np.empty(2 * full.size, np.int64)
-                        grown[:nf] = full[:nf]
-                        full = grown
-                    full[nf] = s
-                    nf += 1
-    # Pass 3: full recomputation where needed.
+    # Pass 3: full recomputation where needed (mark 1), one queue update per cell.
+    n_full = 0
     for i in range(nf):
         s = full[i]
-        mark[s] = 0
         sx = s // ny
         sy = s - sx * ny
-        if s != goal:
+        if mark[s] == 1 and s != goal:
             rhs[s] = _best_successor(sx, sy, flat, nx, ny, g, w, res, diag_step, cc)[0]
+            n_full += 1
+        mark[s] = 0
         _update_vertex(s, sx, sy, g, rhs, k1, k2, hn, pos, meta, stx, sty, km, diag_step, h_scale)
-    return nf
+    return n_full
 
 
 @njit(cache=True)

@@ -99,10 +99,17 @@ def scipy_graph(cost: np.ndarray) -> csr_matrix:
 def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
     print("\n## A* (numba) vs pyastar2d (C++) vs scipy Dijkstra, corner to corner\n")
     print(
-        "| grid | A* sqrt2 ms | A* unit-diag ms | pyastar2d ms | ratio sqrt2/pyastar "
-        "| ratio unit/pyastar | scipy Dijkstra ms | A* cost == Dijkstra | expansions |"
+        "Columns: A* with true sqrt(2) diagonals, default (no corner cutting) and with "
+        "corner cutting (pyastar2d's connectivity); A* in pyastar2d's own move model (unit "
+        "diagonals, cell weight on entry: the same problem pyastar2d solves). Ratios are A* "
+        "time / pyastar2d time.\n"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| grid | A* sqrt2 ms | A* sqrt2 corner-cut ms | A* unit-diag ms | pyastar2d ms "
+        "| ratio sqrt2 | ratio sqrt2 corner-cut | ratio unit-diag | scipy Dijkstra ms "
+        "| A* cost == Dijkstra | A* sqrt2 expansions |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         for label, make in (("unit + 20% walls", grid_walls), ("cost 1-10 + discs", grid_discs)):
             cost = make(n, seed=n)
@@ -110,8 +117,10 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
             start, goal = (0, 0), (n - 1, n - 1)
             weights = (1.0 + cost).astype(np.float32)
             a_sq = AStarPlanner(cost_weight=1.0)
+            a_cc = AStarPlanner(cost_weight=1.0, corner_cutting=True)
             a_unit = AStarPlanner(cost_weight=1.0, unit_diagonal=True, corner_cutting=True)
             t_sq, r_sq = best_of(repeat, a_sq.plan_cells, spec, cost, start, goal)
+            t_cc, _ = best_of(repeat, a_cc.plan_cells, spec, cost, start, goal)
             t_un, r_un = best_of(repeat, a_unit.plan_cells, spec, cost, start, goal)
             t_py, p_py = best_of(
                 repeat, pyastar2d.astar_path, weights, start, goal, allow_diagonal=True
@@ -128,8 +137,9 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
             else:
                 dj, agree = "skipped", "-"
             print(
-                f"| {n}^2 {label} | {t_sq:.1f} | {t_un:.1f} | {t_py:.1f} | "
-                f"{t_sq / t_py:.2f} | {t_un / t_py:.2f} | {dj} | {agree} | {r_sq.expansions} |"
+                f"| {n}^2 {label} | {t_sq:.1f} | {t_cc:.1f} | {t_un:.1f} | {t_py:.1f} | "
+                f"{t_sq / t_py:.2f} | {t_cc / t_py:.2f} | {t_un / t_py:.2f} | {dj} | {agree} "
+                f"| {r_sq.expansions} |"
             )
 
 

@@ -1,0 +1,49 @@
+"""Planning on 2D costmaps: A*, D* Lite, RRT*, path smoothing, Regulated Pure Pursuit and a
+closed-loop driver.
+
+Arrays in, arrays out: float cost arrays ``[nx, ny]`` on a :class:`mapping.grid.GridSpec`
+(``np.inf`` = impassable; :func:`planning.costs.nav2_to_cost` converts Nav2 ``uint8``),
+world poses ``(x, y, yaw)`` in metres and radians. Nothing here imports the simulator.
+"""
+
+from planning.astar import AStarPlanner, path_cost
+from planning.config import (
+    DriverConfig,
+    FollowerConfig,
+    GridPlannerConfig,
+    PlanningConfig,
+    make_driver,
+    make_follower,
+)
+from planning.costs import nav2_to_cost, validate_cost
+from planning.driver import AStarDriver, DriveCommand, DriverStatus
+from planning.dstar_lite import DStarLite
+from planning.follower import RegulatedPurePursuit
+from planning.result import OutsideMapError, PlanResult
+from planning.rrt import RRTStarPlanner
+from planning.smoothing import line_of_sight, resample_path, shortcut_path, smooth_path
+
+__all__ = [
+    "AStarDriver",
+    "AStarPlanner",
+    "DStarLite",
+    "DriveCommand",
+    "DriverConfig",
+    "DriverStatus",
+    "FollowerConfig",
+    "GridPlannerConfig",
+    "OutsideMapError",
+    "PlanResult",
+    "PlanningConfig",
+    "RRTStarPlanner",
+    "RegulatedPurePursuit",
+    "line_of_sight",
+    "make_driver",
+    "make_follower",
+    "nav2_to_cost",
+    "path_cost",
+    "resample_path",
+    "shortcut_path",
+    "smooth_path",
+    "validate_cost",
+]

@@ -234,6 +234,24 @@ def to_occupancy_grid_data(costmap: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out.T).ravel()
 
 
+def occupancy_to_grid_data(probability: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """nav_msgs/OccupancyGrid ``data`` from an occupancy map ``[nx, ny]`` (indexed [ix, iy]).
+
+    ``round(100 * p)`` (0..100) where known, -1 where unknown; row-major with x fastest:
+    ``data[iy * nx + ix]``.
+
+    Returns:
+        ``[nx * ny]`` int8.
+    """
+    p = np.asarray(probability, dtype=np.float64)
+    k = np.asarray(known, dtype=bool)
+    if p.ndim != 2 or k.shape != p.shape:
+        raise ValueError(f"probability and known must be 2D of one shape, got {p.shape}, {k.shape}")
+    out = np.rint(np.clip(np.nan_to_num(p, nan=0.5), 0.0, 1.0) * 100.0).astype(np.int8)
+    out[~k] = -1
+    return np.ascontiguousarray(out.T).ravel()
+
+
 def from_occupancy_grid_data(data: np.ndarray, width: int, height: int) -> np.ndarray:
     """Inverse layout of :func:`to_occupancy_grid_data`: int8 ``[width * height]`` (x
     fastest) -> int8 ``[nx, ny]`` indexed [ix, iy]."""

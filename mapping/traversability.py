@@ -99,17 +99,26 @@ def _recompute_kernel(
                 sx = sy = sz = sxx = sxy = syy = sxz = syz = szz = 0.0
                 z0 = 0.0
                 have_ref = False
+                zlo = np.inf
+                zhi = -np.inf
                 for a in range(max(i - rs, 0), min(i + rs + 1, nx)):
+                    in_step_x = abs(a - i) <= rh
                     for b in range(max(j - rs, 0), min(j + rs + 1, ny)):
                         q = a * ny + b
                         if count[q] == 0:
                             continue
+                        zq = mean[q]
+                        if in_step_x and abs(b - j) <= rh:
+                            if zq < zlo:
+                                zlo = zq
+                            if zq > zhi:
+                                zhi = zq
                         if not have_ref:
-                            z0 = mean[q]
+                            z0 = zq
                             have_ref = True
                         x = (a - i) * res
                         y = (b - j) * res
-                        z = mean[q] - z0
+                        z = zq - z0
                         n += 1.0
                         sx += x
                         sy += y
@@ -151,19 +160,6 @@ def _recompute_kernel(
                         s_val = math.atan(math.sqrt(bx * bx + cy * cy))
                         sse = szz - (a0 * sz + bx * sxz + cy * syz)
                         r_val = math.sqrt(max(sse, 0.0) / n)
-                # step over the step window
-                zlo = np.inf
-                zhi = -np.inf
-                for a in range(max(i - rh, 0), min(i + rh + 1, nx)):
-                    for b in range(max(j - rh, 0), min(j + rh + 1, ny)):
-                        q = a * ny + b
-                        if count[q] == 0:
-                            continue
-                        zq = mean[q]
-                        if zq < zlo:
-                            zlo = zq
-                        if zq > zhi:
-                            zhi = zq
                 if zhi < zlo:
                     h_val = 0.0
                 elif count[k] > 0:
@@ -200,10 +196,11 @@ def _recompute_kernel(
                 else:
                     c_val = 1.0 - tsum / wsum
                     c_val = min(max(c_val, 0.0), 1.0)
+                # report a change only when it shows in the graded (Nav2) cost
                 if (
                     lethal[k] != is_lethal
                     or unknown[k] != is_unknown
-                    or cost[k] != np.float32(c_val)
+                    or round(cost[k] * 252.0) != round(c_val * 252.0)
                 ):
                     changed[n_changed] = k
                     n_changed += 1
@@ -269,6 +266,11 @@ class TraversabilityMap:
         res = grid.resolution
         self.slope_radius_cells = max(1, int(round(slope_window_radius / res)))
         self.step_radius_cells = max(1, int(round(step_window_radius / res)))
+        if self.step_radius_cells > self.slope_radius_cells:
+            raise ValueError(
+                f"step_window_radius ({step_window_radius!r}) must not exceed "
+                f"slope_window_radius ({slope_window_radius!r})"
+            )
         self.critical = np.array([slope_critical, roughness_critical, step_critical], dtype=float)
         self.weights = w
         self.min_cells = int(min_cells)
@@ -307,7 +309,8 @@ class TraversabilityMap:
             labels: ``[nx, ny]`` majority label per cell (-1 none) or None.
 
         Returns:
-            Flat indices of the cells whose cost, lethal or unknown state changed.
+            Flat indices of the cells whose lethal or unknown state, or graded cost
+            ``round(252 * cost)``, changed.
         """
         shape = self.grid.shape
         for name, a in (

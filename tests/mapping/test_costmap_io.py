@@ -19,6 +19,7 @@ from mapping.costmap import (
     grade_cost,
     inflate,
     load_map_server,
+    occupancy_to_grid_data,
     save_map_server,
     to_occupancy_grid_data,
 )
@@ -155,6 +156,14 @@ def test_occupancy_grid_data_layout():
     np.testing.assert_array_equal(from_occupancy_grid_data(data, 4, 3).shape, (4, 3))
     back = from_occupancy_grid_data(data, 4, 3)
     assert back[1, 0] == 100 and back[3, 2] == -1
+
+
+def test_occupancy_grid_from_probability():
+    p = np.array([[0.12, 0.5, 0.97], [0.3, 0.7, 0.0]])  # nx = 2, ny = 3
+    known = np.array([[True, False, True], [True, True, True]])
+    data = occupancy_to_grid_data(p, known)
+    np.testing.assert_array_equal(data, [12, 30, -1, 70, 97, 0])
+    assert data.dtype == np.int8
 
 
 def test_npz_round_trip_and_errors(tmp_path):

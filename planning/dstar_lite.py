@@ -49,115 +49,103 @@ def _h(a, b, ny, diag_step, h_scale):
     return h_scale * octile(a // ny - b // ny, a % ny - b % ny, diag_step)
 
 
-# ---------------------------------------------------------------- indexed heap
+# ---------------------------------------------------------------- lazy 4-ary heap
+# Entries (k1, k2, node) are pushed whenever a cell becomes or stays inconsistent and are
+# never removed in place: a popped entry is stale if the cell is consistent or its
+# min(g, rhs) is no longer the entry's k2 (every such change pushed a fresh entry).
 @njit(cache=True)
 def _key_less(a1, a2, b1, b2):
     return a1 < b1 or (a1 == b1 and a2 < b2)
 
 
 @njit(cache=True)
-def _sift_up(k1, k2, hn, pos, i):
-    a1 = k1[i]
-    a2 = k2[i]
-    n = hn[i]
+def _push(k1, k2, hn, meta, a1, a2, n):
+    i = meta[0]
+    meta[0] = i + 1
     while i > 0:
-        p = (i - 1) >> 1
+        p = (i - 1) >> 2
         if _key_less(a1, a2, k1[p], k2[p]):
             k1[i] = k1[p]
             k2[i] = k2[p]
             hn[i] = hn[p]
-            pos[hn[i]] = i
             i = p
         else:
             break
     k1[i] = a1
     k2[i] = a2
     hn[i] = n
-    pos[n] = i
 
 
 @njit(cache=True)
-def _sift_down(k1, k2, hn, pos, i, size):
+def _sift_down(k1, k2, hn, i, size):
     a1 = k1[i]
     a2 = k2[i]
     n = hn[i]
     while True:
-        c = 2 * i + 1
+        c = 4 * i + 1
         if c >= size:
             break
-        if c + 1 < size and _key_less(k1[c + 1], k2[c + 1], k1[c], k2[c]):
-            c += 1
+        e = min(c + 4, size)
+        for q in range(c + 1, e):
+            if _key_less(k1[q], k2[q], k1[c], k2[c]):
+                c = q
         if _key_less(k1[c], k2[c], a1, a2):
             k1[i] = k1[c]
             k2[i] = k2[c]
             hn[i] = hn[c]
-            pos[hn[i]] = i
             i = c
         else:
             break
     k1[i] = a1
     k2[i] = a2
     hn[i] = n
-    pos[n] = i
 
 
 @njit(cache=True)
-def _heap_set(k1, k2, hn, pos, meta, n, a1, a2):
-    """Insert ``n`` with key (a1, a2) or change its key if already queued."""
-    i = pos[n]
-    if i < 0:
-        i = meta[0]
-        meta[0] += 1
-        k1[i] = a1
-        k2[i] = a2
-        hn[i] = n
-        pos[n] = i
-        _sift_up(k1, k2, hn, pos, i)
-        return
-    up = _key_less(a1, a2, k1[i], k2[i])
-    k1[i] = a1
-    k2[i] = a2
-    if up:
-        _sift_up(k1, k2, hn, pos, i)
-    else:
-        _sift_down(k1, k2, hn, pos, i, meta[0])
+def _pop(k1, k2, hn, meta):
+    top = hn[0]
+    size = meta[0] - 1
+    meta[0] = size
+    if size > 0:
+        k1[0] = k1[size]
+        k2[0] = k2[size]
+        hn[0] = hn[size]
+        _sift_down(k1, k2, hn, 0, size)
+    return top
 
 
 @njit(cache=True)
-def _heap_remove(k1, k2, hn, pos, meta, n):
-    i = pos[n]
-    if i < 0:
-        return
-    pos[n] = -1
-    meta[0] -= 1
-    last = meta[0]
-    if i == last:
-        return
-    b1 = k1[last]
-    b2 = k2[last]
-    m = hn[last]
-    up = _key_less(b1, b2, k1[i], k2[i])
-    k1[i] = b1
-    k2[i] = b2
-    hn[i] = m
-    pos[m] = i
-    if up:
-        _sift_up(k1, k2, hn, pos, i)
-    else:
-        _sift_down(k1, k2, hn, pos, i, last)
+def _compact(k1, k2, hn, meta, g, rhs, mark, ny, stx, sty, km, diag_step, h_scale):
+    """Keep one entry, with its current key, per inconsistent cell; then heapify."""
+    size = meta[0]
+    w = 0
+    for i in range(size):
+        u = hn[i]
+        if g[u] != rhs[u] and mark[u] == 0:
+            mark[u] = 1
+            m = min(g[u], rhs[u])
+            ux = u // ny
+            uy = u - ux * ny
+            k1[w] = m + h_scale * octile(ux - stx, uy - sty, diag_step) + km
+            k2[w] = m
+            hn[w] = u
+            w += 1
+    for i in range(w):
+        mark[hn[i]] = 0
+    meta[0] = w
+    for i in range((w - 2) // 4, -1, -1):
+        _sift_down(k1, k2, hn, i, w)
 
 
 # ---------------------------------------------------------------- D* Lite core
 @njit(cache=True)
-def _update_vertex(u, ux, uy, g, rhs, k1, k2, hn, pos, meta, stx, sty, km, diag_step, h_scale):
+def _update_vertex(u, ux, uy, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale):
     gu = g[u]
     ru = rhs[u]
     if gu != ru:
         m = min(gu, ru)
         h = h_scale * octile(ux - stx, uy - sty, diag_step)
-        _heap_set(k1, k2, hn, pos, meta, u, m + h + km, m)
-    elif pos[u] >= 0:
-        _heap_remove(k1, k2, hn, pos, meta, u)
+        _push(k1, k2, hn, meta, m + h + km, m, u)
 
 
 @njit(cache=True)
@@ -206,12 +194,15 @@ def _pred_edge(flat, ny, sx, sy, ux, uy, cu, diag_step, cc):
 
 @njit(cache=True)
 def _compute_shortest_path(
-    flat, nx, ny, g, rhs, k1, k2, hn, pos, meta, start, goal, km, w, res, diag_step, cc, h_scale
+    flat, nx, ny, g, rhs, k1, k2, hn, meta, mark, start, goal, km, w, res, diag_step, cc, h_scale
 ):
     stx = start // ny
     sty = start % ny
     expansions = 0
+    cap = hn.size
     while meta[0] > 0:
+        if meta[0] + 9 > cap:
+            _compact(k1, k2, hn, meta, g, rhs, mark, ny, stx, sty, km, diag_step, h_scale)
         s_min = min(g[start], rhs[start])
         ks1 = s_min + km  # h(start, start) == 0
         t1 = k1[0]
@@ -222,20 +213,25 @@ def _compute_shortest_path(
         tol = 1e-9 * max(1.0, abs(ks1))
         if not (t1 <= ks1 + tol or rhs[start] != g[start]):
             break
-        u = hn[0]
-        m = min(g[u], rhs[u])
+        u = _pop(k1, k2, hn, meta)
+        gu0 = g[u]
+        ru0 = rhs[u]
+        if gu0 == ru0:
+            continue  # stale: consistent now
+        m = min(gu0, ru0)
+        if m != t2:
+            continue  # stale: a fresher entry was pushed when min(g, rhs) changed
         ux = u // ny
         uy = u - ux * ny
         n1 = m + h_scale * octile(ux - stx, uy - sty, diag_step) + km
-        if _key_less(t1, t2, n1, m):
-            _heap_set(k1, k2, hn, pos, meta, u, n1, m)
+        if n1 > t1 + tol:
+            _push(k1, k2, hn, meta, n1, m, u)  # km or the start moved: re-key
             continue
         expansions += 1
         cost_u = flat[u]
         cu = res * (1.0 + w * cost_u) if cost_u < np.inf else np.inf
         if g[u] > rhs[u]:
             g[u] = rhs[u]
-            _heap_remove(k1, k2, hn, pos, meta, u)
             gu = g[u]
             for dx in range(-1, 2):
                 sx = ux + dx
@@ -261,7 +257,6 @@ def _compute_shortest_path(
                                 k1,
                                 k2,
                                 hn,
-                                pos,
                                 meta,
                                 stx,
                                 sty,
@@ -295,7 +290,7 @@ def _compute_shortest_path(
                                 sx, sy, flat, nx, ny, g, w, res, diag_step, cc
                             )[0]
                     _update_vertex(
-                        s, sx, sy, g, rhs, k1, k2, hn, pos, meta, stx, sty, km, diag_step, h_scale
+                        s, sx, sy, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale
                     )
     return expansions
 
@@ -320,7 +315,6 @@ def _apply_changes(
     k1,
     k2,
     hn,
-    pos,
     meta,
     start,
     goal,
@@ -412,6 +406,20 @@ def _apply_changes(
                         full[nf] = s
                         nf += 1
                     mark[s] = 1
+    if meta[0] + nf > hn.size:
+        # Marks are in use here; _compact needs them clear, so clear and re-mark after.
+        for i in range(nf):
+            t = full[i]
+            full[i] = t if mark[t] == 1 else -t - 1  # remember the kind in the sign
+            mark[t] = 0
+        _compact(k1, k2, hn, meta, g, rhs, mark, ny, stx, sty, km, diag_step, h_scale)
+        for i in range(nf):
+            t = full[i]
+            if t >= 0:
+                mark[t] = 1
+            else:
+                full[i] = -t - 1
+                mark[-t - 1] = 2
     # Pass 3: full recomputation where needed (mark 1), one queue update per cell.
     n_full = 0
     for i in range(nf):
@@ -422,7 +430,7 @@ def _apply_changes(
             rhs[s] = _best_successor(sx, sy, flat, nx, ny, g, w, res, diag_step, cc)[0]
             n_full += 1
         mark[s] = 0
-        _update_vertex(s, sx, sy, g, rhs, k1, k2, hn, pos, meta, stx, sty, km, diag_step, h_scale)
+        _update_vertex(s, sx, sy, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
     return n_full
 
 
@@ -524,10 +532,10 @@ class DStarLite:
         self._goal = self.goal_cell[0] * ny + self.goal_cell[1]
         self._g = np.full(n, np.inf)
         self._rhs = np.full(n, np.inf)
-        self._k1 = np.empty(n)
-        self._k2 = np.empty(n)
-        self._hn = np.empty(n, np.int64)
-        self._pos = np.full(n, -1, np.int64)
+        # Lazy heap: compacted in place when full, so 2 entries per cell always suffice.
+        self._k1 = np.empty(2 * n + 16)
+        self._k2 = np.empty(2 * n + 16)
+        self._hn = np.empty(2 * n + 16, np.int64)
         self._meta = np.zeros(1, np.int64)
         self._mark = np.zeros(n, np.uint8)
         self._diff_buf = np.empty(n, np.int64)
@@ -535,10 +543,7 @@ class DStarLite:
         self._last: int | None = None
         self._start = self._goal
         self._rhs[self._goal] = 0.0
-        _heap_set(
-            self._k1, self._k2, self._hn, self._pos, self._meta, self._goal, 0.0, 0.0
-        )  # key fixed up by the first plan(): start unknown yet
-        self._needs_rekey = True
+        self._needs_rekey = True  # the goal is queued by the first move_start()
 
     # ------------------------------------------------------------ helpers
     def _check_floor(self, values: np.ndarray, name: str) -> None:
@@ -570,11 +575,11 @@ class DStarLite:
         ny = self.spec.shape[1]
         s = ix * ny + iy
         if self._needs_rekey:
-            # First start: give the goal its proper key.
+            # First start: queue the goal with its key [h(start, goal); 0].
             self._start = s
             self._last = s
             h = _h(s, self._goal, ny, self.diag_step, self._h_scale)
-            _heap_set(self._k1, self._k2, self._hn, self._pos, self._meta, self._goal, h, 0.0)
+            _push(self._k1, self._k2, self._hn, self._meta, h, 0.0, self._goal)
             self._needs_rekey = False
             return
         if s != self._start:
@@ -646,7 +651,6 @@ class DStarLite:
                 self._k1,
                 self._k2,
                 self._hn,
-                self._pos,
                 self._meta,
                 self._start,
                 self._goal,
@@ -686,8 +690,8 @@ class DStarLite:
             self._k1,
             self._k2,
             self._hn,
-            self._pos,
             self._meta,
+            self._mark,
             self._start,
             self._goal,
             self._km,

@@ -120,3 +120,29 @@ def test_world_api_snapping_and_errors():
         dstar.update_costs(np.array([[0, 0]]), np.array([np.nan]))
     with pytest.raises(ValueError, match="new_cost has shape"):
         dstar.update_cost_array(np.zeros((8, 9)))
+
+
+def test_long_update_sequence_exercises_queue_compaction():
+    # Many rounds on a small grid overflow the lazy queue (2 entries per cell) repeatedly.
+    rng = np.random.default_rng(42)
+    spec = GridSpec((0.0, 0.0), 0.5, (6, 7))
+    cost = rng.random((6, 7))
+    goal = (5, 6)
+    dstar = DStarLite(spec, cost, goal, goal_is_cell=True, cost_weight=2.0)
+    capacity = dstar._hn.size
+    max_queued = 0
+    for _ in range(300):
+        k = int(rng.integers(1, 15))
+        cells = np.stack([rng.integers(0, 6, k), rng.integers(0, 7, k)], axis=1)
+        vals = rng.random(k) * 3.0
+        vals[rng.random(k) < 0.2] = np.inf
+        dstar.update_costs(cells, vals)
+        cost[cells[:, 0], cells[:, 1]] = vals
+        dstar.update_costs(np.array([goal]), np.array([0.0]))
+        cost[goal] = 0.0
+        start = (int(rng.integers(6)), int(rng.integers(7)))
+        if not np.isfinite(cost[start]):
+            continue
+        max_queued = max(max_queued, int(dstar._meta[0]))
+        check_against_astar(dstar, spec, cost, start, False, False, 2.0)
+    assert max_queued <= capacity

@@ -24,7 +24,7 @@ OVERHEAD = 2
 
 @njit(cache=True)
 def _segment_kernel(
-    points, lower, cell, nx, ny, tan_slope, obstacle_height, clearance_height, cls, height
+    points, hit, lower, cell, nx, ny, tan_slope, obstacle_height, clearance_height, cls, height
 ):
     n = points.shape[0]
     zmin = np.full(nx * ny, np.inf)
@@ -33,6 +33,10 @@ def _segment_kernel(
     cx = np.empty(n, np.int64)
     cy = np.empty(n, np.int64)
     for i in range(n):
+        if not hit[i]:
+            cx[i] = -1
+            cy[i] = -1
+            continue
         gx = np.floor((points[i, 0] - lower[0]) / cell)
         gy = np.floor((points[i, 1] - lower[1]) / cell)
         if gx >= 0 and gx < nx and gy >= 0 and gy < ny:
@@ -110,14 +114,10 @@ def segment_ground(
     height = np.zeros(n, dtype=np.float64)
     nx = max(1, int(np.ceil(float(extent_xy[0]) / cell_size)))
     ny = max(1, int(np.ceil(float(extent_xy[1]) / cell_size)))
-    sel = np.arange(n) if hit is None else np.flatnonzero(hit)
-    if sel.size == 0:
-        return cls, height
-    sub = pts[sel] if sel.size != n else pts
-    c_sub = np.zeros(sub.shape[0], dtype=np.int8)
-    h_sub = np.zeros(sub.shape[0], dtype=np.float64)
+    hit_a = np.ones(n, dtype=np.bool_) if hit is None else np.ascontiguousarray(hit, dtype=bool)
     _segment_kernel(
-        sub,
+        pts,
+        hit_a,
         np.asarray(lower_xy, dtype=np.float64),
         float(cell_size),
         nx,
@@ -125,9 +125,7 @@ def segment_ground(
         float(np.tan(max_ground_slope)),
         float(obstacle_height),
         float(clearance_height),
-        c_sub,
-        h_sub,
+        cls,
+        height,
     )
-    cls[sel] = c_sub
-    height[sel] = h_sub
     return cls, height

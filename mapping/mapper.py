@@ -21,6 +21,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from mapping.config import MapperConfig
 from mapping.costmap import Costmap2D
@@ -32,6 +33,52 @@ from mapping.occupancy import LogOddsModel, OccupancyGrid2D, VoxelGrid3D
 from mapping.scan import UpdateStats, validate_scan
 from mapping.semantic import SemanticGrid2D
 from mapping.traversability import TraversabilityMap
+
+
+@njit(cache=True)
+def _select_returns(
+    points,
+    origin,
+    hit,
+    classes,
+    labels,
+    has_labels,
+    min_range,
+    max_range,
+    surface,
+    exclude_overhead,
+):
+    """Split the returns: rows for the elevation map and rows for the 2D semantics.
+
+    A return is a ``hit`` inside ``(min_range, max_range]``. Elevation takes the returns
+    whose label is a surface label (all, without labels) and, if ``exclude_overhead``,
+    not overhead; semantics takes the labelled returns that are not overhead.
+    """
+    n = points.shape[0]
+    elev = np.empty(n, np.int64)
+    sem = np.empty(n if has_labels else 0, np.int64)
+    ne = 0
+    ns = 0
+    for i in range(n):
+        if not hit[i]:
+            continue
+        dx = points[i, 0] - origin[0]
+        dy = points[i, 1] - origin[1]
+        dz = points[i, 2] - origin[2]
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if r <= min_range or r > max_range:
+            continue
+        overhead = classes[i] == OVERHEAD
+        if has_labels and not overhead:
+            sem[ns] = i
+            ns += 1
+        if exclude_overhead and overhead:
+            continue
+        if has_labels and not surface[labels[i]]:
+            continue
+        elev[ne] = i
+        ne += 1
+    return elev[:ne], sem[:ns]
 
 
 @dataclass
@@ -300,23 +347,31 @@ class Mapper:
             timings["occupancy2d"] = time.perf_counter() - t
 
         # returns that measure something at their end point
-        rng = np.linalg.norm(scan.points_world - scan.origin_world, axis=1)
-        ret = scan.hit & (rng > self.min_range) & (rng <= self.max_range)
-        ret_low = ret & (classes != OVERHEAD) if self.exclude_overhead else ret
+        has_labels = scan.labels is not None
+        elev_rows, sem_rows = _select_returns(
+            scan.points_world,
+            scan.origin_world,
+            scan.hit,
+            classes,
+            scan.labels if has_labels else np.zeros(0, np.int64),
+            has_labels,
+            self.min_range,
+            self.max_range,
+            self.surface_labels,
+            self.exclude_overhead,
+        )
 
         if self.elevation is not None:
             t = time.perf_counter()
-            sel = ret_low
-            if scan.labels is not None:
-                sel = sel & self.surface_labels[scan.labels]
-            stats.elevation_points = int(np.count_nonzero(sel))
-            touched.append(self.elevation.insert(scan.points_world[sel], scan.origin_world))
+            stats.elevation_points = int(elev_rows.size)
+            touched.append(self.elevation.insert(scan.points_world[elev_rows], scan.origin_world))
             timings["elevation"] = time.perf_counter() - t
 
-        if self.semantics2d is not None and scan.labels is not None:
+        if self.semantics2d is not None and has_labels:
             t = time.perf_counter()
-            sel = ret & (classes != OVERHEAD)
-            touched.append(self.semantics2d.insert(scan.points_world[sel], scan.labels[sel]))
+            touched.append(
+                self.semantics2d.insert(scan.points_world[sem_rows], scan.labels[sem_rows])
+            )
             timings["semantics2d"] = time.perf_counter() - t
 
         if self.traversability is not None:

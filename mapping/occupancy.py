@@ -441,10 +441,10 @@ class VoxelGrid3D(_LogOddsGrid):
         )
         if shift == (0, 0, 0):
             return shift
-        self._logodds = _shift(self._logodds.reshape(self._spec.shape), shift, 0).ravel()
-        self._stamp = _shift(self._stamp.reshape(self._spec.shape), shift, 0).ravel()
-        counts = self._counts.reshape(self._spec.shape + (self._counts.shape[1],))
-        self._counts = _shift(counts, shift, 0).reshape(self._counts.shape)
+        shape = self._spec.shape
+        _shift_inplace(self._logodds.reshape(shape), shift)
+        _shift_inplace(self._stamp.reshape(shape), shift)
+        _shift_inplace(self._counts.reshape(shape + (self._counts.shape[1],)), shift)
         self._spec = self._spec.with_origin(new_origin)
         return shift
 
@@ -625,19 +625,18 @@ class VoxelGrid3D(_LogOddsGrid):
         return int(super().nbytes + self._counts.nbytes)
 
 
-def _shift(arr: np.ndarray, shift: tuple[int, ...], fill) -> np.ndarray:
-    """Array content moved by ``-shift`` cells on the first axes: new[i] = old[i + shift]."""
-    out = np.full_like(arr, fill)
-    src = []
-    dst = []
+def _shift_inplace(arr: np.ndarray, shift: tuple[int, ...]) -> None:
+    """In place on the first ``len(shift)`` axes: ``new[i] = old[i + shift]``, zero where
+    the source lies outside (numpy handles the overlapping copy)."""
+    src, dst = [], []
     for s, n in zip(shift, arr.shape, strict=False):
         if abs(s) >= n:
-            return out
-        if s >= 0:
-            src.append(slice(s, n))
-            dst.append(slice(0, n - s))
-        else:
-            src.append(slice(0, n + s))
-            dst.append(slice(-s, n))
-    out[tuple(dst)] = arr[tuple(src)]
-    return out
+            arr[...] = 0
+            return
+        src.append(slice(s, n) if s >= 0 else slice(0, n + s))
+        dst.append(slice(0, n - s) if s >= 0 else slice(-s, n))
+    arr[tuple(dst)] = arr[tuple(src)]
+    for axis, (s, n) in enumerate(zip(shift, arr.shape, strict=False)):
+        if s:
+            vacated = slice(n - s, n) if s > 0 else slice(0, -s)
+            arr[(slice(None),) * axis + (vacated,)] = 0

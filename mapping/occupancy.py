@@ -324,7 +324,9 @@ class OccupancyGrid2D(_LogOddsGrid):
         """Update from one scan.
 
         Args:
-            points_world: ``[N, 3]`` endpoints, metres, world frame.
+            points_world: ``[N, 3]`` endpoints, metres, world frame; or an already
+                validated :class:`mapping.scan.Scan`, whose origin, labels and hit flags
+                are then used instead of the next three arguments.
             origin_world: ``[3]`` sensor origin, metres, world frame.
             labels: Unused by the geometric map; accepted for a uniform interface.
             max_range: Override of the configured max range, metres.
@@ -407,7 +409,8 @@ class VoxelGrid3D(_LogOddsGrid):
         super().__init__(spec, model or LogOddsModel(), max_range, min_range)
         self._spec = spec.with_origin(self._window_origin(np.asarray(center_world, float)))
         self.num_labels = int(num_labels)
-        self._counts = np.zeros((spec.size, max(self.num_labels, 1)), dtype=np.uint8)
+        # [cells, labels]; a single all-zero row per voxel is not stored without labels
+        self._counts = np.zeros((spec.size, self.num_labels), dtype=np.uint8)
 
     # ------------------------------------------------------------------ window
     def _window_origin(self, center_world: np.ndarray) -> tuple[float, float, float]:
@@ -444,7 +447,8 @@ class VoxelGrid3D(_LogOddsGrid):
         shape = self._spec.shape
         _shift_inplace(self._logodds.reshape(shape), shift)
         _shift_inplace(self._stamp.reshape(shape), shift)
-        _shift_inplace(self._counts.reshape(shape + (self._counts.shape[1],)), shift)
+        if self.num_labels:
+            _shift_inplace(self._counts.reshape(shape + (self.num_labels,)), shift)
         self._spec = self._spec.with_origin(new_origin)
         return shift
 
@@ -461,7 +465,9 @@ class VoxelGrid3D(_LogOddsGrid):
         """Update from one scan.
 
         Args:
-            points_world: ``[N, 3]`` endpoints, metres, world frame.
+            points_world: ``[N, 3]`` endpoints, metres, world frame; or an already
+                validated :class:`mapping.scan.Scan`, whose origin, labels and hit flags
+                are then used instead of the next three arguments.
             origin_world: ``[3]`` sensor origin, metres, world frame.
             labels: ``[N]`` label ids in ``[0, num_labels)`` (optional).
             max_range: Override of the configured max range, metres.
@@ -519,12 +525,14 @@ class VoxelGrid3D(_LogOddsGrid):
     @property
     def class_counts(self) -> np.ndarray:
         """``[nx, ny, nz, num_labels]`` uint8 label counts (read-only view)."""
-        v = self._counts.reshape(self._spec.shape + (self._counts.shape[1],)).view()
+        v = self._counts.reshape(self._spec.shape + (self.num_labels,)).view()
         v.flags.writeable = False
         return v
 
     def labels(self) -> np.ndarray:
         """int16 majority label per voxel, -1 where not occupied or never labelled."""
+        if not self.num_labels:
+            return np.where(self.occupied(), 0, -1).astype(np.int16)
         lab = majority_label(self._counts).reshape(self._spec.shape)
         lab[~self.occupied()] = -1
         return lab
@@ -537,6 +545,8 @@ class VoxelGrid3D(_LogOddsGrid):
         occ = np.flatnonzero((self._logodds > np.float32(self.model.l_occ)) & (self._stamp != 0))
         idx = np.stack(np.unravel_index(occ, self._spec.shape), axis=1)
         centers = self._spec.lower + (idx + 0.5) * self._spec.resolution
+        if not self.num_labels:
+            return centers, np.zeros(occ.size, dtype=np.int64)
         lab = majority_label(self._counts[occ]).astype(np.int64)
         lab[lab < 0] = 0
         return centers, lab

@@ -29,6 +29,9 @@ from numba import njit
 
 from mapping.grid import GridSpec
 
+#: Returns higher or lower than this (metres, world z) are not fused.
+MAX_ABS_HEIGHT = 1.0e5
+
 
 @njit(cache=True)
 def _fuse_kernel(
@@ -69,6 +72,8 @@ def _fuse_kernel(
         dz = z - origin[2]
         sd = sigma0 + sigma_r * np.sqrt(dx * dx + dy * dy + dz * dz)
         vm = sd * sd
+        if not (abs(z) <= MAX_ABS_HEIGHT and vm < np.inf):
+            continue  # non-physical height: never fused
         if stamp[k] != scan_id:
             stamp[k] = scan_id
             touched[n_touched] = k

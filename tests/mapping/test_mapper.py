@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from mapping.config import MapperConfig
 from mapping.costmap import LETHAL_OBSTACLE
@@ -197,3 +200,40 @@ def test_config_yaml(tmp_path):
     path.write_text("elevation:\n  enabled: false\n")
     with pytest.raises(ValueError, match="elevation"):
         MapperConfig.from_yaml(path)
+
+
+@given(
+    arrays(
+        np.float64,
+        st.tuples(st.integers(0, 30), st.just(3)),
+        elements=st.one_of(
+            st.floats(-20, 20),
+            st.sampled_from([np.nan, np.inf, -np.inf, 1e300, -1e300, 1e150, 0.0]),
+        ),
+    ),
+    st.lists(st.floats(-5, 5), min_size=3, max_size=3),
+)
+@settings(max_examples=30, deadline=None)
+def test_property_no_nan_in_any_layer(points, origin):
+    m = Mapper.from_config(small_config(), GRID)
+    labels = np.arange(points.shape[0]) % 9
+    hit = np.arange(points.shape[0]) % 4 != 0
+    for _ in range(2):
+        m.update(points, np.array(origin), labels=labels, hit=hit)
+    for arr in (
+        m.occupancy2d.logodds,
+        m.voxels.logodds,
+        m.elevation.mean,
+        m.elevation.variance,
+        m.elevation.min,
+        m.elevation.max,
+        m.traversability.cost,
+        m.traversability.slope,
+        m.traversability.roughness,
+        m.traversability.step,
+    ):
+        assert np.isfinite(arr).all()
+    assert np.all((m.traversability.cost >= 0) & (m.traversability.cost <= 1))
+    lo = m.occupancy2d.logodds
+    assert lo.min() >= np.float32(m.occupancy2d.model.l_min) - 1e-6
+    assert lo.max() <= np.float32(m.occupancy2d.model.l_max) + 1e-6

@@ -104,6 +104,14 @@ def test_higher_surface_replaces_lower_gated_out():
     assert elev.min[c] == 0.0 and elev.max[c] == 0.5
 
 
+def test_non_physical_heights_never_fused():
+    elev = ElevationMap(GRID)
+    pts = np.array([[1.0, 1.0, 1e300], [1.0, 1.0, -1e150], [1.0, 1.0, 2e5], [2.0, 2.0, 0.5]])
+    touched = elev.insert(pts, np.zeros(3))
+    assert len(touched) == 1 and elev.count.sum() == 1
+    assert np.isfinite(elev.mean).all() and np.isfinite(elev.variance).all()
+
+
 def test_insert_reports_changed_cells_only():
     elev = ElevationMap(GRID, change_epsilon=0.01)
     origin = np.zeros(3)

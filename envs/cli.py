@@ -119,6 +119,67 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return _cmd_run(args)
 
 
+def _scenario_job(job):
+    from envs.scenario import run_scenario
+
+    name, index, out, record = job
+    return run_scenario(name, index, out=out, record=record)
+
+
+def _scenario_jobs(names, driver, out, record):
+    from envs.scenario import load_scenario
+
+    jobs = []
+    for name in names:
+        sc = load_scenario(name)
+        picked = [i for i, r in enumerate(sc.runs) if driver in (None, r.driver.name)]
+        if not picked and driver is not None:
+            known = sorted({r.driver.name for r in sc.runs})
+            raise ValueError(f"scenario {name!r} has no run with driver {driver!r} ({known})")
+        jobs += [(name, i, out, record) for i in picked]
+    return jobs
+
+
+def _run_jobs(jobs, n_jobs):
+    from tqdm import tqdm
+
+    if n_jobs > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(n_jobs) as pool:
+            return list(tqdm(pool.imap(_scenario_job, jobs), total=len(jobs), desc="scenarios"))
+    return [_scenario_job(j) for j in tqdm(jobs, desc="scenarios")]
+
+
+def _cmd_scenario(args: argparse.Namespace) -> int:
+    from envs.scenario import list_scenarios, load_scenario, results_table
+
+    if args.action == "list":
+        for name in list_scenarios():
+            sc = load_scenario(name)
+            drivers = ", ".join(r.driver.name for r in sc.runs)
+            print(f"{name:<16} [{drivers}] {sc.description}")
+        return 0
+    if args.action == "run":
+        if not args.name:
+            raise ValueError("offroad scenario run needs a scenario NAME")
+        names = [args.name]
+    else:
+        names = list_scenarios()
+    traces = _run_jobs(
+        _scenario_jobs(names, args.driver, args.out, args.action == "run"), args.jobs
+    )
+    table = results_table(traces)
+    print(table)
+    if args.out:
+        from pathlib import Path
+
+        from mapping.atomic import atomic_write_bytes
+
+        atomic_write_bytes(Path(args.out) / "results.md", table.encode())
+    return 0 if all(t["passed"] for t in traces) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="offroad", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -172,6 +233,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--model", required=True, help="path to model.zip")
     ev.add_argument("--episodes", type=int, default=5)
     ev.set_defaults(func=_cmd_eval)
+
+    sc = sub.add_parser("scenario", help="scripted scenarios with expected outcomes")
+    sc.add_argument("action", choices=["list", "run", "run-all"])
+    sc.add_argument("name", nargs="?", help="scenario name or YAML path (for run)")
+    sc.add_argument("--driver", help="only the runs of this driver (astar, astar-occupancy)")
+    sc.add_argument("--out", default="out/scenarios", help="output folder (GIF, JSON, table)")
+    sc.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    sc.set_defaults(func=_cmd_scenario)
     return parser
 
 

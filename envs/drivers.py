@@ -51,11 +51,21 @@ class AStarDriver:
     Args:
         env: The (possibly wrapped) ``OffRoadNavEnv``.
         config: Planning configuration (planner, follower, driver sections).
+        costs: ``"traversability"`` (default) or ``"occupancy"``: plan on occupancy alone,
+            where every LiDAR-occupied cell is an obstacle and slopes are invisible.
     """
 
-    def __init__(self, env, config: PlanningConfig | None = None) -> None:
+    def __init__(
+        self, env, config: PlanningConfig | None = None, costs: str = "traversability"
+    ) -> None:
+        from envs.maps import COSTMAP_SOURCES
+
+        if costs not in COSTMAP_SOURCES:
+            raise ValueError(f"costs {costs!r} is not one of {list(COSTMAP_SOURCES)}")
         self.env = env.unwrapped
         self.driver = make_driver(config)
+        self.costs = costs
+        self.env.render_costs = costs
         self.last: DriveCommand | None = None
 
     def reset(self) -> None:
@@ -68,7 +78,7 @@ class AStarDriver:
 
     def act(self, obs, info) -> np.ndarray:
         env = self.env
-        grid, costmap = env.costmap()
+        grid, costmap = env.costmap(self.costs)
         pose = info["pose"]
         pose2d = np.array([pose[0], pose[1], pose[5]])
         speed = float(obs["state"][0]) if "state" in obs else None
@@ -110,11 +120,16 @@ class PolicyDriver:
 
 
 def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
-    """``"astar"``, ``"random"`` or ``"ppo:PATH"``; raises ``ValueError`` otherwise."""
+    """``"astar"``, ``"astar-occupancy"``, ``"random"`` or ``"ppo:PATH"``; raises
+    ``ValueError`` otherwise."""
     if name == "astar":
         return AStarDriver(env)
+    if name == "astar-occupancy":
+        return AStarDriver(env, costs="occupancy")
     if name == "random":
         return RandomDriver(seed)
     if name.startswith("ppo:"):
         return PolicyDriver(name[4:])
-    raise ValueError(f"driver {name!r} is not one of 'astar', 'random', 'ppo:PATH'")
+    raise ValueError(
+        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo:PATH'"
+    )

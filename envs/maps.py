@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from mapping.config import MapperConfig
+from mapping.costmap import grade_cost, inflate
 from mapping.grid import GridSpec
 from mapping.mapper import Mapper
 from sim.semantics import SemanticClass
@@ -23,7 +24,44 @@ def world_grid(world, resolution: float) -> GridSpec:
     return GridSpec.from_extent((xmin, ymin), (xmax, ymax), resolution)
 
 
-class GroundTruthMaps:
+COSTMAP_SOURCES = ("traversability", "occupancy")
+
+
+class _Costmaps:
+    """Nav2 costmaps from either source, the occupancy one cached per map update."""
+
+    def _init_costmaps(self, config: MapperConfig | None) -> None:
+        cm = (config or MapperConfig()).costmap
+        self._inflation = dict(
+            inscribed_radius=cm.inscribed_radius,
+            inflation_radius=cm.inflation_radius,
+            cost_scaling_factor=cm.cost_scaling_factor,
+        )
+        self._occ_costmap = None
+
+    def _invalidate(self) -> None:
+        self._occ_costmap = None
+
+    def costmap(self, source: str = "traversability") -> np.ndarray:
+        """``[nx, ny]`` uint8 Nav2 costs.
+
+        ``"traversability"``: graded traversability cost, lethal cells inflated.
+        ``"occupancy"``: occupancy only (occupied cells lethal and inflated, free cells 0,
+        never-observed cells unknown): the classical costmap that treats every LiDAR-
+        occupied cell (bushes too) as an obstacle and sees no slopes.
+        """
+        if source == "traversability":
+            return self._traversability_costmap()
+        if source != "occupancy":
+            raise ValueError(f"costmap source {source!r} is not one of {list(COSTMAP_SOURCES)}")
+        if self._occ_costmap is None:
+            occupied, known = self._occupied_known()
+            base = grade_cost(np.zeros(self.grid.shape), occupied, ~known)
+            self._occ_costmap = inflate(base, self.grid.resolution, **self._inflation)
+        return self._occ_costmap
+
+
+class GroundTruthMaps(_Costmaps):
     """Fully known maps computed once per episode from the world's geometry.
 
     Args:
@@ -41,6 +79,8 @@ class GroundTruthMaps:
         self._elevation = gt.elevation(self.grid)
         occupied = np.isin(labels, LIDAR_OCCUPIED)
         self._occupancy = occupied.astype(np.float32)
+        # Log-odds at the clamps of the default sensor model: occupied 0.97, free 0.12.
+        self._logodds = np.where(occupied, 3.476, -1.995).astype(np.float32)
         self._known = np.ones(self.grid.shape, dtype=bool)
         # The same traversability and costmap layers as the online mapper, fed with the
         # true elevation (terrain + rocks + trunks) and the true top-most labels.
@@ -60,6 +100,7 @@ class GroundTruthMaps:
         self._unknown = np.array(trav.unknown, dtype=bool)
         self._costmap = np.array(costmap.costmap)
         self.labels = labels
+        self._init_costmaps(config)
 
     def update(self, world) -> None:
         """Nothing to do: ground truth does not change within an episode."""
@@ -76,11 +117,25 @@ class GroundTruthMaps:
     def known(self) -> np.ndarray:
         return self._known
 
-    def costmap(self) -> np.ndarray:
+    def _traversability_costmap(self) -> np.ndarray:
         return self._costmap
 
+    def observation_layers(self) -> tuple[np.ndarray, ...]:
+        return (
+            self._logodds,
+            self._known,
+            self._cost,
+            self._lethal,
+            self._unknown,
+            self._elevation,
+            self._known,
+        )
 
-class OnlineMaps:
+    def _occupied_known(self):
+        return self._occupancy > 0.5, self._known
+
+
+class OnlineMaps(_Costmaps):
     """Maps built online by :class:`mapping.Mapper` from every LiDAR scan.
 
     Args:
@@ -95,6 +150,7 @@ class OnlineMaps:
         self.grid = world_grid(world, resolution)
         self.mapper = Mapper.from_config(config or MapperConfig(), grid2d=self.grid)
         self.last_stats = None
+        self._init_costmaps(config)
 
     def update(self, world, scan) -> None:
         """Fuse one scan (world frame) taken at the current robot pose."""
@@ -117,5 +173,22 @@ class OnlineMaps:
     def known(self) -> np.ndarray:
         return self.mapper.occupancy2d.known() | self.mapper.elevation.valid
 
-    def costmap(self) -> np.ndarray:
+    def _traversability_costmap(self) -> np.ndarray:
         return self.mapper.costmap()
+
+    def observation_layers(self) -> tuple[np.ndarray, ...]:
+        m = self.mapper
+        t = m.traversability
+        return (
+            m.occupancy2d.logodds,
+            self.known(),
+            t.cost,
+            t.lethal,
+            t.unknown,
+            m.elevation.mean,
+            m.elevation.valid,
+        )
+
+    def _occupied_known(self):
+        occ = self.mapper.occupancy2d
+        return occ.state() == 1, occ.known()

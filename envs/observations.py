@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import numba
 import numpy as np
 from gymnasium import spaces
 
@@ -34,6 +35,10 @@ class MapLayers(Protocol):
     """What the observation reads from a map source (all on one 2D world grid)."""
 
     grid: GridSpec
+
+    # (occupancy log-odds, known, cost, lethal, cost unknown, elevation, elevation valid),
+    # each [nx, ny]: the arrays the egocentric crop samples (views, not copies).
+    def observation_layers(self) -> tuple[np.ndarray, ...]: ...
 
     def occupancy(self) -> np.ndarray: ...  # [nx, ny] float probability, 0.5 unknown
     def traversability(
@@ -80,23 +85,84 @@ class EgoGridObservation:
 
     def observe(self, layers: MapLayers, pose2d: np.ndarray, z_robot: float) -> np.ndarray:
         """``[4, H, W]`` uint8 crop at robot pose ``(x, y, yaw)`` (world, m and rad)."""
-        idx, inside = layers.grid.world_to_index(self.cells_world(pose2d))
-        ii = np.where(inside, idx[..., 0], 0)
-        jj = np.where(inside, idx[..., 1], 0)
-        known = layers.known()[ii, jj] & inside
-        occ = layers.occupancy()[ii, jj]
-        cost, lethal, unknown = layers.traversability()
-        cost, lethal, unknown = cost[ii, jj], lethal[ii, jj], unknown[ii, jj]
-        mean, valid = layers.elevation()
-        elev = np.where(valid[ii, jj], mean[ii, jj] - z_robot, np.nan)
         out = np.empty((4, self.size, self.size), dtype=np.uint8)
-        out[0] = np.where(known, np.clip(np.rint(occ * 255), 0, 255), UNKNOWN_U8)
-        cost_u8 = np.where(lethal, 255, np.clip(np.rint(np.nan_to_num(cost) * 254), 0, 254))
-        out[1] = np.where(known & ~unknown, cost_u8, UNKNOWN_U8)
-        rel = np.clip(np.nan_to_num(elev) / self.elevation_range, -1.0, 1.0)
-        out[2] = np.where(known & np.isfinite(elev), np.rint((rel + 1) * 127.5), UNKNOWN_U8)
-        out[3] = np.where(known, 255, 0)
+        g = layers.grid
+        _ego_crop(
+            float(pose2d[0]),
+            float(pose2d[1]),
+            float(pose2d[2]),
+            self._fwd,
+            self._left,
+            g.origin[0],
+            g.origin[1],
+            g.resolution,
+            *layers.observation_layers(),
+            float(z_robot),
+            self.elevation_range,
+            out,
+        )
         return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _ego_crop(
+    x,
+    y,
+    yaw,
+    fwd,
+    left,
+    x0,
+    y0,
+    res,
+    logodds,
+    known,
+    cost,
+    lethal,
+    cost_unknown,
+    elevation,
+    elevation_valid,
+    z_robot,
+    elevation_range,
+    out,
+):
+    """Nearest-cell sampling of the map layers into the [4, H, W] uint8 crop."""
+    c = np.cos(yaw)
+    s = np.sin(yaw)
+    nx, ny = logodds.shape
+    h, w = fwd.shape
+    for r in range(h):
+        for k in range(w):
+            px = x + c * fwd[r, k] - s * left[r, k]
+            py = y + s * fwd[r, k] + c * left[r, k]
+            fi = np.floor((px - x0) / res)
+            fj = np.floor((py - y0) / res)
+            inside = fi >= 0 and fj >= 0 and fi < nx and fj < ny
+            if inside:
+                i = int(fi)
+                j = int(fj)
+            if not inside or not known[i, j]:
+                out[0, r, k] = 128
+                out[1, r, k] = 128
+                out[2, r, k] = 128
+                out[3, r, k] = 0
+                continue
+            p = 1.0 / (1.0 + np.exp(-logodds[i, j]))
+            out[0, r, k] = min(255, max(0, int(np.rint(p * 255.0))))
+            if lethal[i, j]:
+                out[1, r, k] = 255
+            elif cost_unknown[i, j]:
+                out[1, r, k] = 128
+            else:
+                cv = cost[i, j]
+                cv = 0.0 if cv != cv else min(max(cv, 0.0), 1.0)
+                out[1, r, k] = int(np.rint(cv * 254.0))
+            if elevation_valid[i, j]:
+                rel = (elevation[i, j] - z_robot) / elevation_range
+                rel = min(max(rel, -1.0), 1.0)
+                out[2, r, k] = int(np.rint((rel + 1.0) * 127.5))
+            else:
+                out[2, r, k] = 128
+            out[3, r, k] = 255
 
 
 class GoalObservation:

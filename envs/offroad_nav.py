@@ -194,6 +194,8 @@ class OffRoadNavEnv(gym.Env):
         self.maps = None
         self.goal = np.zeros(2)
         self.path_world: np.ndarray | None = None
+        self.render_costs = "traversability"
+        """Costmap drawn by :meth:`render` (drivers set the one they plan on)."""
         self._episode_config: WorldConfig | None = None
         self._last_scan = None
         self._camera = None
@@ -339,10 +341,13 @@ class OffRoadNavEnv(gym.Env):
         return info
 
     # ------------------------------------------------------------------ privileged access
-    def costmap(self) -> tuple[Any, np.ndarray]:
+    def costmap(self, source: str = "traversability") -> tuple[Any, np.ndarray]:
         """``(GridSpec, Nav2 uint8 costmap)`` of the env's current map (for classical
-        drivers; privileged in ``lidar`` mode, where the observation carries no map)."""
-        return self.maps.grid, self.maps.costmap()
+        drivers; privileged in ``lidar`` mode, where the observation carries no map).
+
+        ``source`` is ``"traversability"`` or ``"occupancy"`` (occupancy-only costs).
+        """
+        return self.maps.grid, self.maps.costmap(source)
 
     def set_goal_distance(self, goal_distance: tuple[float, float]) -> None:
         """Goal distance range (metres) for the next sampled episodes (curriculum hook)."""
@@ -375,7 +380,9 @@ class OffRoadNavEnv(gym.Env):
         from envs.render import map_view
 
         state = self.world.robot_state()
-        image = map_view(self.maps, state.pose2d, self.goal, self.path_world)
+        image = map_view(
+            self.maps, state.pose2d, self.goal, self.path_world, costs=self.render_costs
+        )
         if self.render_third_person:
             from envs.render import side_by_side
             from sim.render import ChaseCamera

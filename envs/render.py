@@ -23,10 +23,21 @@ def cost_colors(
     return rgb.astype(np.uint8)
 
 
-def map_view(maps, pose2d, goal, path_world=None, size: int = 480) -> np.ndarray:
-    """``[size, size, 3]`` uint8 image of the whole map, north up."""
-    cost, lethal, unknown = maps.traversability()
-    rgb = raster_to_image(cost_colors(cost, lethal, unknown, maps.known()))
+def nav2_colors(costmap: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``[nx, ny, 3]`` uint8 colours of a Nav2 costmap, in the style of :func:`cost_colors`
+    (inscribed cells a lighter red than lethal ones)."""
+    c = costmap.astype(float) / 252.0
+    rgb = cost_colors(np.minimum(c, 1.0), costmap == 254, costmap == 255, known)
+    rgb[costmap == 253] = (200, 60, 60)
+    return rgb
+
+
+def map_view(
+    maps, pose2d, goal, path_world=None, size: int = 480, costs: str = "traversability"
+) -> np.ndarray:
+    """``[size, size, 3]`` uint8 image of the whole map (the Nav2 costmap of ``costs``),
+    north up, with the robot, the path and the goal."""
+    rgb = raster_to_image(nav2_colors(maps.costmap(costs), maps.known()))
     img = Image.fromarray(rgb).resize((size, size), Image.NEAREST)
     grid = maps.grid
     scale = size / np.asarray(grid.shape[:2], float)
@@ -37,7 +48,7 @@ def map_view(maps, pose2d, goal, path_world=None, size: int = 480) -> np.ndarray
 
     draw = ImageDraw.Draw(img)
     if path_world is not None and len(path_world) > 1:
-        draw.line([tuple(p) for p in px(path_world)], fill=(60, 140, 255), width=2)
+        draw.line([tuple(p) for p in px(path_world)], fill=(60, 140, 255), width=3)
     g = px(goal)[0]
     draw.ellipse([g[0] - 5, g[1] - 5, g[0] + 5, g[1] + 5], outline=(255, 255, 255), width=2)
     x, y, yaw = (float(v) for v in pose2d)

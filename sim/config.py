@@ -52,6 +52,18 @@ class RampConfig(Section):
     top_length: NonNegFloat = 4.0
 
 
+class HillConfig(Section):
+    """A Gaussian hill (or hollow, with a negative height).
+
+    Its steepest slope is ``atan(|height| / sigma * exp(-1/2))``.
+    """
+
+    center: XY
+    height: Finite = 3.0
+    sigma: PositiveFloat = 4.0
+    """Gaussian radius, metres."""
+
+
 class DitchConfig(Section):
     """A straight ditch from ``start`` to ``end`` with a smooth (cosine) cross-section."""
 
@@ -59,6 +71,8 @@ class DitchConfig(Section):
     end: XY
     width: PositiveFloat = 2.0
     depth: PositiveFloat = 0.6
+    crossings: list[tuple[Probability, PositiveFloat]] = []
+    """Filled-in crossing points: ``(position along the ditch in [0, 1], width [m])``."""
 
 
 class StepConfig(Section):
@@ -99,6 +113,8 @@ class TerrainConfig(Section):
     resolution: PositiveFloat = 0.2
     """Sample spacing, metres."""
     hills: HillsConfig = HillsConfig()
+    hill_list: list[HillConfig] = []
+    """Explicit Gaussian hills added to the fractal base."""
     ramps: list[RampConfig] = []
     ditches: list[DitchConfig] = []
     steps: list[StepConfig] = []
@@ -124,7 +140,7 @@ class TerrainConfig(Section):
         if round(n) + 1 > 4097:
             raise ValueError(f"terrain.size/resolution gives {round(n) + 1} samples (max 4097)")
         half = self.size / 2
-        for name in ("ramps", "steps", "rough", "patches"):
+        for name in ("ramps", "steps", "rough", "patches", "hill_list"):
             for i, feat in enumerate(getattr(self, name)):
                 if max(abs(feat.center[0]), abs(feat.center[1])) > half:
                     raise ValueError(
@@ -190,11 +206,64 @@ class PlacedObject(Section):
     yaw: Finite = 0.0
 
 
+class ObjectRowConfig(Section):
+    """A straight row of identical objects (a hedge of bushes, a wall of rocks)."""
+
+    kind: Literal["rock", "bush", "tree"]
+    start: XY
+    end: XY
+    spacing: PositiveFloat = 1.0
+    """Centre-to-centre distance, metres."""
+    size: PositiveFloat = 1.0
+    gaps: list[tuple[Finite, PositiveFloat]] = []
+    """Stretches left empty: ``(distance along the row from start [m], width [m])``."""
+
+    def positions(self) -> list[tuple[float, float]]:
+        """Object centres along the row, with the gaps left out (metres, world)."""
+        (x0, y0), (x1, y1) = self.start, self.end
+        length = math.hypot(x1 - x0, y1 - y0)
+        n = int(length // self.spacing) + 1
+        out = []
+        for k in range(n):
+            s = k * self.spacing
+            if any(abs(s - g) < w / 2 for g, w in self.gaps):
+                continue
+            f = s / length if length > 0 else 0.0
+            out.append((x0 + f * (x1 - x0), y0 + f * (y1 - y0)))
+        return out
+
+
+class ObjectFieldConfig(Section):
+    """A seeded random field of one object class inside a box."""
+
+    kind: Literal["rock", "bush", "tree"]
+    region: tuple[Finite, Finite, Finite, Finite]
+    """``(xmin, ymin, xmax, ymax)``, metres."""
+    density: Annotated[float, Field(gt=0.0, le=100.0)]
+    """Objects per 100 m^2."""
+    size_min: PositiveFloat = 0.5
+    size_max: PositiveFloat = 1.5
+    """Rock/bush diameter or trunk diameter range, metres."""
+
+    @model_validator(mode="after")
+    def _check(self) -> ObjectFieldConfig:
+        x0, y0, x1, y1 = self.region
+        if x1 <= x0 or y1 <= y0:
+            raise ValueError(f"region {self.region} must be (xmin, ymin, xmax, ymax)")
+        if self.size_max < self.size_min:
+            raise ValueError(f"size_max ({self.size_max}) must be >= size_min ({self.size_min})")
+        return self
+
+
 class ObjectsConfig(Section):
     rocks: RockFieldConfig = RockFieldConfig()
     bushes: BushFieldConfig = BushFieldConfig()
     trees: TreeFieldConfig = TreeFieldConfig()
     placed: list[PlacedObject] = []
+    rows: list[ObjectRowConfig] = []
+    """Rows of explicitly placed objects."""
+    fields: list[ObjectFieldConfig] = []
+    """Extra random fields (class, density, region), placed after the explicit objects."""
     min_spacing: NonNegFloat = 0.5
     """Minimum clearance between random objects' footprints, metres."""
     region: tuple[Finite, Finite, Finite, Finite] | None = None

@@ -166,7 +166,12 @@ class ObjectField:
     ) -> ObjectField:
         """Seeded placement with a minimum spacing, clear of the ``(x, y, r)`` discs given."""
         placed: list[SceneObject] = []
-        for i, spec in enumerate(config.placed):
+        explicit = list(config.placed)
+        for row in config.rows:
+            explicit += [
+                PlacedObject(kind=row.kind, position=p, size=row.size) for p in row.positions()
+            ]
+        for i, spec in enumerate(explicit):
             placed.append(_make_placed(i, spec, terrain, config, rng))
         occupied = [(o.position[0], o.position[1], o.radius) for o in placed]
         clear = list(keep_clear)
@@ -189,60 +194,72 @@ class ObjectField:
                     return False
             return True
 
-        def scatter(kind, count, make):
-            n_made = 0
+        def scatter(prefix, count, make, region):
+            x0, y0, x1, y1 = region
+            made = 0
             for _ in range(count):
                 for _attempt in range(30):
-                    x = float(rng.uniform(xmin + margin, xmax - margin))
-                    y = float(rng.uniform(ymin + margin, ymax - margin))
-                    obj = make(f"{kind}_{n_made}", x, y)
+                    x = float(rng.uniform(x0, x1))
+                    y = float(rng.uniform(y0, y1))
+                    obj = make(f"{prefix}_{made}", x, y)
                     if free(x, y, obj.radius):
                         placed.append(obj)
                         occupied.append((x, y, obj.radius))
-                        n_made += 1
+                        made += 1
                         break
 
-        rocks, bushes, trees = config.rocks, config.bushes, config.trees
-        log_uniform = lambda lo, hi: float(math.exp(rng.uniform(math.log(lo), math.log(hi))))  # noqa: E731
-        scatter(
-            "tree",
-            trees.count,
-            lambda name, x, y: make_tree(
+        def log_uniform(lo, hi):
+            return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+        def yaw():
+            return float(rng.uniform(-math.pi, math.pi))
+
+        trees = config.trees
+
+        def maker(kind, size):
+            if kind == "rock":
+                return lambda name, x, y: make_rock(name, x, y, size(), yaw(), terrain, rng)
+            if kind == "bush":
+                return lambda name, x, y: make_bush(name, x, y, size(), yaw(), terrain, rng)
+            return lambda name, x, y: make_tree(
                 name,
                 x,
                 y,
-                float(rng.uniform(trees.trunk_radius_min, trees.trunk_radius_max)),
+                size() / 2,
                 float(rng.uniform(trees.canopy_radius_min, trees.canopy_radius_max)),
                 trees.canopy_base,
                 terrain,
                 rng,
+            )
+
+        for k, fld in enumerate(config.fields):
+            fx0, fy0, fx1, fy1 = fld.region
+            count = round(fld.density * (fx1 - fx0) * (fy1 - fy0) / 100.0)
+            size = (lambda lo, hi: lambda: float(rng.uniform(lo, hi)))(fld.size_min, fld.size_max)
+            scatter(f"field{k}_{fld.kind}", count, maker(fld.kind, size), fld.region)
+
+        area = (xmin + margin, ymin + margin, xmax - margin, ymax - margin)
+        rocks, bushes = config.rocks, config.bushes
+        scatter(
+            "tree",
+            trees.count,
+            maker(
+                "tree",
+                lambda: 2 * float(rng.uniform(trees.trunk_radius_min, trees.trunk_radius_max)),
             ),
+            area,
         )
         scatter(
             "rock",
             rocks.count,
-            lambda name, x, y: make_rock(
-                name,
-                x,
-                y,
-                log_uniform(rocks.size_min, rocks.size_max),
-                float(rng.uniform(-math.pi, math.pi)),
-                terrain,
-                rng,
-            ),
+            maker("rock", lambda: log_uniform(rocks.size_min, rocks.size_max)),
+            area,
         )
         scatter(
             "bush",
             bushes.count,
-            lambda name, x, y: make_bush(
-                name,
-                x,
-                y,
-                log_uniform(bushes.size_min, bushes.size_max),
-                float(rng.uniform(-math.pi, math.pi)),
-                terrain,
-                rng,
-            ),
+            maker("bush", lambda: log_uniform(bushes.size_min, bushes.size_max)),
+            area,
         )
         return cls(placed)
 

@@ -213,6 +213,10 @@ class Terrain:
         pads = [(float(x), float(y), config.pad_radius) for x, y in keep_clear]
         placer = _FeaturePlacer(config.size, pads, rng)
 
+        for hill in config.hill_list:
+            d2 = (gx - hill.center[0]) ** 2 + (gy - hill.center[1]) ** 2
+            heights = heights + hill.height * np.exp(-0.5 * d2 / hill.sigma**2)
+
         ramps = list(config.ramps)
         for _ in range(config.random_ramps):
             c = placer.place(12.0)
@@ -391,6 +395,10 @@ def _apply_ditch(heights, gx, gy, ditch) -> np.ndarray:
     d = np.hypot(gx - (a[0] + t * ab[0]), gy - (a[1] + t * ab[1]))
     half = ditch.width / 2
     profile = np.where(d < half, 0.5 * (1 + np.cos(np.pi * d / half)), 0.0)
+    length = math.sqrt(length2)
+    for position, width in ditch.crossings:
+        along = np.abs(t - position) * length  # distance along the ditch, metres
+        profile = profile * np.clip((along - width / 2) / 1.0, 0.0, 1.0)
     return heights - ditch.depth * profile
 
 

@@ -1,0 +1,91 @@
+"""Env throughput: OffRoadNav-v0 steps/s per observation mode, with a per-stage breakdown.
+
+Run: ``python bench/bench_envs.py [--steps N]`` (one process, one core; prints Markdown).
+The default env world is used (100 m, 230 objects, VLP-16 with 450 columns); actions are
+a fixed random sequence, episodes reset on termination (reset time is reported apart).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def measure(mode: str, steps: int, seed: int = 0) -> dict:
+    import gymnasium as gym
+
+    import envs
+
+    env = gym.make(envs.ENV_ID, observation_mode=mode)
+    t = time.perf_counter()
+    env.reset(seed=seed)
+    reset_s = time.perf_counter() - t
+    actions = np.random.default_rng(seed).uniform(-1, 1, (steps, 2)).astype(np.float32)
+    actions[:, 0] = np.abs(actions[:, 0])  # mostly forward, so the robot explores
+    for a in actions[:20]:  # warm-up (numba caches, first scans)
+        env.step(a)
+    base = env.unwrapped
+    stage = {"physics": 0.0, "scan": 0.0, "mapping": 0.0, "observation": 0.0}
+    world = base.world
+
+    def timed(key, fn):
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            stage[key] += time.perf_counter() - t0
+            return out
+
+        return wrapper
+
+    world.step, world.scan = timed("physics", world.step), timed("scan", world.scan)
+    base.maps.update = timed("mapping", base.maps.update)
+    base._observe = timed("observation", base._observe)
+    resets, reset_wall = 0, 0.0
+    t = time.perf_counter()
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            t0 = time.perf_counter()
+            env.reset()
+            reset_wall += time.perf_counter() - t0
+            resets += 1
+            world = base.world
+            world.step, world.scan = timed("physics", world.step), timed("scan", world.scan)
+            base.maps.update = timed("mapping", base.maps.update)
+    wall = time.perf_counter() - t - reset_wall
+    env.close()
+    return {
+        "mode": mode,
+        "steps": steps,
+        "wall": wall,
+        "reset_s": reset_s,
+        "stage": stage,
+        "resets": resets,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--steps", type=int, default=1000)
+    args = parser.parse_args()
+    targets = {"ground_truth": 1000, "online": 200, "lidar": 200}
+    print(
+        "| mode | steps/s | target | per step [ms] | physics | scan | mapping | observation |"
+        " reset [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for mode in ("ground_truth", "online", "lidar"):
+        r = measure(mode, args.steps)
+        per = r["wall"] / r["steps"] * 1e3
+        st = {k: v / r["steps"] * 1e3 for k, v in r["stage"].items()}
+        print(
+            f"| {mode} | {r['steps'] / r['wall']:.0f} | {targets[mode]} | {per:.2f} | "
+            f"{st['physics']:.2f} | {st['scan']:.2f} | {st['mapping']:.2f} | "
+            f"{st['observation']:.2f} | {r['reset_s']:.2f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,381 @@
+"""Scripted scenarios: a YAML world, a mission, driver settings and expected outcomes.
+
+A scenario file (``assets/scenarios/NAME.yaml``)::
+
+    description: The short way runs through bushes; the long way round is clear.
+    world:                      # a sim.config.WorldConfig, without its mission
+      seed: 3
+      terrain: {size: 40, hills: {amplitude: 0.0}, random_ramps: 0}
+      objects:
+        rocks: {count: 0}
+        placed: [{kind: bush, position: [0, 0], size: 1.6}]
+        fields: [{kind: bush, region: [-2, -6, 2, 6], density: 20}]
+    mission:
+      start: [-12, 0, 0]        # x [m], y [m], yaw [rad]
+      goal: [12, 0]             # x [m], y [m]
+      lidar: vlp16              # preset
+      time_limit: 80            # seconds
+      observation_mode: online
+    runs:                       # one closed-loop run per driver setting
+      - driver: {costs: traversability}
+        expect:
+          reach_goal: {within: 60}
+          pass_through: [{box: [-2, -1, 2, 1]}]
+      - driver: {costs: occupancy}
+        expect:
+          never_enter: [{box: [-2, -1, 2, 1]}]
+
+Expected outcomes (all optional, all must hold):
+
+| key | passes when |
+|---|---|
+| ``reach_goal: {within: T}`` | the goal is reached within T s |
+| ``no_collision: true`` | the robot never touches a rock or trunk |
+| ``report_no_path: {within: T}`` | the driver reports ``no_path`` or ``stuck`` within T s |
+| ``never_enter: [region, ...]`` | no recorded pose lies in any region |
+| ``pass_through: [region, ...]`` | some recorded pose lies in every region |
+| ``max_path_length: L`` | the driven path is at most L m |
+| ``max_tilt_deg: A`` | roll and pitch stay within ±A degrees (the robot avoided steep ground) |
+| ``peak_tilt_at_least_deg: A`` | roll or pitch reached A degrees (it drove onto steep ground) |
+
+A region is ``{box: [xmin, ymin, xmax, ymax]}`` or ``{circle: [x, y, r]}`` (metres).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from assets import ASSETS_DIR
+from mapping.grid import GridSpec
+from sim.config import LidarConfig, MissionConfig, WorldConfig, format_validation_error
+
+SCENARIO_DIR = ASSETS_DIR / "scenarios"
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Region(_Model):
+    """An axis-aligned box or a circle in the world frame, metres."""
+
+    box: tuple[Finite, Finite, Finite, Finite] | None = None
+    circle: tuple[Finite, Finite, Positive] | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> Region:
+        if (self.box is None) == (self.circle is None):
+            raise ValueError("a region needs exactly one of 'box' or 'circle'")
+        if self.box is not None and (self.box[2] <= self.box[0] or self.box[3] <= self.box[1]):
+            raise ValueError(f"box {list(self.box)} must be [xmin, ymin, xmax, ymax]")
+        return self
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        """Bool mask of the ``[N, 2]`` points inside."""
+        xy = np.atleast_2d(xy)
+        if self.box is not None:
+            x0, y0, x1, y1 = self.box
+            return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+        cx, cy, r = self.circle
+        return np.hypot(xy[:, 0] - cx, xy[:, 1] - cy) <= r
+
+
+class Within(_Model):
+    within: Positive
+    """Seconds."""
+
+
+class Expect(_Model):
+    reach_goal: Within | None = None
+    no_collision: bool = False
+    report_no_path: Within | None = None
+    never_enter: list[Region] = []
+    pass_through: list[Region] = []
+    max_path_length: Positive | None = None
+    max_tilt_deg: Annotated[float, Field(gt=0.0, lt=90.0)] | None = None
+    peak_tilt_at_least_deg: Annotated[float, Field(gt=0.0, lt=90.0)] | None = None
+
+
+class DriverSettings(_Model):
+    kind: Literal["astar", "random"] = "astar"
+    costs: Literal["traversability", "occupancy"] = "traversability"
+    """Plan on traversability (default) or on occupancy alone."""
+    unknown_cost: Annotated[float, Field(ge=0.0)] | None = 0.5
+    """Cost of never-observed cells; null makes them impassable."""
+
+    @property
+    def name(self) -> str:
+        """``random``, ``astar`` or ``astar-occupancy``, with ``-unknown-lethal`` appended
+        when never-observed cells are impassable."""
+        if self.kind == "random":
+            return "random"
+        name = "astar" if self.costs == "traversability" else "astar-occupancy"
+        return name + ("-unknown-lethal" if self.unknown_cost is None else "")
+
+
+class Run(_Model):
+    driver: DriverSettings = DriverSettings()
+    expect: Expect = Expect()
+
+
+class Mission(_Model):
+    start: tuple[Finite, Finite, Finite]
+    goal: tuple[Finite, Finite]
+    lidar: Literal["vlp16", "hdl32", "os1_64", "planar"] = "vlp16"
+    lidar_columns: Annotated[int, Field(ge=8, le=8192)] | None = 450
+    time_limit: Positive = 120.0
+    observation_mode: Literal["online", "ground_truth"] = "online"
+    goal_tolerance: Positive = 1.0
+
+
+class Scenario(_Model):
+    """A validated scenario (see the module docstring for the file format)."""
+
+    name: str = ""
+    description: str = ""
+    world: dict[str, Any] = {}
+    mission: Mission
+    runs: list[Run] = [Run()]
+    slow: bool = False
+    """Long closed-loop run (marked slow in the test suite; still run)."""
+
+    def world_config(self) -> WorldConfig:
+        """The scenario's WorldConfig with its mission and LiDAR preset."""
+        m = self.mission
+        data = dict(self.world)
+        if "mission" in data:
+            raise ValueError("world.mission is not allowed: give the mission under 'mission'")
+        lidar = dict(data.pop("lidar", {}))
+        lidar.update({"preset": m.lidar, "columns": m.lidar_columns})
+        data["lidar"] = LidarConfig.model_validate(lidar)
+        data["mission"] = MissionConfig(start=m.start, goal=m.goal)
+        return WorldConfig.model_validate(data)
+
+
+def scenario_path(name: str | Path) -> Path:
+    """Path of a packaged scenario by name, or the path given if it is a file."""
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml") and p.exists():
+        return p
+    q = SCENARIO_DIR / f"{name}.yaml"
+    if not q.exists():
+        raise FileNotFoundError(
+            f"no scenario named {str(name)!r} (known: {', '.join(list_scenarios())})"
+        )
+    return q
+
+
+def list_scenarios() -> list[str]:
+    """Names of the packaged scenarios, sorted."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def load_scenario(name: str | Path) -> Scenario:
+    """Load and validate a scenario file; every error names the file, key path and value."""
+    path = scenario_path(name)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read scenario: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a scenario must be a mapping, got {type(data).__name__}")
+    data.setdefault("name", path.stem)
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ValueError(f"{path}: {format_validation_error(exc)}") from exc
+    try:
+        scenario.world_config()
+    except ValidationError as exc:
+        msg = format_validation_error(exc)
+        raise ValueError(
+            f"{path}: world.{msg}" if not msg.startswith("mission") else f"{path}: {msg}"
+        ) from exc
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+    return scenario
+
+
+def check_buildable(scenario: Scenario, world, maps) -> None:
+    """Raise ``ValueError`` if the start or goal sits inside an obstacle."""
+    from sim.semantics import SemanticClass
+
+    blocked = (SemanticClass.ROCK, SemanticClass.TREE_TRUNK)
+    for name, xy in (("mission.start", world.start[:2]), ("mission.goal", world.goal)):
+        (i, j), inside = maps.grid.world_to_index(np.asarray(xy))
+        if not inside:
+            raise ValueError(f"{scenario.name}: {name} {tuple(xy)} is off the map")
+        label = world.ground_truth.semantic_bev(GridSpec((xy[0] - 0.1, xy[1] - 0.1), 0.2, (1, 1)))
+        label = label[0, 0]
+        if label in blocked:
+            raise ValueError(
+                f"{scenario.name}: {name} {tuple(float(v) for v in xy)} lies inside "
+                f"a {SemanticClass(label).name.lower()}"
+            )
+
+
+def evaluate_run(run: Run, trace: dict) -> tuple[bool, str]:
+    """Check a run's expectations against its trace; ``(passed, reason)``."""
+    e = run.expect
+    poses = trace["poses"]
+    fails = []
+    if e.reach_goal is not None:
+        t = trace["success_time"]
+        if t is None:
+            fails.append(
+                f"goal not reached ({trace['final_distance']:.1f} m left, driver "
+                f"{trace['status']}: {trace['reason']})"
+            )
+        elif t > e.reach_goal.within:
+            fails.append(f"goal reached at {t:.1f} s > {e.reach_goal.within} s")
+    if e.no_collision and trace["collisions"]:
+        fails.append(f"{trace['collisions']} collision steps")
+    if e.report_no_path is not None:
+        t = trace["no_path_time"]
+        if t is None:
+            fails.append(f"driver never reported no_path/stuck (status {trace['status']})")
+        elif t > e.report_no_path.within:
+            fails.append(f"no_path reported at {t:.1f} s > {e.report_no_path.within} s")
+    for k, region in enumerate(e.never_enter):
+        if np.any(region.contains(poses)):
+            fails.append(f"entered never_enter[{k}]")
+    for k, region in enumerate(e.pass_through):
+        if not np.any(region.contains(poses)):
+            fails.append(f"did not pass through pass_through[{k}]")
+    if e.max_path_length is not None and trace["path_length"] > e.max_path_length:
+        fails.append(f"path {trace['path_length']:.1f} m > {e.max_path_length} m")
+    if e.max_tilt_deg is not None and trace["max_tilt_deg"] > e.max_tilt_deg:
+        fails.append(f"tilted {trace['max_tilt_deg']:.1f} deg > {e.max_tilt_deg} deg")
+    if e.peak_tilt_at_least_deg is not None and trace["max_tilt_deg"] < e.peak_tilt_at_least_deg:
+        fails.append(f"peak tilt {trace['max_tilt_deg']:.1f} deg < {e.peak_tilt_at_least_deg} deg")
+    return (not fails), ("; ".join(fails) if fails else "all expectations met")
+
+
+def run_scenario(
+    scenario: Scenario | str,
+    run_index: int = 0,
+    *,
+    out: str | Path | None = None,
+    record: bool = False,
+    frame_every: int = 5,
+) -> dict:
+    """Run one of the scenario's runs closed-loop; returns its trace and verdict.
+
+    With ``out``, writes ``NAME-DRIVER.gif`` (if ``record``) and ``NAME-DRIVER.json``.
+    """
+    import json
+
+    from envs.drivers import AStarDriver, RandomDriver
+    from envs.offroad_nav import OffRoadNavEnv
+    from planning.config import GridPlannerConfig, PlanningConfig
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    run = scenario.runs[run_index]
+    m = scenario.mission
+    cfg = scenario.world_config()
+    env = OffRoadNavEnv(
+        world_config=cfg,
+        observation_mode=m.observation_mode,
+        goal_tolerance=m.goal_tolerance,
+        render_mode="rgb_array" if record else None,
+    )
+    obs, info = env.reset(seed=cfg.seed, options={"world_config": cfg})
+    check_buildable(
+        scenario, env.world, env.maps if m.observation_mode == "ground_truth" else _gt(env)
+    )
+    if run.driver.kind == "random":
+        driver = RandomDriver(seed=cfg.seed)
+    else:
+        planning = PlanningConfig(planner=GridPlannerConfig(unknown_cost=run.driver.unknown_cost))
+        driver = AStarDriver(env, planning, costs=run.driver.costs)
+    driver.reset()
+    steps = int(math.ceil(m.time_limit / env.control_dt))
+    poses = [info["pose"][:2].copy()]
+    frames = [env.render()] if record else []
+    collisions, length, tilt = 0, 0.0, 0.0
+    success_time = no_path_time = None
+    status = reason = ""
+    for k in range(1, steps + 1):
+        obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
+        if "pose" in info:
+            length += float(np.hypot(*(info["pose"][:2] - poses[-1])))
+            poses.append(info["pose"][:2].copy())
+            tilt = max(tilt, float(np.degrees(np.max(np.abs(info["pose"][3:5])))))
+        collisions += int(info.get("collision", False))
+        status = str(getattr(driver, "status", "") or "")
+        reason = driver.last.reason if getattr(driver, "last", None) else ""
+        if record and k % frame_every == 0:
+            frames.append(env.render())
+        if info["success"]:
+            success_time = info["time"]
+        if status in ("no_path", "stuck") and no_path_time is None:
+            no_path_time = info["time"]
+        if terminated or truncated or no_path_time is not None:
+            break
+    trace = {
+        "scenario": scenario.name,
+        "driver": run.driver.name,
+        "poses": np.array(poses),
+        "collisions": collisions,
+        "path_length": length,
+        "time": info["time"],
+        "max_tilt_deg": tilt,
+        "success_time": success_time,
+        "no_path_time": no_path_time,
+        "status": status,
+        "reason": reason,
+        "final_distance": info.get("distance_to_goal", float("nan")),
+        "sim_unstable": info["sim_unstable"],
+    }
+    passed, verdict = evaluate_run(run, trace)
+    trace["passed"], trace["verdict"] = passed, verdict
+    if out is not None:
+        from mapping.atomic import atomic_write_bytes
+
+        out = Path(out)
+        stem = f"{scenario.name}-{run.driver.name}"
+        if record:
+            import io
+
+            import imageio.v3 as iio
+
+            frames.append(env.render())
+            buf = io.BytesIO()
+            iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
+            atomic_write_bytes(out / f"{stem}.gif", buf.getvalue())
+        summary = {k: v for k, v in trace.items() if k != "poses"}
+        summary["path_world"] = trace["poses"].round(3).tolist()
+        atomic_write_bytes(out / f"{stem}.json", json.dumps(summary, indent=2).encode())
+    env.close()
+    return trace
+
+
+def _gt(env):
+    from envs.maps import GroundTruthMaps
+
+    return GroundTruthMaps(env.world, env.map_resolution, env.mapper_config)
+
+
+def results_table(traces: list[dict]) -> str:
+    """Markdown table, one row per scenario x driver."""
+    lines = [
+        "| scenario | driver | result | reason | time [s] | path [m] | collisions | "
+        "max tilt [deg] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for t in traces:
+        lines.append(
+            f"| {t['scenario']} | {t['driver']} | {'pass' if t['passed'] else 'FAIL'} | "
+            f"{t['verdict']} | {t['time']:.1f} | {t['path_length']:.1f} | {t['collisions']} | "
+            f"{t.get('max_tilt_deg', float('nan')):.1f} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -25,6 +25,9 @@ SETTLE_TIME = 0.5
 """Seconds of physics run at build/reset so that the robot rests on its wheels."""
 MAX_SPEED_UNSTABLE = 50.0
 """A base speed above this (m/s or rad/s) means the simulation has blown up."""
+MAX_CONSTRAINT_FORCE = 1e5
+"""A contact/constraint force above this (N, 200 times the robot's weight) means the
+simulation has blown up."""
 
 
 @dataclass(frozen=True)
@@ -200,7 +203,8 @@ class World:
         return self.check_stability()
 
     def check_stability(self) -> Stability:
-        """Detect a blown-up simulation: NaN/inf state, MuJoCo warnings or runaway speed."""
+        """Detect a blown-up simulation: NaN/inf state, MuJoCo warnings, runaway speed or
+        huge constraint forces."""
         d = self.data
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             return Stability(False, "non-finite qpos/qvel")
@@ -208,8 +212,15 @@ class World:
         if bad:
             return Stability(False, "MuJoCo warning: bad qacc")
         q = self.robot.root_qvel
-        if np.max(np.abs(d.qvel[q : q + 6])) > MAX_SPEED_UNSTABLE:
-            return Stability(False, f"base speed {np.max(np.abs(d.qvel[q : q + 6])):.1f} too large")
+        speed = float(np.max(np.abs(d.qvel[q : q + 6])))
+        if speed > MAX_SPEED_UNSTABLE:
+            return Stability(False, f"base speed {speed:.1f} exceeds {MAX_SPEED_UNSTABLE}")
+        if d.nefc:
+            force = float(np.max(np.abs(d.efc_force[: d.nefc])))
+            if not np.isfinite(force) or force > MAX_CONSTRAINT_FORCE:
+                return Stability(
+                    False, f"constraint force {force:.3g} N exceeds {MAX_CONSTRAINT_FORCE:.0e} N"
+                )
         return Stability(True)
 
     def robot_state(self) -> RobotState:

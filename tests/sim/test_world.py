@@ -90,6 +90,16 @@ def test_non_finite_command_is_rejected_before_mujoco():
     assert np.array_equal(world.data.qpos, qpos)
 
 
+def test_huge_contact_force_is_reported():
+    world = World(flat_world())
+    # Drive the base deep into the ground: the contact solver answers with huge forces.
+    q = world.robot.root_qpos
+    world.data.qpos[q + 2] -= 0.6
+    stability = world.step(0.0, 0.0, 0.005)
+    assert not stability.ok
+    assert "exceeds" in stability.reason
+
+
 def test_instability_is_reported_and_reset_recovers():
     world = World(flat_world())
     world.data.qvel[world.robot.root_qvel] = 1e6

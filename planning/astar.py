@@ -1,4 +1,4 @@
-"""A* on the 8-connected cell graph of a float costmap (numba, array-based binary heap).
+"""A* on the 8-connected cell graph of a float costmap (numba).
 
 Move model (shared with :mod:`planning.dstar_lite`): moving from a cell into a neighbour
 ``v`` costs ``resolution * step * (1 + w * cost[v])`` metres, where ``step`` is 1 for a
@@ -9,7 +9,18 @@ both cells it squeezes between to be passable. The start cell's own cost is neve
 
 Heuristic: octile distance (Chebyshev in ``unit_diagonal`` mode) times the cheapest possible
 step, ``resolution * (1 + w * min cost)``; it is consistent, so every cell is expanded once
-and the result is optimal. The open list is a 4-ary heap on f with lazy deletion.
+and the result is optimal.
+
+One pass over the cost array validates it, finds its finite minimum and maximum and writes a
+passability mask with a one-cell impassable border (so the search needs no bounds checks).
+Two search kernels share that mask:
+
+* graded costs: a 4-ary heap on f with lazy deletion;
+* uniform costs (every passable cell costs the same, or ``w == 0``): every move then costs
+  ``a`` or ``a * step`` and so does the heuristic, so g and f are exact integer pairs
+  ``(p, q)`` meaning ``a * (p + q * step)``. Each move changes f by one of a few fixed
+  amounts; one FIFO per amount holds its entries already sorted (f of the expanded cell never
+  decreases), so the open list is a handful of queues and a pop compares their heads.
 """
 
 from __future__ import annotations
@@ -25,8 +36,12 @@ from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, wor
 from planning.result import PlanResult
 
 SQRT2 = math.sqrt(2.0)
-_DX = (-1, -1, -1, 0, 0, 1, 1, 1)
-_DY = (-1, 0, 1, -1, 1, -1, 0, 1)
+_INF_BITS = 0x7FF0000000000000  # bit pattern of +inf; finite non-negative floats are below
+_CLOSED = 2  # cell flag bits: 1 passable, 2 closed, bits 2..5 the move into the cell
+_START = 5  # move code of the start (code of a move dx, dy is (dx + 1) * 3 + dy + 2)
+# Reduced-cost classes of the uniform kernel: f changes by (dp, dq), dp in [-3, 3],
+# dq in [-2, 3]; slot = (dp + 3) * 6 + (dq + 2).
+_N_CLASSES = 42
 
 
 @njit(error_model="numpy", cache=True)
@@ -39,50 +54,174 @@ def octile(dx, dy, diag_step):
     return ay + (diag_step - 1.0) * ax
 
 
-@njit(error_model="numpy", cache=True)
-def _astar_kernel(
-    cost,
-    start,
-    goal,
-    cost_weight,
-    resolution,
-    diag_step,
-    corner_cutting,
-    h_scale,
-    state,
-    g,
-    par,
-    hk,
-    hn,
-):
-    """A* from flat ``start`` to flat ``goal`` on ``cost`` ``[nx, ny]``.
+@njit(cache=True)
+def _prepare(bits, nx, ny, cells):
+    """One pass over ``bits`` (the cost array viewed as int64): cell flags and cost range.
 
-    Work arrays: ``state`` (``[nx * ny]`` uint8, all zero: 0 new, 1 open, 2 closed), ``g``
-    (float64) and ``par`` (int64), and a 4-ary min-heap on f with lazy deletion, ``hk``
-    (float64 keys) and ``hn`` (int64 nodes). Only entries the search writes are read, so
-    they may be uninitialised. Returns ``(status, total_cost, expansions, path_flat)`` with
-    status 1 found, 0 unreachable, -1 heap capacity exceeded (rerun with ``8 nx ny``).
+    Writes ``cells`` (``[(nx + 2) * (ny + 2)]`` uint8): 1 where ``cost < inf``, 0 elsewhere
+    and on a one-cell border. For non-negative floats the int64 bit pattern orders like the
+    value, so the minimum and finite maximum are integer reductions. Returns
+    ``(suspect, lo, hi)``: ``suspect`` is True if some value is NaN or has its sign bit set
+    (then the caller must check the array exactly); otherwise ``lo`` is the bit pattern of
+    the minimum (``inf`` if none is finite) and ``hi`` that of the largest finite value
+    (-1 if none).
+    """
+    w = ny + 2
+    cells[:w] = 0
+    cells[(nx + 1) * w :] = 0
+    lo = _INF_BITS
+    hi = -1
+    suspect = 0
+    for ix in range(nx):
+        row = (ix + 1) * w
+        cells[row] = 0
+        cells[row + w - 1] = 0
+        base = ix * ny
+        for iy in range(ny):
+            b = bits[base + iy]
+            suspect |= (b < 0) | (b > _INF_BITS)
+            lo = min(lo, b)
+            fin = b < _INF_BITS
+            hi = max(hi, b if fin else -1)
+            cells[row + 1 + iy] = fin
+    return suspect != 0, lo, hi
+
+
+@njit(error_model="numpy", cache=True)
+def _path_from_moves(cells, w, ny, goal):
+    """Cells (unpadded flat indices) from the start to ``goal`` by following the moves."""
+    k = 1
+    n = goal
+    while (cells[n] >> 2) != _START:
+        m = (cells[n] >> 2) - 1
+        n -= (m // 3 - 1) * w + (m % 3 - 1)
+        k += 1
+    path = np.empty(k, np.int64)
+    n = goal
+    for i in range(k - 1, -1, -1):
+        x = n // w - 1
+        path[i] = x * ny + (n - (x + 1) * w - 1)
+        m = (cells[n] >> 2) - 1
+        n -= (m // 3 - 1) * w + (m % 3 - 1)
+    return path
+
+
+@njit(error_model="numpy", cache=True)
+def _move_tables(w, corner_cutting):
+    """Tables over the 8-bit code of which neighbours are passable (bit k: move k, in the
+    order dx, dy = (-1,-1), (-1,0), (-1,1), (0,-1), (0,1), (1,-1), (1,0), (1,1)).
+
+    Returns ``(allowed, count, moves, offset, straight, code)``: the moves a passability
+    code allows (with or without corner cutting), per move set its size and list, and per
+    move the flat offset in the padded grid, whether it is straight and its move code.
+    """
+    offset = np.empty(8, np.int64)
+    straight = np.empty(8, np.bool_)
+    code = np.empty(8, np.uint8)
+    k = 0
+    for dx in range(-1, 2):
+        for dy in range(-1, 2):
+            if dx == 0 and dy == 0:
+                continue
+            offset[k] = dx * w + dy
+            straight[k] = dx == 0 or dy == 0
+            code[k] = ((dx + 1) * 3 + dy + 2) << 2
+            k += 1
+    # Side cells of each diagonal move: (dx, 0) and (0, dy).
+    side_a = (1, 1, 1, 1, 1, 6, 6, 6)
+    side_b = (3, 3, 4, 3, 4, 3, 3, 4)
+    allowed = np.zeros(256, np.int64)
+    count = np.zeros(256, np.int64)
+    moves = np.zeros((256, 8), np.int64)
+    for c in range(256):
+        m = 0
+        for k in range(8):
+            if not (c >> k) & 1:
+                continue
+            sides = (c >> side_a[k]) & 1 and (c >> side_b[k]) & 1
+            if not (straight[k] or corner_cutting or sides):
+                continue
+            m |= 1 << k
+        allowed[c] = m
+        n = 0
+        for k in range(8):
+            if (c >> k) & 1:
+                moves[c, n] = k
+                n += 1
+        count[c] = n
+    return allowed, count, moves, offset, straight, code
+
+
+@njit(error_model="numpy", cache=True)
+def _open_moves(cells, u, w, allowed):
+    """Code of the moves out of ``u`` into passable, not yet closed cells."""
+    r0 = u - w - 1
+    r2 = u + w - 1
+    n0 = cells[r0]
+    n1 = cells[r0 + 1]
+    n2 = cells[r0 + 2]
+    n3 = cells[u - 1]
+    n4 = cells[u + 1]
+    n5 = cells[r2]
+    n6 = cells[r2 + 1]
+    n7 = cells[r2 + 2]
+    pcode = (
+        (n0 & 1)
+        | (n1 & 1) << 1
+        | (n2 & 1) << 2
+        | (n3 & 1) << 3
+        | (n4 & 1) << 4
+        | (n5 & 1) << 5
+        | (n6 & 1) << 6
+        | (n7 & 1) << 7
+    )
+    ccode = (
+        (n0 >> 1 & 1)
+        | (n1 >> 1 & 1) << 1
+        | (n2 >> 1 & 1) << 2
+        | (n3 >> 1 & 1) << 3
+        | (n4 >> 1 & 1) << 4
+        | (n5 >> 1 & 1) << 5
+        | (n6 >> 1 & 1) << 6
+        | (n7 >> 1 & 1) << 7
+    )
+    return allowed[pcode] & ~ccode & 255
+
+
+@njit(error_model="numpy", cache=True)
+def _astar_graded(
+    cost, cells, start, goal, cost_weight, resolution, diag_step, corner_cutting, h_scale, g, hk, hn
+):
+    """A* on graded costs between padded flat cells ``start`` and ``goal``.
+
+    ``cost`` is ``[nx, ny]``; ``cells`` the padded flags of :func:`_prepare` (the search
+    adds the closed bit and the move into each reached cell); ``g`` (float64, padded size,
+    any content) a work array; ``hk`` (float64) and ``hn`` (int32) a 4-ary min-heap on f
+    with lazy deletion. Returns ``(status, total_cost, expansions, path_flat)`` with status
+    1 found, 0 unreachable, -1 heap capacity exceeded (rerun with ``8 nx ny``).
     """
     nx, ny = cost.shape
     flat = cost.reshape(nx * ny)
+    w = ny + 2
+    allowed, count, moves, offset, straight, mcodes = _move_tables(w, corner_cutting)
+    fofs = np.empty(8, np.int64)  # the same moves in the unpadded cost array
+    for k in range(8):
+        fofs[k] = offset[k] - 2 * (-1 if k < 3 else (0 if k < 5 else 1))
     cap = hn.size
-    gx = goal // ny
-    gy = goal % ny
+    gx = goal // w
+    gy = goal - gx * w
     g[start] = 0.0
-    par[start] = -1
-    state[start] = 1
+    cells[start] |= _START << 2
     hk[0] = 0.0
     hn[0] = start
     size = 1
-    straight = resolution
-    diag = resolution * diag_step
+    straight_len = resolution
+    diag_len = resolution * diag_step
     dm1 = diag_step - 1.0
-    # floor(u / ny) without an integer division; exact for u < 2**40.
-    inv_ny = 1.0 / ny
+    inv_w = 1.0 / w  # floor(u / w) without an integer division; exact for u < 2**40
     expansions = 0
     found = False
     while size > 0:
-        # Pop the root of the 4-ary heap.
         u = hn[0]
         size -= 1
         kf = hk[size]
@@ -107,82 +246,198 @@ def _astar_kernel(
                 break
         hk[i] = kf
         hn[i] = kn
-        if state[u] == 2:
+        cu = cells[u]
+        if cu & _CLOSED:
             continue  # stale entry
-        state[u] = 2
+        cells[u] = cu | _CLOSED
         if u == goal:
             found = True
             break
         expansions += 1
-        ux = int((u + 0.5) * inv_ny)
-        uy = u - ux * ny
+        mc = _open_moves(cells, u, w, allowed)
+        ncand = count[mc]
+        if ncand == 0:
+            continue
+        ux = int((u + 0.5) * inv_w)
+        uy = u - ux * w
+        uflat = (ux - 1) * ny + uy - 1
         gu = g[u]
-        for dx in range(-1, 2):
-            vx = ux + dx
-            if vx < 0 or vx >= nx:
+        for j in range(ncand):
+            k = moves[mc, j]
+            v = u + offset[k]
+            step = straight_len if straight[k] else diag_len
+            ng = gu + step * (1.0 + cost_weight * flat[uflat + fofs[k]])
+            cv = cells[v]
+            if cv > 1 and not ng < g[v]:
                 continue
-            for dy in range(-1, 2):
-                if dx == 0 and dy == 0:
-                    continue
-                vy = uy + dy
-                if vy < 0 or vy >= ny:
-                    continue
-                v = vx * ny + vy
-                sv = state[v]
-                if sv == 2:
-                    continue
-                cv = flat[v]
-                if not cv < np.inf:
-                    continue
-                if dx != 0 and dy != 0:
-                    if not corner_cutting and (
-                        not flat[vx * ny + uy] < np.inf or not flat[ux * ny + vy] < np.inf
-                    ):
-                        continue
-                    step = diag
+            if size == cap:
+                return -1, np.inf, expansions, np.empty(0, np.int64)
+            g[v] = ng
+            cells[v] = (cv & 3) | mcodes[k]
+            vx = int((v + 0.5) * inv_w)
+            ax = abs(vx - gx)
+            ay = abs(v - vx * w - gy)
+            h = ax + dm1 * ay if ax > ay else ay + dm1 * ax
+            f = ng + h_scale * h
+            jj = size
+            size += 1
+            while jj > 0:
+                p = (jj - 1) >> 2
+                if f < hk[p]:
+                    hk[jj] = hk[p]
+                    hn[jj] = hn[p]
+                    jj = p
                 else:
-                    step = straight
-                ng = gu + step * (1.0 + cost_weight * cv)
-                if sv == 0 or ng < g[v]:
-                    if size == cap:
-                        return -1, np.inf, expansions, np.empty(0, np.int64)
-                    g[v] = ng
-                    par[v] = u
-                    state[v] = 1
-                    ax = abs(vx - gx)
-                    ay = abs(vy - gy)
-                    h = ax + dm1 * ay if ax > ay else ay + dm1 * ax
-                    f = ng + h_scale * h
-                    # Push: sift up from the new last slot.
-                    j = size
-                    size += 1
-                    while j > 0:
-                        p = (j - 1) >> 2
-                        if f < hk[p]:
-                            hk[j] = hk[p]
-                            hn[j] = hn[p]
-                            j = p
-                        else:
-                            break
-                    hk[j] = f
-                    hn[j] = v
+                    break
+            hk[jj] = f
+            hn[jj] = v
     if not found:
         return 0, np.inf, expansions, np.empty(0, np.int64)
-    k = 1
-    n = goal
-    while par[n] >= 0:
-        n = par[n]
-        k += 1
-    path = np.empty(k, np.int64)
-    n = goal
-    for i in range(k - 1, -1, -1):
-        path[i] = n
-        n = par[n]
-    return 1, g[goal], expansions, path
+    return 1, g[goal], expansions, _path_from_moves(cells, w, ny, goal)
+
+
+@njit(error_model="numpy", cache=True)
+def _grow_queues(qkey, qnode, qhead, qtail, nact):
+    cap = qkey.shape[1]
+    mask = cap - 1
+    nk = np.empty((qkey.shape[0], 2 * cap), np.float64)
+    nn = np.empty((qkey.shape[0], 2 * cap), np.int32)
+    for a in range(nact):
+        n = qtail[a] - qhead[a]
+        for i in range(n):
+            j = (qhead[a] + i) & mask
+            nk[a, i] = qkey[a, j]
+            nn[a, i] = qnode[a, j]
+        qhead[a] = 0
+        qtail[a] = n
+    return nk, nn
+
+
+@njit(error_model="numpy", cache=True)
+def _astar_uniform(cells, ny, start, goal, diag_step, corner_cutting, gpq):
+    """A* on a grid where every passable cell costs the same; see the module docstring.
+
+    Costs are in units of one straight move: g of cell ``v`` is ``gpq[2v] + gpq[2v + 1] *
+    diag_step``, integer counts of straight and diagonal moves (``gpq`` int32, twice the
+    padded size, any content). ``cells`` as in :func:`_astar_graded`. Returns ``(status,
+    p, q, expansions, path_flat)``.
+    """
+    w = ny + 2
+    gx = goal // w
+    gy = goal - gx * w
+    inv_w = 1.0 / w
+    allowed, count, moves, offset, straight, mcodes = _move_tables(w, corner_cutting)
+    slot = np.full(_N_CLASSES, -1, np.int64)
+    cap = 1024
+    qkey = np.empty((_N_CLASSES, cap), np.float64)
+    qnode = np.empty((_N_CLASSES, cap), np.int32)
+    qhead = np.zeros(_N_CLASSES, np.int64)
+    qtail = np.zeros(_N_CLASSES, np.int64)
+    headkey = np.full(_N_CLASSES, np.inf)  # key at the head of each queue, inf if empty
+    gpq[2 * start] = 0
+    gpq[2 * start + 1] = 0
+    cells[start] |= _START << 2
+    # The start goes into the class of reduced cost (0, 0).
+    slot[3 * 6 + 2] = 0
+    nact = 1
+    sx = start // w
+    ax = abs(sx - gx)
+    ay = abs(start - sx * w - gy)
+    qkey[0, 0] = (max(ax, ay) - min(ax, ay)) + min(ax, ay) * diag_step
+    headkey[0] = qkey[0, 0]
+    qnode[0, 0] = start
+    qtail[0] = 1
+    expansions = 0
+    found = False
+    while True:
+        # Pop: the smallest head over the queues (each queue is sorted).
+        bc = 0
+        best = headkey[0]
+        for a in range(1, nact):
+            kk = headkey[a]
+            if kk < best:
+                best = kk
+                bc = a
+        if best == np.inf:
+            break
+        mask = cap - 1
+        h0 = qhead[bc]
+        u = qnode[bc, h0 & mask]
+        h0 += 1
+        qhead[bc] = h0
+        headkey[bc] = qkey[bc, h0 & mask] if qtail[bc] > h0 else np.inf
+        cu = cells[u]
+        if cu & _CLOSED:
+            continue  # stale entry
+        cells[u] = cu | _CLOSED
+        if u == goal:
+            found = True
+            break
+        expansions += 1
+        mc = _open_moves(cells, u, w, allowed)
+        ncand = count[mc]
+        if ncand == 0:
+            continue
+        ux = int((u + 0.5) * inv_w)
+        uy = u - ux * w
+        pu = gpq[2 * u]
+        qu = gpq[2 * u + 1]
+        ax = abs(ux - gx)
+        ay = abs(uy - gy)
+        fp_u = pu + max(ax, ay) - min(ax, ay)
+        fq_u = qu + min(ax, ay)
+        gu_s = pu + 1 + qu * diag_step
+        gu_d = pu + (qu + 1) * diag_step
+        for j in range(ncand):
+            k = moves[mc, j]
+            v = u + offset[k]
+            if straight[k]:
+                np_ = pu + 1
+                nq = qu
+                ng = gu_s
+            else:
+                np_ = pu
+                nq = qu + 1
+                ng = gu_d
+            cv = cells[v]
+            if cv > 1 and not ng < gpq[2 * v] + gpq[2 * v + 1] * diag_step:
+                continue
+            gpq[2 * v] = np_
+            gpq[2 * v + 1] = nq
+            cells[v] = (cv & 3) | mcodes[k]
+            vx = int((v + 0.5) * inv_w)
+            ax = abs(vx - gx)
+            ay = abs(v - vx * w - gy)
+            mx = max(ax, ay)
+            mn = min(ax, ay)
+            fp = np_ + mx - mn
+            fq = nq + mn
+            c = (fp - fp_u + 3) * 6 + (fq - fq_u + 2)
+            a = slot[c]
+            if a < 0:
+                a = nact
+                slot[c] = a
+                nact += 1
+            if qtail[a] - qhead[a] == cap:
+                qkey, qnode = _grow_queues(qkey, qnode, qhead, qtail, nact)
+                cap *= 2
+            key = fp + fq * diag_step
+            t = qtail[a]
+            if t == qhead[a]:
+                headkey[a] = key
+            qkey[a, t & (cap - 1)] = key
+            qnode[a, t & (cap - 1)] = v
+            qtail[a] = t + 1
+    if not found:
+        return 0, 0, 0, expansions, np.empty(0, np.int64)
+    return 1, gpq[2 * goal], gpq[2 * goal + 1], expansions, _path_from_moves(cells, w, ny, goal)
 
 
 class AStarPlanner:
     """Optimal grid planner (A*) on a float costmap.
+
+    The planner keeps its work arrays between calls on grids of the same shape, so one
+    instance must not be used from several threads at once.
 
     Args:
         cost_weight: ``w`` in the move cost ``step * resolution * (1 + w * cost)``; ``>= 0``.
@@ -208,6 +463,7 @@ class AStarPlanner:
         self.unit_diagonal = bool(unit_diagonal)
         self.corner_cutting = bool(corner_cutting)
         self.snap_radius = float(snap_radius)
+        self._work: tuple | None = None
 
     @property
     def diag_step(self) -> float:
@@ -227,19 +483,45 @@ class AStarPlanner:
             OutsideMapError: start or goal outside the map.
             ValueError: bad cost array.
         """
-        cost, min_cost = validate_cost_min(cost, spec)
+        cost, lo, hi, passable = self._prepare(cost, spec)
         start = world_to_cell(spec, start_world, "start")
         goal = world_to_cell(spec, goal_world, "goal")
-        return self._plan(spec, cost, min_cost, start, goal)
+        return self._plan(spec, cost, lo, hi, passable, start, goal)
 
     def plan_cells(self, spec: GridSpec, cost: np.ndarray, start_cell, goal_cell) -> PlanResult:
         """Plan between two grid cells ``(ix, iy)``; see :meth:`plan`."""
-        cost, min_cost = validate_cost_min(cost, spec)
+        cost, lo, hi, passable = self._prepare(cost, spec)
         start = check_cell(spec.shape, start_cell, "start")
         goal = check_cell(spec.shape, goal_cell, "goal")
-        return self._plan(spec, cost, min_cost, start, goal)
+        return self._plan(spec, cost, lo, hi, passable, start, goal)
 
-    def _plan(self, spec, cost, min_cost, start, goal) -> PlanResult:
+    def _buffers(self, shape: tuple[int, int]):
+        """(cell flags, g) work arrays for the padded grid, reused between calls."""
+        if self._work is None or self._work[0] != shape:
+            size = (shape[0] + 2) * (shape[1] + 2)
+            self._work = (shape, np.empty(size, np.uint8), np.empty(size, np.float64))
+        return self._work[1:]
+
+    def _prepare(self, cost: np.ndarray, spec: GridSpec):
+        """Validate ``cost``; return it (float64, C order), its finite min and max, and the
+        padded passability mask."""
+        arr = np.asarray(cost)
+        if not (arr.dtype == np.float64 and arr.ndim == 2 and arr.flags.c_contiguous):
+            arr, _ = validate_cost_min(arr, spec)
+        elif tuple(arr.shape) != tuple(spec.shape) or spec.ndim != 2:
+            validate_cost_min(arr, spec)  # raises the layout error
+        passable = self._buffers(arr.shape)[0]
+        suspect, lo, hi = _prepare(arr.reshape(-1).view(np.int64), *arr.shape, passable)
+        if suspect:
+            # NaN, a negative value or -0.0: the exact check raises or gives the minimum.
+            arr, lo_f = validate_cost_min(arr, spec)
+            finite = arr[np.isfinite(arr)]
+            return arr, lo_f, float(finite.max()) if finite.size else -math.inf, passable
+        lo_f = float(np.int64(lo).view(np.float64))
+        hi_f = float(np.int64(hi).view(np.float64)) if hi >= 0 else -math.inf
+        return arr, lo_f, hi_f, passable
+
+    def _plan(self, spec, cost, min_cost, max_cost, passable, start, goal) -> PlanResult:
         radius_cells = self.snap_radius / spec.resolution
         s, why = resolve_endpoint(cost, start, radius_cells, "start")
         if s is None:
@@ -248,32 +530,40 @@ class AStarPlanner:
         if gcell is None:
             return PlanResult.no_path(why, 0, s, goal)
         nx, ny = cost.shape
-        n = nx * ny
+        w = ny + 2
+        g = self._buffers(cost.shape)[1]
+        sp = (s[0] + 1) * w + s[1] + 1
+        gp = (gcell[0] + 1) * w + gcell[1] + 1
         if not math.isfinite(min_cost):
             min_cost = 0.0
-        h_scale = spec.resolution * (1.0 + self.cost_weight * min_cost)
-        # calloc'ed / uninitialised work arrays: only pages the search touches are mapped.
-        # Lazy deletion pushes at most 8 entries per cell; start smaller, rerun if needed.
-        for cap in (2 * n + 16, 8 * n + 16):
-            status, total, expansions, path = _astar_kernel(
-                cost,
-                s[0] * ny + s[1],
-                gcell[0] * ny + gcell[1],
-                self.cost_weight,
-                spec.resolution,
-                self.diag_step,
-                self.corner_cutting,
-                h_scale,
-                np.zeros(n, np.uint8),
-                np.empty(n, np.float64),
-                np.empty(n, np.int64),
-                np.empty(cap, np.float64),
-                np.empty(cap, np.int64),
+        step = spec.resolution * (1.0 + self.cost_weight * min_cost)
+        if min_cost == max_cost or self.cost_weight == 0.0:
+            status, p, q, expansions, path = _astar_uniform(
+                passable, ny, sp, gp, self.diag_step, self.corner_cutting, g.view(np.int32)
             )
-            if status >= 0:
-                break
-        found = status == 1
-        if not found:
+            total = step * (p + q * self.diag_step)
+        else:
+            # Lazy deletion pushes at most 8 entries per cell; start smaller, rerun if needed.
+            n = nx * ny
+            for cap in (2 * n + 16, 8 * n + 16):
+                status, total, expansions, path = _astar_graded(
+                    cost,
+                    passable,
+                    sp,
+                    gp,
+                    self.cost_weight,
+                    spec.resolution,
+                    self.diag_step,
+                    self.corner_cutting,
+                    step,
+                    g,
+                    np.empty(cap, np.float64),
+                    np.empty(cap, np.int32),
+                )
+                if status >= 0:
+                    break
+                passable &= 1
+        if status != 1:
             return PlanResult.no_path(
                 f"goal cell {gcell} is not reachable from start cell {s}", expansions, s, gcell
             )

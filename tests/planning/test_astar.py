@@ -222,3 +222,81 @@ def test_deterministic():
     a = AStarPlanner().plan_cells(spec_for(cost), cost, (0, 0), (49, 49))
     b = AStarPlanner().plan_cells(spec_for(cost), cost, (0, 0), (49, 49))
     assert a.found and np.array_equal(a.cells, b.cells) and a.cost == b.cost
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("corner_cutting", [False, True])
+@pytest.mark.parametrize("unit_diagonal", [False, True])
+def test_uniform_cost_grids_equal_scipy_dijkstra(seed, corner_cutting, unit_diagonal):
+    # One cost value everywhere (or w = 0): the search runs on exact integer keys.
+    rng = np.random.default_rng(200 + seed)
+    shape = (int(rng.integers(10, 45)), int(rng.integers(10, 45)))
+    level = float(rng.choice([0.0, 0.7]))
+    cost = np.full(shape, level)
+    cost[rng.random(shape) < rng.uniform(0.05, 0.4)] = np.inf
+    w = float(rng.choice([0.0, 2.5]))
+    if w == 0.0:
+        cost[np.isfinite(cost)] = rng.random(int(np.isfinite(cost).sum()))
+    start = (int(rng.integers(shape[0])), int(rng.integers(shape[1])))
+    goal = (int(rng.integers(shape[0])), int(rng.integers(shape[1])))
+    cost[start] = cost[goal] = level if w else 0.25
+    planner = AStarPlanner(
+        cost_weight=w, corner_cutting=corner_cutting, unit_diagonal=unit_diagonal
+    )
+    res = planner.plan_cells(spec_for(cost, 0.2), cost, start, goal)
+    expected = dijkstra_cost(
+        cost, start, goal, 0.2, w, corner_cutting=corner_cutting, unit_diagonal=unit_diagonal
+    )
+    if math.isinf(expected):
+        assert not res.found
+        return
+    assert res.found
+    assert res.cost == pytest.approx(expected, rel=1e-12)
+    assert_valid_path(res, cost, start, goal)
+    if not corner_cutting:
+        for (x0, y0), (x1, y1) in zip(res.cells[:-1], res.cells[1:], strict=True):
+            if x0 != x1 and y0 != y1:
+                assert np.isfinite(cost[x1, y0]) and np.isfinite(cost[x0, y1])
+    recomputed = path_cost(cost, res.cells, 0.2, w, unit_diagonal=unit_diagonal)
+    assert recomputed == pytest.approx(res.cost, rel=1e-12)
+
+
+def test_planner_reuse_across_grids_matches_fresh_planners():
+    # Work arrays are kept between calls; results must not depend on earlier calls.
+    rng = np.random.default_rng(11)
+    planner = AStarPlanner(cost_weight=1.5)
+    for shape in [(30, 20), (30, 20), (12, 33), (30, 20)]:
+        for graded in (True, False):
+            cost = rng.random(shape) if graded else np.zeros(shape)
+            cost[rng.random(shape) < 0.2] = np.inf
+            cost[0, 0] = cost[-1, -1] = 0.0
+            spec = spec_for(cost)
+            a = planner.plan_cells(spec, cost, (0, 0), (shape[0] - 1, shape[1] - 1))
+            b = AStarPlanner(cost_weight=1.5).plan_cells(
+                spec, cost, (0, 0), (shape[0] - 1, shape[1] - 1)
+            )
+            assert a.found == b.found and a.cost == b.cost
+            assert np.array_equal(a.cells, b.cells) and a.expansions == b.expansions
+
+
+def test_float32_and_strided_costs_are_accepted():
+    rng = np.random.default_rng(3)
+    cost = rng.random((20, 30))
+    cost[rng.random((20, 30)) < 0.2] = np.inf
+    cost[0, 0] = cost[19, 19] = 0.0
+    strided = cost[:, :20]
+    expected = dijkstra_cost(np.ascontiguousarray(strided), (0, 0), (19, 19), 1.0, 1.0)
+    res = AStarPlanner().plan_cells(spec_for(strided), strided, (0, 0), (19, 19))
+    assert res.cost == pytest.approx(expected, rel=1e-12)
+    as32 = strided.astype(np.float32)
+    r32 = AStarPlanner().plan_cells(spec_for(as32), as32, (0, 0), (19, 19))
+    expected32 = dijkstra_cost(as32.astype(np.float64), (0, 0), (19, 19), 1.0, 1.0)
+    assert r32.cost == pytest.approx(expected32, rel=1e-12)
+
+
+def test_negative_zero_cost_is_valid():
+    cost = np.zeros((5, 5))
+    cost[2, 2] = -0.0
+    cost[1, 3] = np.inf
+    res = AStarPlanner().plan_cells(spec_for(cost), cost, (0, 0), (4, 4))
+    assert res.found and res.cost == pytest.approx(4 * SQ2)

@@ -19,34 +19,13 @@ import numpy as np
 from numba import njit
 
 from mapping.grid import GridSpec
-from planning.astar import SQRT2, AStarPlanner, octile
+from planning.astar import SQRT2, AStarPlanner
 from planning.costs import validate_cost
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
 from planning.result import PlanResult
 
 _DX = (-1, -1, -1, 0, 0, 1, 1, 1)
 _DY = (-1, 0, 1, -1, 1, -1, 0, 1)
-
-
-# ---------------------------------------------------------------- move model
-@njit(cache=True)
-def _edge(flat, ny, ux, uy, vx, vy, w, res, diag_step, corner_cutting):
-    """Cost of the move from cell (ux, uy) into the neighbour (vx, vy)."""
-    cv = flat[vx * ny + vy]
-    if not cv < np.inf:
-        return np.inf
-    if ux != vx and uy != vy:
-        if not corner_cutting and (
-            not flat[vx * ny + uy] < np.inf or not flat[ux * ny + vy] < np.inf
-        ):
-            return np.inf
-        return res * diag_step * (1.0 + w * cv)
-    return res * (1.0 + w * cv)
-
-
-@njit(cache=True)
-def _h(a, b, ny, diag_step, h_scale):
-    return h_scale * octile(a // ny - b // ny, a % ny - b % ny, diag_step)
 
 
 # ---------------------------------------------------------------- lazy 4-ary heap
@@ -115,94 +94,105 @@ def _pop(k1, k2, hn, meta):
 
 
 @njit(cache=True)
-def _compact(k1, k2, hn, meta, g, rhs, mark, ny, stx, sty, km, diag_step, h_scale):
+def _h(ux, uy, stx, sty, diag_step, h_scale):
+    ax = abs(ux - stx)
+    ay = abs(uy - sty)
+    if ax > ay:
+        return h_scale * (ax + (diag_step - 1.0) * ay)
+    return h_scale * (ay + (diag_step - 1.0) * ax)
+
+
+@njit(cache=True)
+def _compact(k1, k2, hn, meta, g, rhs, mark, w, stx, sty, km, diag_step, h_scale):
     """Keep one entry, with its current key, per inconsistent cell; then heapify."""
     size = meta[0]
-    w = 0
+    n = 0
     for i in range(size):
         u = hn[i]
         if g[u] != rhs[u] and mark[u] == 0:
             mark[u] = 1
             m = min(g[u], rhs[u])
-            ux = u // ny
-            uy = u - ux * ny
-            k1[w] = m + h_scale * octile(ux - stx, uy - sty, diag_step) + km
-            k2[w] = m
-            hn[w] = u
-            w += 1
-    for i in range(w):
+            ux = u // w
+            k1[n] = m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km
+            k2[n] = m
+            hn[n] = u
+            n += 1
+    for i in range(n):
         mark[hn[i]] = 0
-    meta[0] = w
-    for i in range((w - 2) // 4, -1, -1):
-        _sift_down(k1, k2, hn, i, w)
+    meta[0] = n
+    for i in range((n - 2) // 4, -1, -1):
+        _sift_down(k1, k2, hn, i, n)
 
 
 # ---------------------------------------------------------------- D* Lite core
+# Every array is over the padded grid (one border cell around the map, flat index
+# (ix + 1) * w + iy + 1 with w = ny + 2). ``ce`` holds the cost of entering each cell,
+# ``resolution * (1 + w * cost)``, inf where impassable and on the border; ``border`` is 1 on
+# the border, whose cells are never queued or repaired.
 @njit(cache=True)
-def _update_vertex(u, ux, uy, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale):
+def _moves(w):
+    """Per move k (8-neighbourhood): flat offset, x part of the offset, y part, step."""
+    off = np.empty(8, np.int64)
+    offx = np.empty(8, np.int64)
+    offy = np.empty(8, np.int64)
+    diag = np.empty(8, np.bool_)
+    k = 0
+    for dx in range(-1, 2):
+        for dy in range(-1, 2):
+            if dx == 0 and dy == 0:
+                continue
+            off[k] = dx * w + dy
+            offx[k] = dx * w
+            offy[k] = dy
+            diag[k] = dx != 0 and dy != 0
+            k += 1
+    return off, offx, offy, diag
+
+
+@njit(cache=True)
+def _update_vertex(u, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale):
     gu = g[u]
     ru = rhs[u]
     if gu != ru:
         m = min(gu, ru)
-        h = h_scale * octile(ux - stx, uy - sty, diag_step)
-        _push(k1, k2, hn, meta, m + h + km, m, u)
+        ux = u // w
+        _push(k1, k2, hn, meta, m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km, m, u)
 
 
 @njit(cache=True)
-def _best_successor(ux, uy, flat, nx, ny, g, w, res, diag_step, cc):
-    """(min over successors s of c(u, s) + g(s), argmin s); (inf, -1) if none."""
+def _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc):
+    """(min over successors v of c(s, v) + g(v), argmin v); (inf, -1) if none."""
     best = np.inf
     arg = -1
-    for dx in range(-1, 2):
-        vx = ux + dx
-        if vx < 0 or vx >= nx:
+    for k in range(8):
+        v = s + off[k]
+        gv = g[v]
+        if not gv < np.inf:
             continue
-        for dy in range(-1, 2):
-            if dx == 0 and dy == 0:
+        c = ce[v]
+        if diag[k]:
+            if not cc and (not ce[s + offx[k]] < np.inf or not ce[s + offy[k]] < np.inf):
                 continue
-            vy = uy + dy
-            if vy < 0 or vy >= ny:
-                continue
-            v = vx * ny + vy
-            gv = g[v]
-            if not gv < np.inf:
-                continue
-            cv = flat[v]
-            if not cv < np.inf:
-                continue
-            if dx != 0 and dy != 0:
-                if not cc and (not flat[vx * ny + uy] < np.inf or not flat[ux * ny + vy] < np.inf):
-                    continue
-                val = res * diag_step * (1.0 + w * cv) + gv
-            else:
-                val = res * (1.0 + w * cv) + gv
-            if val < best:
-                best = val
-                arg = v
+            c *= diag_step
+        val = c + gv
+        if val < best:
+            best = val
+            arg = v
     return best, arg
 
 
 @njit(cache=True)
-def _pred_edge(flat, ny, sx, sy, ux, uy, cu, diag_step, cc):
-    """Cost of the move s -> u given ``cu = res * (1 + w * cost[u])`` (inf if u blocked)."""
-    if sx != ux and sy != uy:
-        if not cc and (not flat[sx * ny + uy] < np.inf or not flat[ux * ny + sy] < np.inf):
-            return np.inf
-        return cu * diag_step
-    return cu
-
-
-@njit(cache=True)
 def _compute_shortest_path(
-    flat, nx, ny, g, rhs, k1, k2, hn, meta, mark, start, goal, km, w, res, diag_step, cc, h_scale
+    ce, border, w, g, rhs, k1, k2, hn, meta, mark, start, goal, km, diag_step, cc, h_scale
 ):
-    stx = start // ny
-    sty = start % ny
+    off, offx, offy, diag = _moves(w)
+    stx = start // w
+    sty = start - stx * w
     expansions = 0
     cap = hn.size
     while meta[0] > 0:
         if meta[0] + 9 > cap:
-            _compact(k1, k2, hn, meta, g, rhs, mark, ny, stx, sty, km, diag_step, h_scale)
+            _compact(k1, k2, hn, meta, g, rhs, mark, w, stx, sty, km, diag_step, h_scale)
         s_min = min(g[start], rhs[start])
         ks1 = s_min + km  # h(start, start) == 0
         t1 = k1[0]
@@ -221,77 +211,52 @@ def _compute_shortest_path(
         m = min(gu0, ru0)
         if m != t2:
             continue  # stale: a fresher entry was pushed when min(g, rhs) changed
-        ux = u // ny
-        uy = u - ux * ny
-        n1 = m + h_scale * octile(ux - stx, uy - sty, diag_step) + km
+        ux = u // w
+        uy = u - ux * w
+        n1 = m + _h(ux, uy, stx, sty, diag_step, h_scale) + km
         if n1 > t1 + tol:
             _push(k1, k2, hn, meta, n1, m, u)  # km or the start moved: re-key
             continue
         expansions += 1
-        cost_u = flat[u]
-        cu = res * (1.0 + w * cost_u) if cost_u < np.inf else np.inf
-        if g[u] > rhs[u]:
-            g[u] = rhs[u]
-            gu = g[u]
-            for dx in range(-1, 2):
-                sx = ux + dx
-                if sx < 0 or sx >= nx:
+        cu = ce[u]
+        if gu0 > ru0:
+            g[u] = ru0
+            if not cu < np.inf:
+                continue  # nothing can enter u
+            for k in range(8):
+                s = u - off[k]  # predecessor: the move s -> u is move k
+                if border[s] or s == goal:
                     continue
-                for dy in range(-1, 2):
-                    if dx == 0 and dy == 0:
+                c = cu
+                if diag[k]:
+                    if not cc and (not ce[s + offx[k]] < np.inf or not ce[s + offy[k]] < np.inf):
                         continue
-                    sy = uy + dy
-                    if sy < 0 or sy >= ny:
-                        continue
-                    s = sx * ny + sy
-                    if s != goal and cu < np.inf:
-                        c = _pred_edge(flat, ny, sx, sy, ux, uy, cu, diag_step, cc)
-                        if c + gu < rhs[s]:
-                            rhs[s] = c + gu
-                            _update_vertex(
-                                s,
-                                sx,
-                                sy,
-                                g,
-                                rhs,
-                                k1,
-                                k2,
-                                hn,
-                                meta,
-                                stx,
-                                sty,
-                                km,
-                                diag_step,
-                                h_scale,
-                            )
+                    c = cu * diag_step
+                nr = c + ru0
+                if nr < rhs[s]:
+                    rhs[s] = nr
+                    _update_vertex(s, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
         else:
-            g_old = g[u]
+            g_old = gu0
             g[u] = np.inf
-            for dx in range(-1, 2):
-                sx = ux + dx
-                if sx < 0 or sx >= nx:
+            if u != goal:
+                rhs[u] = _best_successor(u, ce, g, off, offx, offy, diag, diag_step, cc)[0]
+            _update_vertex(u, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
+            if not cu < np.inf:
+                continue
+            for k in range(8):
+                s = u - off[k]
+                if border[s] or s == goal:
                     continue
-                for dy in range(-1, 2):
-                    sy = uy + dy
-                    if sy < 0 or sy >= ny:
+                c = cu
+                if diag[k]:
+                    if not cc and (not ce[s + offx[k]] < np.inf or not ce[s + offy[k]] < np.inf):
                         continue
-                    s = sx * ny + sy
-                    if s != goal:
-                        if dx == 0 and dy == 0:
-                            recompute = True
-                        elif cu < np.inf:
-                            c = _pred_edge(flat, ny, sx, sy, ux, uy, cu, diag_step, cc)
-                            # rhs(s) went through u; recomputing when merely close is safe.
-                            recompute = c < np.inf and rhs[s] >= (c + g_old) * (1.0 - 1e-12)
-                        else:
-                            recompute = False
-                        if recompute:
-                            rhs[s] = _best_successor(
-                                sx, sy, flat, nx, ny, g, w, res, diag_step, cc
-                            )[0]
-                    _update_vertex(
-                        s, sx, sy, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale
-                    )
+                    c = cu * diag_step
+                # rhs(s) went through u; recomputing when merely close is safe.
+                if rhs[s] >= (c + g_old) * (1.0 - 1e-12):
+                    rhs[s] = _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc)[0]
+                    _update_vertex(s, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
     return expansions
 
 
@@ -303,10 +268,36 @@ def _grow(arr, n):
 
 
 @njit(cache=True)
+def _scan_array(old, new, floor, out):
+    """Flat indices where ``old != new`` into ``out``; returns (count, error, index) with
+    error 1 for NaN, 2 for a value below ``floor`` at that index (then count is 0)."""
+    n = 0
+    size = old.size
+    for b in range(0, size, 64):
+        e = min(b + 64, size)
+        diff = False
+        for i in range(b, e):  # branch-free block test; most blocks are unchanged
+            diff |= old[i] != new[i]
+        if diff:
+            for i in range(b, e):
+                if old[i] != new[i]:
+                    out[n] = i
+                    n += 1
+    for j in range(n):
+        v = new[out[j]]
+        if v != v:
+            return 0, 1, out[j]
+        if v < floor:
+            return 0, 2, out[j]
+    return n, 0, -1
+
+
+@njit(cache=True)
 def _apply_changes(
-    flat,
-    nx,
-    ny,
+    cost,
+    ce,
+    border,
+    w,
     changed,
     values,
     mark,
@@ -319,100 +310,99 @@ def _apply_changes(
     start,
     goal,
     km,
-    w,
+    cw,
     res,
     diag_step,
     cc,
     h_scale,
+    searched,
 ):
-    """Write new costs and repair the rhs of cells whose out-edges changed.
+    """Write new costs (``changed``: unpadded flat indices into ``cost`` ``[nx * ny]``) and
+    repair the rhs of cells whose out-edges changed.
 
     Only edges into a changed cell change cost, except that without corner cutting a
     change of passability also toggles the diagonals squeezing past it; the sources of all
     those edges are the cell's 8 neighbours. A cheaper edge can only lower rhs (O(1)); a
-    dearer one forces a full rhs recomputation only where rhs ran through it.
-    Returns the number of cells whose rhs was recomputed in full.
+    dearer one forces a full rhs recomputation only where rhs ran through it. Before the
+    first search (``searched`` False) only the costs change. Returns the number of cells
+    whose rhs was recomputed in full.
     """
-    stx = start // ny
-    sty = start % ny
-    old = np.empty(changed.size)
-    full = np.empty(changed.size * 8 + 1, np.int64)
+    off, offx, offy, diag = _moves(w)
+    ny = w - 2
+    stx = start // w
+    sty = start - stx * w
+    m_changed = changed.size
+    pad = np.empty(m_changed, np.int64)
+    old = np.empty(m_changed)
+    for i in range(m_changed):
+        c = changed[i]
+        p = c + w + 1 + 2 * (c // ny)
+        pad[i] = p
+        old[i] = ce[p]
+        cost[c] = values[i]
+        ce[p] = res * (1.0 + cw * values[i]) if values[i] < np.inf else np.inf
+    if not searched:
+        return 0
+    full = np.empty(m_changed * 8 + 1, np.int64)
     nf = 0
-    for i in range(changed.size):
-        old[i] = flat[changed[i]]
-        flat[changed[i]] = values[i]
     # Pass 1: passability flips (without corner cutting) -> full repair of all neighbours.
     if not cc:
-        for i in range(changed.size):
-            if (old[i] < np.inf) == (values[i] < np.inf):
+        for i in range(m_changed):
+            v = pad[i]
+            if (old[i] < np.inf) == (ce[v] < np.inf):
                 continue
-            v = changed[i]
-            vx = v // ny
-            vy = v - vx * ny
-            for dx in range(-1, 2):
-                sx = vx + dx
-                if sx < 0 or sx >= nx:
-                    continue
-                for dy in range(-1, 2):
-                    sy = vy + dy
-                    if (dx == 0 and dy == 0) or sy < 0 or sy >= ny:
-                        continue
-                    s = sx * ny + sy
-                    if mark[s] == 0:
-                        mark[s] = 1
-                        full[nf] = s
-                        nf += 1
+            for k in range(8):
+                s = v + off[k]
+                if border[s] == 0 and mark[s] == 0:
+                    mark[s] = 1
+                    full[nf] = s
+                    nf += 1
     # Pass 2: edges into each changed cell. Cells whose rhs only dropped are collected
     # (mark 2) so that each is re-queued once, however many of its edges changed.
-    for i in range(changed.size):
-        v = changed[i]
+    for i in range(m_changed):
+        v = pad[i]
         gv = g[v]
         if not gv < np.inf:
             continue  # no rhs can run through v, and a cheaper edge into it offers nothing
-        vx = v // ny
-        vy = v - vx * ny
-        co = old[i]
-        cn = values[i]
-        cu_old = res * (1.0 + w * co) if co < np.inf else np.inf
-        cu_new = res * (1.0 + w * cn) if cn < np.inf else np.inf
-        for dx in range(-1, 2):
-            sx = vx + dx
-            if sx < 0 or sx >= nx:
+        cu_old = old[i]
+        cu_new = ce[v]
+        for k in range(8):
+            s = v - off[k]  # the move s -> v is move k
+            if border[s] or s == goal or mark[s] == 1:
                 continue
-            for dy in range(-1, 2):
-                sy = vy + dy
-                if (dx == 0 and dy == 0) or sy < 0 or sy >= ny:
+            # Side cells did not flip passability (else s would be marked), so the
+            # side test is the same before and after.
+            if diag[k]:
+                if not cc and (not ce[s + offx[k]] < np.inf or not ce[s + offy[k]] < np.inf):
                     continue
-                s = sx * ny + sy
-                if s == goal or mark[s] == 1:
-                    continue
-                # Side cells did not flip passability (else s would be marked), so the
-                # side test is the same before and after.
-                c_old = _pred_edge(flat, ny, sx, sy, vx, vy, cu_old, diag_step, cc)
-                c_new = _pred_edge(flat, ny, sx, sy, vx, vy, cu_new, diag_step, cc)
-                if c_new < c_old:
-                    if c_new + gv < rhs[s]:
-                        rhs[s] = c_new + gv
-                        if mark[s] == 0:
-                            mark[s] = 2
-                            if nf == full.size:
-                                full = _grow(full, nf)
-                            full[nf] = s
-                            nf += 1
-                elif c_new > c_old and rhs[s] >= (c_old + gv) * (1.0 - 1e-12):
+                c_old = cu_old * diag_step
+                c_new = cu_new * diag_step
+            else:
+                c_old = cu_old
+                c_new = cu_new
+            if c_new < c_old:
+                if c_new + gv < rhs[s]:
+                    rhs[s] = c_new + gv
                     if mark[s] == 0:
+                        mark[s] = 2
                         if nf == full.size:
                             full = _grow(full, nf)
                         full[nf] = s
                         nf += 1
-                    mark[s] = 1
+            elif c_new > c_old and rhs[s] >= (c_old + gv) * (1.0 - 1e-12):
+                if mark[s] == 0:
+                    if nf == full.size:
+                        full = _grow(full, nf)
+                    full[nf] = s
+                    nf += 1
+                mark[s] = 1
     if meta[0] + nf > hn.size:
         # Marks are in use here; _compact needs them clear, so clear and re-mark after.
         for i in range(nf):
             t = full[i]
             full[i] = t if mark[t] == 1 else -t - 1  # remember the kind in the sign
             mark[t] = 0
-        _compact(k1, k2, hn, meta, g, rhs, mark, ny, stx, sty, km, diag_step, h_scale)
+        _compact(k1, k2, hn, meta, g, rhs, mark, w, stx, sty, km, diag_step, h_scale)
         for i in range(nf):
             t = full[i]
             if t >= 0:
@@ -424,39 +414,31 @@ def _apply_changes(
     n_full = 0
     for i in range(nf):
         s = full[i]
-        sx = s // ny
-        sy = s - sx * ny
         if mark[s] == 1 and s != goal:
-            rhs[s] = _best_successor(sx, sy, flat, nx, ny, g, w, res, diag_step, cc)[0]
+            rhs[s] = _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc)[0]
             n_full += 1
         mark[s] = 0
-        _update_vertex(s, sx, sy, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
+        _update_vertex(s, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
     return n_full
 
 
 @njit(cache=True)
-def _diff(old, new, out):
-    """Flat indices where ``old != new`` (NaN counts as changed), written into ``out``."""
-    n = 0
-    for i in range(old.size):
-        if old[i] != new[i]:
-            out[n] = i
-            n += 1
-    return out[:n]
+def _extract_path(ce, w, g, start, goal, diag_step, cc):
+    """Greedy descent of ``c + g`` from ``start``; returns (path_flat, cost) or (empty, inf).
 
-
-@njit(cache=True)
-def _extract_path(flat, nx, ny, g, start, goal, w, res, diag_step, cc):
-    """Greedy descent of ``c + g`` from ``start``; returns (path_flat, cost) or (empty, inf)."""
+    ``path_flat`` holds unpadded flat indices.
+    """
+    off, offx, offy, diag = _moves(w)
+    ny = w - 2
+    limit = g.size
     cap = 64
     path = np.empty(cap, np.int64)
     path[0] = start
     k = 1
     u = start
     total = 0.0
-    limit = nx * ny
     while u != goal:
-        best, arg = _best_successor(u // ny, u % ny, flat, nx, ny, g, w, res, diag_step, cc)
+        best, arg = _best_successor(u, ce, g, off, offx, offy, diag, diag_step, cc)
         if arg < 0 or not best < np.inf or k > limit:
             return np.empty(0, np.int64), np.inf
         total += best - g[arg]
@@ -468,7 +450,11 @@ def _extract_path(flat, nx, ny, g, start, goal, w, res, diag_step, cc):
         path[k] = arg
         k += 1
         u = arg
-    return path[:k].copy(), total
+    out = np.empty(k, np.int64)
+    for i in range(k):
+        x = path[i] // w - 1
+        out[i] = x * ny + path[i] - (x + 1) * w - 1
+    return out, total
 
 
 # ---------------------------------------------------------------- public class
@@ -528,8 +514,17 @@ class DStarLite:
         self.requested_goal_cell = requested
         self._h_scale = spec.resolution * (1.0 + self.cost_weight * self.cost_floor)
         nx, ny = spec.shape
-        n = nx * ny
-        self._goal = self.goal_cell[0] * ny + self.goal_cell[1]
+        self._w = ny + 2
+        n = (nx + 2) * self._w
+        self._goal = self._pad(self.goal_cell)
+        # Padded grid: entry costs (inf on the border), border flags, g and rhs.
+        ce = np.full((nx + 2, ny + 2), np.inf)
+        finite = np.isfinite(self._cost)
+        ce[1:-1, 1:-1][finite] = spec.resolution * (1.0 + self.cost_weight * self._cost[finite])
+        self._ce = ce.reshape(-1)
+        border = np.ones((nx + 2, ny + 2), np.uint8)
+        border[1:-1, 1:-1] = 0
+        self._border = border.reshape(-1)
         self._g = np.full(n, np.inf)
         self._rhs = np.full(n, np.inf)
         # Lazy heap: compacted in place when full, so 2 entries per cell always suffice.
@@ -538,12 +533,16 @@ class DStarLite:
         self._hn = np.empty(2 * n + 16, np.int64)
         self._meta = np.zeros(1, np.int64)
         self._mark = np.zeros(n, np.uint8)
-        self._diff_buf = np.empty(n, np.int64)
+        self._diff_buf = np.empty(nx * ny, np.int64)
         self._km = 0.0
         self._last: int | None = None
         self._start = self._goal
         self._rhs[self._goal] = 0.0
         self._needs_rekey = True  # the goal is queued by the first move_start()
+
+    def _pad(self, cell: tuple[int, int]) -> int:
+        """Flat index of cell ``(ix, iy)`` in the padded grid."""
+        return (cell[0] + 1) * self._w + cell[1] + 1
 
     # ------------------------------------------------------------ helpers
     def _check_floor(self, values: np.ndarray, name: str) -> None:
@@ -559,31 +558,22 @@ class DStarLite:
         view.flags.writeable = False
         return view
 
-    def _args(self):
-        return (
-            self.cost_weight,
-            self.spec.resolution,
-            self.diag_step,
-            self.corner_cutting,
-            self._h_scale,
-        )
-
     # ------------------------------------------------------------ updates
     def move_start(self, start_cell) -> None:
         """Move the robot to ``start_cell`` ``(ix, iy)``: ``km += h(last, start)``."""
-        ix, iy = check_cell(self.spec.shape, start_cell, "start")
-        ny = self.spec.shape[1]
-        s = ix * ny + iy
+        s = self._pad(check_cell(self.spec.shape, start_cell, "start"))
+        w = self._w
         if self._needs_rekey:
             # First start: queue the goal with its key [h(start, goal); 0].
             self._start = s
             self._last = s
-            h = _h(s, self._goal, ny, self.diag_step, self._h_scale)
+            h = _h(s // w, s % w, self._goal // w, self._goal % w, self.diag_step, self._h_scale)
             _push(self._k1, self._k2, self._hn, self._meta, h, 0.0, self._goal)
             self._needs_rekey = False
             return
         if s != self._start:
-            self._km += _h(self._last, s, ny, self.diag_step, self._h_scale)
+            last = self._last
+            self._km += _h(s // w, s % w, last // w, last % w, self.diag_step, self._h_scale)
             self._last = s
             self._start = s
 
@@ -620,29 +610,30 @@ class DStarLite:
             raise ValueError(
                 f"new_cost has shape {arr.shape} but the grid has shape {self._cost.shape}"
             )
-        new = np.ascontiguousarray(arr, dtype=np.float64)
-        # Only changed cells can hold a new bad value; NaN differs from everything.
-        changed = _diff(self._cost.reshape(-1), new.reshape(-1), self._diff_buf).copy()
-        if changed.size == 0:
+        new = np.ascontiguousarray(arr, dtype=np.float64).reshape(-1)
+        # One pass: the cells that differ (NaN differs from everything), then their values
+        # are checked; only changed cells can hold a new bad value.
+        count, error, at = _scan_array(self._cost.reshape(-1), new, self.cost_floor, self._diff_buf)
+        if error:
+            bad = tuple(int(v) for v in np.unravel_index(int(at), self._cost.shape))
+            if error == 1:
+                raise ValueError(f"new_cost contains NaN, first at cell {bad}")
+            raise ValueError(
+                f"new_cost has value {float(new[at])!r} below cost_floor {self.cost_floor!r}"
+                f" at cell {bad}"
+            )
+        if count == 0:
             return 0
-        vals = new.reshape(-1)[changed]
-        if np.isnan(vals).any():
-            bad = np.unravel_index(int(changed[np.isnan(vals)][0]), self._cost.shape)
-            raise ValueError(f"new_cost contains NaN, first at cell {tuple(int(v) for v in bad)}")
-        self._check_floor(vals, "new_cost")
-        return self._apply(changed, vals)
+        changed = self._diff_buf[:count]
+        return self._apply(changed, new[changed])
 
     def _apply(self, changed: np.ndarray, vals: np.ndarray) -> int:
-        nx, ny = self.spec.shape
-        if self._needs_rekey:
-            # No search yet: every g is inf, so only the costs change.
-            self._cost.reshape(-1)[changed] = vals
-            return 0
         return int(
             _apply_changes(
                 self._cost.reshape(-1),
-                nx,
-                ny,
+                self._ce,
+                self._border,
+                self._w,
                 changed,
                 vals,
                 self._mark,
@@ -655,7 +646,12 @@ class DStarLite:
                 self._start,
                 self._goal,
                 self._km,
-                *self._args(),
+                self.cost_weight,
+                self.spec.resolution,
+                self.diag_step,
+                self.corner_cutting,
+                self._h_scale,
+                not self._needs_rekey,
             )
         )
 
@@ -678,13 +674,11 @@ class DStarLite:
         if s is None:
             return PlanResult.no_path(why, 0, start, goal)
         self.move_start(s)
-        nx, ny = self.spec.shape
-        flat = self._cost.reshape(-1)
-        w, res, diag_step, cc, h_scale = self._args()
+        ny = self.spec.shape[1]
         expansions = _compute_shortest_path(
-            flat,
-            nx,
-            ny,
+            self._ce,
+            self._border,
+            self._w,
             self._g,
             self._rhs,
             self._k1,
@@ -695,18 +689,16 @@ class DStarLite:
             self._start,
             self._goal,
             self._km,
-            w,
-            res,
-            diag_step,
-            cc,
-            h_scale,
+            self.diag_step,
+            self.corner_cutting,
+            self._h_scale,
         )
         if not self._rhs[self._start] < np.inf:
             return PlanResult.no_path(
                 f"goal cell {goal} is not reachable from start cell {s}", expansions, s, goal
             )
         path, total = _extract_path(
-            flat, nx, ny, self._g, self._start, self._goal, w, res, diag_step, cc
+            self._ce, self._w, self._g, self._start, self._goal, self.diag_step, self.corner_cutting
         )
         if path.size == 0:
             # Defensive: should the descent ever fail, answer with a from-scratch search.

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
+import gc
 import math
 from typing import Any
 
@@ -33,6 +37,19 @@ REWARD_KEYS = (
 def default_env_world() -> WorldConfig:
     """The env's default world: the default world with a 16 x 450 beam LiDAR (0.8 deg azimuth)."""
     return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=450))
+
+
+def _release_memory() -> None:
+    """Collect the previous episode's world and maps now, and hand freed heap back to the OS.
+
+    A world (MuJoCo model, Embree scene, maps) holds ~100 MB; without this, RSS of a
+    long run wanders with the allocator's high-water mark. ``malloc_trim`` is glibc's.
+    """
+    gc.collect()
+    name = ctypes.util.find_library("c")
+    if name:
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(name).malloc_trim(0)
 
 
 def shortest_drive(world, maps, resolution, mapper_config, tolerance) -> float:
@@ -168,17 +185,9 @@ class OffRoadNavEnv(gym.Env):
         self._state_obs = StateObservation()
         obs_spaces: dict[str, spaces.Space] = {}
         if observation_mode == "lidar":
-            from sim.lidar import make_pattern
+            from sim.lidar import pattern_from_config
 
-            lc = self.world_config.lidar
-            pattern = make_pattern(
-                lc.preset,
-                channels=lc.channels,
-                columns=lc.columns,
-                elevation_min_deg=lc.elevation_min_deg,
-                elevation_max_deg=lc.elevation_max_deg,
-                max_range=lc.max_range,
-            )
+            pattern = pattern_from_config(self.world_config.lidar)
             self._lidar_obs = LidarRangeObservation(
                 *pattern.shape, pattern.max_range, downsample=lidar_downsample
             )
@@ -216,19 +225,23 @@ class OffRoadNavEnv(gym.Env):
 
         gt = None
         self._shortest = None
+        new_world = "world_config" in options or (
+            self.world is None or self.new_world_each_episode or seed is not None
+        )
+        if new_world and self.world is not None:
+            self.close()
+            self.world = self.maps = self._last_scan = None
+            _release_memory()
         if "world_config" in options:
             cfg = options["world_config"]
             cfg = cfg if isinstance(cfg, WorldConfig) else WorldConfig.model_validate(cfg)
             self.world = World(cfg)
-        elif self.world is None or self.new_world_each_episode or seed is not None:
+        elif new_world:
             self.world, gt = self._sample_reachable_world()
         else:
             self.world.reset()
         self._episode_config = self.world.config
         self.goal = np.array(self.world.goal, dtype=float)
-        if self._camera is not None:
-            self._camera.close()
-            self._camera = None
         if self.observation_mode == "ground_truth":
             if gt is None:
                 gt = GroundTruthMaps(self.world, self.map_resolution, self.mapper_config)

@@ -157,33 +157,33 @@ class TerrainConfig(Section):
         return self
 
 
-class RockFieldConfig(Section):
+class _ScatterConfig(Section):
+    """A seeded scatter of one object class over the whole map (or ``objects.region``).
+
+    Diameters are drawn log-uniformly in ``[size_min, size_max]``, metres.
+    """
+
+    count: Annotated[int, Field(ge=0, le=5000)]
+    size_min: PositiveFloat
+    size_max: PositiveFloat
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.size_max < self.size_min:
+            raise ValueError(f"size_max ({self.size_max}) must be >= size_min ({self.size_min})")
+        return self
+
+
+class RockFieldConfig(_ScatterConfig):
     count: Annotated[int, Field(ge=0, le=5000)] = 120
     size_min: PositiveFloat = 0.2
     size_max: PositiveFloat = 2.0
-    """Rock diameters are drawn log-uniformly in [size_min, size_max], metres."""
-
-    @model_validator(mode="after")
-    def _check(self) -> RockFieldConfig:
-        if self.size_max < self.size_min:
-            raise ValueError(
-                f"rocks.size_max ({self.size_max}) must be >= rocks.size_min ({self.size_min})"
-            )
-        return self
 
 
-class BushFieldConfig(Section):
+class BushFieldConfig(_ScatterConfig):
     count: Annotated[int, Field(ge=0, le=5000)] = 80
     size_min: PositiveFloat = 0.6
     size_max: PositiveFloat = 1.8
-
-    @model_validator(mode="after")
-    def _check(self) -> BushFieldConfig:
-        if self.size_max < self.size_min:
-            raise ValueError(
-                f"bushes.size_max ({self.size_max}) must be >= bushes.size_min ({self.size_min})"
-            )
-        return self
 
 
 class TreeFieldConfig(Section):

@@ -108,6 +108,18 @@ def make_pattern(
     return LidarPattern("custom" if custom else preset, elevations, azimuths, float(rng))
 
 
+def pattern_from_config(config: LidarConfig) -> LidarPattern:
+    """The beam pattern of a LiDAR config section (preset plus any overrides)."""
+    return make_pattern(
+        config.preset,
+        channels=config.channels,
+        columns=config.columns,
+        elevation_min_deg=config.elevation_min_deg,
+        elevation_max_deg=config.elevation_max_deg,
+        max_range=config.max_range,
+    )
+
+
 @dataclass
 class LidarScan:
     """One LiDAR sweep (all beams cast from one sensor pose).

@@ -15,7 +15,7 @@ import numpy as np
 
 from sim.config import WorldConfig
 from sim.ground_truth import GroundTruth
-from sim.lidar import Lidar, LidarScan, MujocoCaster, make_pattern
+from sim.lidar import Lidar, LidarScan, MujocoCaster, pattern_from_config
 from sim.objects import LIDAR_GEOMGROUP, ObjectField
 from sim.robot import Robot, RobotState, yaw_quat
 from sim.semantics import CLASS_TABLE, NUM_CLASSES, SemanticClass
@@ -129,14 +129,7 @@ class World:
     # ------------------------------------------------------------------ building blocks
     def _make_lidar(self, backend: str) -> Lidar:
         cfg = self.config.lidar
-        pattern = make_pattern(
-            cfg.preset,
-            channels=cfg.channels,
-            columns=cfg.columns,
-            elevation_min_deg=cfg.elevation_min_deg,
-            elevation_max_deg=cfg.elevation_max_deg,
-            max_range=cfg.max_range,
-        )
+        pattern = pattern_from_config(cfg)
         return Lidar(
             pattern,
             self.make_caster(backend),

@@ -35,9 +35,12 @@ def test_observation_layout_and_reward_keys():
     assert obs["grid"].dtype == np.uint8 and obs["grid"].shape == (4, 64, 64)
     assert obs["goal"][0] == pytest.approx(info["distance_to_goal"], abs=1e-4)
     assert 10.0 - 1.0 <= info["distance_to_goal"] <= 15.0 + 1.0
-    # The robot's own cell is observed right after the first scan.
-    known = obs["grid"][3]
-    assert known[30:34, 30:34].all()
+    # Right after the first scan the ground 3-6 m ahead is observed (row 0 is 8 m ahead at
+    # 0.25 m per cell); the blind spot under the sensor (beams reach the ground only beyond
+    # h / tan(15 deg) = 2.3 m) is not.
+    known = obs["grid"][3] > 0
+    assert known[8:20, 24:40].mean() > 0.9
+    assert known.mean() > 0.5
     assert set(REWARD_KEYS) <= set(info)
     obs2, reward, term, trunc, info2 = env.step(np.array([1.0, 0.0], np.float32))
     assert {k for k in info if k.startswith("reward_")} == {

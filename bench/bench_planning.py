@@ -68,6 +68,11 @@ def best_of(repeat: int, fn, *args, **kwargs) -> tuple[float, object]:
     return best * 1e3, out
 
 
+def fresh_plan(spec, cost, start, goal):
+    """A* with a new planner (new work arrays) per call."""
+    return AStarPlanner(cost_weight=1.0).plan_cells(spec, cost, start, goal)
+
+
 def scipy_graph(cost: np.ndarray) -> csr_matrix:
     """8-connected graph of the A* move model (sqrt(2) diagonals, no corner cutting)."""
     nx, ny = cost.shape
@@ -102,14 +107,18 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
         "Columns: A* with true sqrt(2) diagonals, default (no corner cutting) and with "
         "corner cutting (pyastar2d's connectivity); A* in pyastar2d's own move model (unit "
         "diagonals, cell weight on entry: the same problem pyastar2d solves). Ratios are A* "
-        "time / pyastar2d time.\n"
+        "time / pyastar2d time (below 1: A* is faster). Each planner instance is reused "
+        "across repeats, as a replanning robot would (work arrays are kept); the column "
+        "'fresh' is A* sqrt2 with a new planner per call (its arrays' first-touch cost "
+        "included). Uniform-cost grids (walls) run the exact multi-queue kernel, graded ones "
+        "the 4-ary heap.\n"
     )
     print(
-        "| grid | A* sqrt2 ms | A* sqrt2 corner-cut ms | A* unit-diag ms | pyastar2d ms "
-        "| ratio sqrt2 | ratio sqrt2 corner-cut | ratio unit-diag | scipy Dijkstra ms "
-        "| A* cost == Dijkstra | A* sqrt2 expansions |"
+        "| grid | A* sqrt2 ms | A* sqrt2 fresh ms | A* sqrt2 corner-cut ms | A* unit-diag ms "
+        "| pyastar2d ms | ratio sqrt2 | ratio sqrt2 corner-cut | ratio unit-diag "
+        "| scipy Dijkstra ms | A* cost == Dijkstra | A* sqrt2 expansions |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         for label, make in (("unit + 20% walls", grid_walls), ("cost 1-10 + discs", grid_discs)):
             cost = make(n, seed=n)
@@ -120,6 +129,7 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
             a_cc = AStarPlanner(cost_weight=1.0, corner_cutting=True)
             a_unit = AStarPlanner(cost_weight=1.0, unit_diagonal=True, corner_cutting=True)
             t_sq, r_sq = best_of(repeat, a_sq.plan_cells, spec, cost, start, goal)
+            t_fr, _ = best_of(repeat, fresh_plan, spec, cost, start, goal)
             t_cc, _ = best_of(repeat, a_cc.plan_cells, spec, cost, start, goal)
             t_un, r_un = best_of(repeat, a_unit.plan_cells, spec, cost, start, goal)
             t_py, p_py = best_of(
@@ -137,7 +147,8 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
             else:
                 dj, agree = "skipped", "-"
             print(
-                f"| {n}^2 {label} | {t_sq:.1f} | {t_cc:.1f} | {t_un:.1f} | {t_py:.1f} | "
+                f"| {n}^2 {label} | {t_sq:.1f} | {t_fr:.1f} | {t_cc:.1f} | {t_un:.1f} "
+                f"| {t_py:.1f} | "
                 f"{t_sq / t_py:.2f} | {t_cc / t_py:.2f} | {t_un / t_py:.2f} | {dj} | {agree} "
                 f"| {r_sq.expansions} |"
             )

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from mapping.grid import GridSpec
-from sim.lidar import EmbreeCaster, relabel_surface
+from sim.lidar import ConvexParts, EmbreeCaster, relabel_surface
 from sim.objects import Part
 from sim.semantics import SemanticClass
 from sim.terrain import Terrain
@@ -58,16 +58,26 @@ class GroundTruth:
         self.parts = parts
         tv, tf = terrain.triangles()
         vertices, faces, labels = [tv], [tf], [np.full(len(tf), SemanticClass.TERRAIN, np.uint8)]
+        face_part = [np.full(len(tf), -1, np.int64)]
         offset = len(tv)
-        for part in parts:
+        for k, part in enumerate(parts):
             vertices.append(part.vertices_world)
             faces.append(part.faces + offset)
             labels.append(np.full(len(part.faces), part.label, np.uint8))
+            face_part.append(np.full(len(part.faces), k, np.int64))
             offset += len(part.vertices_world)
         self.vertices = np.concatenate(vertices)
         self.faces = np.concatenate(faces)
         self.face_labels = np.concatenate(labels)
-        self.caster = EmbreeCaster(self.vertices, self.faces, self.face_labels, terrain.label_at)
+        self.caster = EmbreeCaster(
+            self.vertices,
+            self.faces,
+            self.face_labels,
+            terrain.label_at,
+            face_part=np.concatenate(face_part),
+        )
+        self.convex_parts = ConvexParts([(p.vertices_world, p.faces) for p in parts])
+        """Part ``k`` is ``parts[k]`` (the LiDAR uses it to cross porous parts)."""
         self.z_top = float(self.vertices[:, 2].max()) + 1.0
 
     # ------------------------------------------------------------------ rasters

@@ -161,6 +161,75 @@ class LidarScan:
         return pts, hit
 
 
+class ConvexParts:
+    """Face planes of the convex object parts, to find where a beam leaves a part it entered.
+
+    Args:
+        meshes: ``[(vertices [V, 3], faces [F, 3]), ...]`` per part, world frame, outward
+            winding; part ``k`` is the ``k``-th mesh.
+    """
+
+    def __init__(self, meshes) -> None:
+        normals, offsets, start, end = [], [], [], []
+        count = 0
+        for vertices, faces in meshes:
+            n, d = _planes(vertices, faces)
+            normals.append(n)
+            offsets.append(d)
+            start.append(count)
+            count += len(faces)
+            end.append(count)
+        self.normals = np.concatenate(normals) if normals else np.zeros((0, 3))
+        self.offsets = np.concatenate(offsets) if offsets else np.zeros(0)
+        self.start = np.array(start, dtype=np.int64)
+        self.end = np.array(end, dtype=np.int64)
+
+    def exit_distance(self, part: np.ndarray, points: np.ndarray, dirs: np.ndarray):
+        """Distance (metres) along ``dirs`` from ``points`` (on or in part ``part``) to the
+        part's far side."""
+        return _exit_distance(
+            np.asarray(part, dtype=np.int64),
+            np.ascontiguousarray(points, dtype=np.float64),
+            np.ascontiguousarray(dirs, dtype=np.float64),
+            self.normals,
+            self.offsets,
+            self.start,
+            self.end,
+        )
+
+
+def _planes(vertices, faces):
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    a = v[f[:, 0]]
+    n = np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return n, np.einsum("ij,ij->i", n, a)
+
+
+@numba.njit(cache=True, nogil=True)
+def _exit_distance(part, points, dirs, normals, offsets, start, end):
+    out = np.zeros(part.shape[0])
+    for i in range(part.shape[0]):
+        k = part[i]
+        tmin = np.inf
+        for f in range(start[k], end[k]):
+            nd = (
+                normals[f, 0] * dirs[i, 0] + normals[f, 1] * dirs[i, 1] + normals[f, 2] * dirs[i, 2]
+            )
+            if nd > 1e-12:
+                no = (
+                    normals[f, 0] * points[i, 0]
+                    + normals[f, 1] * points[i, 1]
+                    + normals[f, 2] * points[i, 2]
+                )
+                t = (offsets[f] - no) / nd
+                if t < tmin:
+                    tmin = t
+        out[i] = max(tmin, 0.0) if tmin < np.inf else 0.0
+    return out
+
+
 class EmbreeCaster:
     """First-hit ray casting on a static triangle mesh with Embree.
 
@@ -170,11 +239,12 @@ class EmbreeCaster:
         face_labels: ``[F]`` uint8 semantic label per triangle.
         surface_label_fn: Optional ``f(x, y) -> labels`` that relabels TERRAIN hits (mud,
             water patches painted on the terrain).
+        face_part: Optional ``[F]`` convex part index per triangle (-1: not a part).
     """
 
     name = "embree"
 
-    def __init__(self, vertices, faces, face_labels, surface_label_fn=None) -> None:
+    def __init__(self, vertices, faces, face_labels, surface_label_fn=None, face_part=None) -> None:
         from embreex import mesh_construction, rtcore_scene
 
         self._scene = rtcore_scene.EmbreeScene()
@@ -185,13 +255,12 @@ class EmbreeCaster:
         )
         self.face_labels = np.asarray(face_labels, dtype=np.uint8)
         self.surface_label_fn = surface_label_fn
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces)
-        a = v[f[:, 0]]
-        n = np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a)
-        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-        self._normals = n
-        self._offsets = np.einsum("ij,ij->i", n, a)
+        self._normals, self._offsets = _planes(vertices, faces)
+        self.face_part = (
+            np.full(len(self.face_labels), -1, np.int64)
+            if face_part is None
+            else np.asarray(face_part, dtype=np.int64)
+        )
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
         """Cast rays: ``(dist [N] float64, inf where no hit; labels [N] uint8; back [N] bool)``.
@@ -201,12 +270,20 @@ class EmbreeCaster:
         Embree reports which triangle each ray hits; the distance is then solved exactly
         against that triangle's plane in float64.
         """
+        return self.cast_parts(origins, dirs, tmax)[:3]
+
+    def cast_parts(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
+        """As :meth:`cast`, plus ``part [N]``: the convex part hit (-1: none, or terrain)."""
         origins = np.ascontiguousarray(origins, dtype=np.float32)
         dirs = np.ascontiguousarray(dirs, dtype=np.float32)
         prim = self._scene.run(
             origins, dirs, dists=np.ascontiguousarray(tmax, dtype=np.float32), query="INTERSECT"
         )
-        return _resolve_hits(prim, origins, dirs, self._normals, self._offsets, self.face_labels)
+        dist, labels, back = _resolve_hits(
+            prim, origins, dirs, self._normals, self._offsets, self.face_labels
+        )
+        part = np.where(prim >= 0, self.face_part[np.maximum(prim, 0)], -1)
+        return dist, labels, back, part
 
 
 @numba.njit(cache=True, nogil=True)
@@ -240,17 +317,30 @@ class MujocoCaster:
         geomgroup: ``[6]`` uint8 visible-group mask (the robot's group masked out).
         geom_labels: ``[ngeom]`` uint8 label per geom.
         surface_label_fn: As for :class:`EmbreeCaster`.
+        geom_part: Optional ``[ngeom]`` convex part index per geom (-1: not a part).
     """
 
     name = "mujoco"
 
-    def __init__(self, model, data, geomgroup, geom_labels, surface_label_fn=None) -> None:
+    def __init__(
+        self, model, data, geomgroup, geom_labels, surface_label_fn=None, geom_part=None
+    ) -> None:
         self.model, self.data = model, data
+        self.geom_part = (
+            np.full(model.ngeom, -1, np.int64)
+            if geom_part is None
+            else np.asarray(geom_part, dtype=np.int64)
+        )
         self.geomgroup = np.asarray(geomgroup, dtype=np.uint8)
         self.geom_labels = np.asarray(geom_labels, dtype=np.uint8)
         self.surface_label_fn = surface_label_fn
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
+        """Cast rays: ``(dist, labels, back)`` as :meth:`EmbreeCaster.cast`."""
+        return self.cast_parts(origins, dirs, tmax)[:3]
+
+    def cast_parts(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
+        """As :meth:`cast`, plus ``part [N]`` (see :meth:`EmbreeCaster.cast_parts`)."""
         n = len(origins)
         dist = np.full(n, np.inf)
         geomid = np.full(n, -1, dtype=np.int32)
@@ -300,7 +390,8 @@ class MujocoCaster:
         hit = geomid >= 0
         labels[hit] = self.geom_labels[geomid[hit]]
         back = hit & (np.einsum("ij,ij->i", normals, dirs64) > 0)
-        return dist, labels, back
+        part = np.where(hit, self.geom_part[np.maximum(geomid, 0)], -1)
+        return dist, labels, back, part
 
 
 @numba.njit(cache=True, nogil=True)
@@ -354,6 +445,8 @@ class Lidar:
         porosity: ``[NUM_CLASSES]`` probability per label that a beam passes through.
         min_range: Returns closer than this are dropped, metres.
         rng: Seeded generator for noise, dropout and porosity.
+        convex: Planes of the convex parts: a beam passing a porous part jumps straight to
+            its far side (otherwise it is cast again and leaves through the back face).
     """
 
     def __init__(
@@ -366,6 +459,7 @@ class Lidar:
         porosity: np.ndarray | None = None,
         min_range: float = 0.3,
         rng: np.random.Generator | None = None,
+        convex: ConvexParts | None = None,
     ) -> None:
         if range_noise < 0:
             raise ValueError(f"range_noise must be >= 0, got {range_noise}")
@@ -382,6 +476,7 @@ class Lidar:
             raise ValueError(f"porosity must be [{NUM_CLASSES}] probabilities, got {porosity!r}")
         self.min_range = float(min_range)
         self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.convex = convex
         self._dirs_sensor = pattern.directions_sensor().astype(np.float32)
 
     @staticmethod
@@ -407,27 +502,36 @@ class Lidar:
         rmax = self.pattern.max_range
         origin32 = origin_world.astype(np.float32)
         origins = np.broadcast_to(origin32, (n, 3))
-        ranges, labels, back = self.caster.cast(origins, dirs_world, np.full(n, rmax, np.float32))
+        ranges, labels, back, part = self.caster.cast_parts(
+            origins, dirs_world, np.full(n, rmax, np.float32)
+        )
 
-        # Porous surfaces: a beam entering one passes with the label's probability; a beam
-        # already inside (a back-face hit) always goes on to whatever lies behind. Only
-        # beams re-cast in the previous pass can meet another porous surface.
+        # Porous surfaces: a beam entering one passes with the label's probability (one
+        # draw per entry) and goes on from the part's far side; a beam that finds itself
+        # inside (a back-face hit) always goes on. Only re-cast beams can meet another one.
         active = np.flatnonzero(self.porosity[labels] > 0)  # only hits carry a porous label
         for _ in range(MAX_PASSES):
             if len(active) == 0:
                 break
-            p = self.porosity[labels[active]]
-            go = back[active] | (self.rng.random(len(active)) < p)
+            go = back[active].copy()
+            front = np.flatnonzero(~go)
+            go[front] = self.rng.random(len(front)) < self.porosity[labels[active[front]]]
             idx = active[go]
             if len(idx) == 0:
                 break
             start = ranges[idx] + RESUME_EPS
+            if self.convex is not None:
+                convex = np.flatnonzero(part[idx] >= 0)
+                ci = idx[convex]
+                entry = origin_world + dirs_world[ci] * ranges[ci, None]
+                start[convex] += self.convex.exit_distance(part[ci], entry, dirs_world[ci])
             o2 = origin32 + dirs_world[idx] * start[:, None].astype(np.float32)
             remaining = np.maximum(rmax - start, 0.0).astype(np.float32)
-            d2, l2, b2 = self.caster.cast(o2, dirs_world[idx], remaining)
+            d2, l2, b2, p2 = self.caster.cast_parts(o2, dirs_world[idx], remaining)
             ranges[idx] = start + d2
             labels[idx] = l2
             back[idx] = b2
+            part[idx] = p2
             active = idx[self.porosity[l2] > 0]
 
         hit = np.isfinite(ranges)

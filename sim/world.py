@@ -110,8 +110,10 @@ class World:
         # Geom -> semantic class lookup, built once from the handles.
         labels = np.zeros(self.model.ngeom, dtype=np.uint8)
         labels[self.model.geom(self.terrain.geom.name).id] = SemanticClass.TERRAIN
-        for part in self.objects.parts:
+        self.geom_part = np.full(self.model.ngeom, -1, dtype=np.int64)
+        for k, part in enumerate(self.objects.parts):
             labels[self.model.geom(part.name).id] = part.label
+            self.geom_part[self.model.geom(part.name).id] = k
         labels[self.robot.geom_ids] = SemanticClass.ROBOT
         self.geom_labels = labels
         traversable = np.array(
@@ -138,6 +140,7 @@ class World:
             porosity=Lidar.porosity_from_config(cfg),
             min_range=cfg.min_range,
             rng=np.random.default_rng(self._lidar_seed),
+            convex=self.ground_truth.convex_parts,
         )
 
     def make_caster(self, backend: str):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -43,6 +44,14 @@ class OccupancyConfig(_Section):
     obstacle_height: float = Field(0.2, gt=0.0, allow_inf_nan=False)
     clearance_height: float = Field(1.5, gt=0.0, allow_inf_nan=False)
     discretize: bool = True
+    clearing: Literal["band", "ceiling"] = "band"
+    """Beams clear the 2D cells where they run within ``free_height`` of the ground
+    (``band``), or their whole projection below the clearance ceiling (``ceiling``);
+    see :mod:`mapping.occupancy`."""
+    free_height: float | None = Field(None, gt=0.0, allow_inf_nan=False)
+    """Half-width of the free band around the ground, metres (None: obstacle_height)."""
+    base_height: float = Field(0.165, allow_inf_nan=False)
+    """Height of the robot pose origin above the ground it stands on, metres."""
 
     @model_validator(mode="after")
     def _check(self) -> OccupancyConfig:
@@ -52,6 +61,8 @@ class OccupancyConfig(_Section):
             raise ValueError("min_range must be below max_range")
         if self.obstacle_height >= self.clearance_height:
             raise ValueError("obstacle_height must be below clearance_height")
+        if self.free_height is not None and self.free_height >= self.clearance_height:
+            raise ValueError("free_height must be below clearance_height")
         return self
 
 

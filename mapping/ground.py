@@ -1,15 +1,24 @@
 """Per-scan ground segmentation: height of each return above the local ground.
 
-Slope-based filter (Vosselman, 2000) on a coarse grid: the lowest return of each coarse
-cell is a ground candidate; the local ground under a point ``p`` is the lowest cone
-``z_c + tan(max_ground_slope) * |p_xy - c_xy|`` over the candidates ``c`` of the 3x3 coarse
-cells around ``p``. A return is then
+Slope-based filter (Vosselman, 2000) on a coarse grid. The lowest return of each coarse
+cell is a ground candidate. Ground cannot rise faster than ``tan(max_ground_slope)``, so
+each candidate is first lowered to the lowest cone ``z_c' + tan(max_ground_slope) * d``
+reaching it from any other candidate ``c'`` (a two-pass chamfer propagation over the
+coarse grid; empty cells pass the cones on from their centres). This is what keeps the
+middle of a wide object from being taken as ground: the lowest return in a cell inside a
+3 m thick hedge, or on top of a 1.5 m rock, is far from every real ground candidate and
+stands higher than the slope allows, so the propagated ground lies below it.
+
+The local ground under a point ``p`` is then the lowest cone
+``z_c + tan(max_ground_slope) * |p_xy - c_xy|`` over the (propagated) candidates ``c`` of
+the 3x3 coarse cells around ``p``. A return is
 
 * ground (class 0) if it stands at most ``obstacle_height`` above that ground,
 * an obstacle (class 1) if it stands higher, up to ``clearance_height``,
-* overhead (class 2) if it stands more than ``clearance_height`` above the lowest
-  candidate (tree canopies the robot passes under). The slope allowance of the cone is
-  left out here, so that it never pulls a canopy down into the obstacle band.
+* overhead (class 2) if it stands more than ``clearance_height`` above the lowest raw
+  candidate of those 3x3 cells (tree canopies the robot passes under). Neither the
+  slope allowance nor the propagation is used here, so that neither pulls a canopy down
+  into the obstacle band nor pushes a hillside up into the overhead class.
 """
 
 from __future__ import annotations
@@ -22,52 +31,101 @@ OBSTACLE = 1
 OVERHEAD = 2
 
 
+@njit(cache=True, inline="always")
+def _relax(zeff, px, py, k, q, tan_slope):
+    """Lower ``zeff[k]`` to the cone from ``q`` if that is lower."""
+    zq = zeff[q]
+    if zq < zeff[k]:
+        dx = px[k] - px[q]
+        dy = py[k] - py[q]
+        v = zq + tan_slope * np.sqrt(dx * dx + dy * dy)
+        if v < zeff[k]:
+            zeff[k] = v
+
+
 @njit(cache=True)
 def _segment_kernel(
     points, hit, lower, cell, nx, ny, tan_slope, obstacle_height, clearance_height, cls, height
 ):
     n = points.shape[0]
     zmin = np.full(nx * ny, np.inf)
-    xmin = np.zeros(nx * ny)
-    ymin = np.zeros(nx * ny)
-    cx = np.empty(n, np.int64)
-    cy = np.empty(n, np.int64)
+    px = np.empty(nx * ny)
+    py = np.empty(nx * ny)
+    ck = np.empty(n, np.int64)
+    inv = 1.0 / cell
+    x0, x1, y0, y1 = nx, -1, ny, -1
     for i in range(n):
+        ck[i] = -1
         if not hit[i]:
-            cx[i] = -1
-            cy[i] = -1
             continue
-        gx = np.floor((points[i, 0] - lower[0]) / cell)
-        gy = np.floor((points[i, 1] - lower[1]) / cell)
+        gx = np.floor((points[i, 0] - lower[0]) * inv)
+        gy = np.floor((points[i, 1] - lower[1]) * inv)
         if gx >= 0 and gx < nx and gy >= 0 and gy < ny:
             ix = int(gx)
             iy = int(gy)
-            cx[i] = ix
-            cy[i] = iy
             k = ix * ny + iy
+            ck[i] = k
             if points[i, 2] < zmin[k]:
                 zmin[k] = points[i, 2]
-                xmin[k] = points[i, 0]
-                ymin[k] = points[i, 1]
-        else:
-            cx[i] = -1
-            cy[i] = -1
+                px[k] = points[i, 0]
+                py[k] = points[i, 1]
+            x0 = min(x0, ix)
+            x1 = max(x1, ix)
+            y0 = min(y0, iy)
+            y1 = max(y1, iy)
+    zeff = zmin.copy()
+    # empty cells relay the cones from their centres
+    for ix in range(x0, x1 + 1):
+        for iy in range(y0, y1 + 1):
+            k = ix * ny + iy
+            if zmin[k] == np.inf:
+                px[k] = lower[0] + (ix + 0.5) * cell
+                py[k] = lower[1] + (iy + 0.5) * cell
+    # two-pass chamfer propagation of the candidate cones over the candidates' box
+    for ix in range(x0, x1 + 1):
+        for iy in range(y0, y1 + 1):
+            k = ix * ny + iy
+            if iy > y0:
+                _relax(zeff, px, py, k, k - 1, tan_slope)
+            if ix > x0:
+                q = k - ny
+                _relax(zeff, px, py, k, q, tan_slope)
+                if iy > y0:
+                    _relax(zeff, px, py, k, q - 1, tan_slope)
+                if iy < y1:
+                    _relax(zeff, px, py, k, q + 1, tan_slope)
+    for ix in range(x1, x0 - 1, -1):
+        for iy in range(y1, y0 - 1, -1):
+            k = ix * ny + iy
+            if iy < y1:
+                _relax(zeff, px, py, k, k + 1, tan_slope)
+            if ix < x1:
+                q = k + ny
+                _relax(zeff, px, py, k, q, tan_slope)
+                if iy > y0:
+                    _relax(zeff, px, py, k, q - 1, tan_slope)
+                if iy < y1:
+                    _relax(zeff, px, py, k, q + 1, tan_slope)
     for i in range(n):
-        if cx[i] < 0:
+        k0 = ck[i]
+        if k0 < 0:
             cls[i] = GROUND
             height[i] = 0.0
             continue
+        cx = k0 // ny
+        cy = k0 - cx * ny
         ground = np.inf
         lowest = np.inf
-        for jx in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
-            for jy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
+        for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
+            for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
                 k = jx * ny + jy
-                if zmin[k] < np.inf:
-                    if zmin[k] < lowest:
-                        lowest = zmin[k]
-                    ddx = points[i, 0] - xmin[k]
-                    ddy = points[i, 1] - ymin[k]
-                    g = zmin[k] + tan_slope * np.sqrt(ddx * ddx + ddy * ddy)
+                if zmin[k] < lowest:
+                    lowest = zmin[k]
+                zk = zeff[k]
+                if zk < ground:
+                    ddx = points[i, 0] - px[k]
+                    ddy = points[i, 1] - py[k]
+                    g = zk + tan_slope * np.sqrt(ddx * ddx + ddy * ddy)
                     if g < ground:
                         ground = g
         h = points[i, 2] - ground
@@ -106,12 +164,13 @@ def segment_ground(
 
     Returns:
         ``(classes, height)``: ``[N]`` int8 (0 ground, 1 obstacle, 2 overhead) and
-        ``[N]`` float64 height above the local ground, metres (0 for points outside).
+        ``[N]`` float64 height above the local ground, metres, >= 0 (0 for points outside
+        and for no-return rows).
     """
     pts = np.ascontiguousarray(points_world, dtype=np.float64)
     n = pts.shape[0]
-    cls = np.zeros(n, dtype=np.int8)
-    height = np.zeros(n, dtype=np.float64)
+    cls = np.empty(n, dtype=np.int8)
+    height = np.empty(n, dtype=np.float64)
     nx = max(1, int(np.ceil(float(extent_xy[0]) / cell_size)))
     ny = max(1, int(np.ceil(float(extent_xy[1]) / cell_size)))
     hit_a = np.ones(n, dtype=np.bool_) if hit is None else np.ascontiguousarray(hit, dtype=bool)

@@ -190,6 +190,9 @@ class Mapper:
                 obstacle_height=occ.obstacle_height,
                 clearance_height=occ.clearance_height,
                 discretize=occ.discretize,
+                clearing=occ.clearing,
+                free_height=occ.free_height,
+                base_height=occ.base_height,
             )
         vox = cfg.voxels
         voxels = None
@@ -316,10 +319,10 @@ class Mapper:
 
         t = time.perf_counter()
         if self.occupancy2d is not None:
-            classes, _ = self.occupancy2d.classify(scan)
+            classes, heights = self.occupancy2d.classify(scan)
         else:
             gp = self.ground_params
-            classes, _ = segment_ground(
+            classes, heights = segment_ground(
                 scan.points_world,
                 self.grid2d.lower,
                 self.grid2d.extent,
@@ -341,7 +344,7 @@ class Mapper:
         if self.occupancy2d is not None:
             t = time.perf_counter()
             stats.occupancy2d = self.occupancy2d.insert_scan(
-                scan, scan.origin_world, robot_z=pose[2], classes=classes
+                scan, scan.origin_world, robot_z=pose[2], classes=classes, heights=heights
             )
             touched.append(self.occupancy2d.state_changes(self._occ_prev))
             timings["occupancy2d"] = time.perf_counter() - t

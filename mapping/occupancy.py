@@ -7,7 +7,35 @@ per scan and an occupied update wins over a free one. A return past ``max_range`
 no-return row (``hit=False``) clear the beam up to ``max_range`` and mark nothing
 occupied. As in OctoMap, the last cell of a truncated beam is not cleared.
 
-Beams are traversed exactly (Amanatides-Woo, see :mod:`mapping.raycast`).
+Beams are traversed exactly (Amanatides-Woo, see :mod:`mapping.raycast`). The 3D voxel
+grid follows OctoMap exactly; the 2D grid projects beams on x-y, as follows.
+
+2D: what a free cell means
+--------------------------
+A 2D cell is an obstacle when something stands in it more than ``obstacle_height`` above
+the local ground (and below the robot's clearance): that is what returns classified as
+obstacles by the ground segmentation (:mod:`mapping.ground`) mark. A beam that passes a
+cell at height ``h`` above the ground shows only that nothing standing there reaches up
+to ``h``: it says nothing about anything lower. So a beam proves a cell free only where
+it runs *within the free band* ``|h| <= free_height`` around the ground (default
+``free_height = obstacle_height``: nothing an obstacle could hide under). Beams passing
+over a hedge, upward beams, horizontal no-returns at sensor height and canopy returns
+therefore clear nothing under them; the beams that clear are the last part of every
+beam that comes down to the ground. Ground returns mark their own cell free.
+
+The ground under a beam is taken linear between the ground under the sensor
+(``robot_z - base_height``) and the ground under the return (the return's height above
+its local ground comes from the segmentation), so the beam's height above the ground is
+linear along it and the cleared part is a single interval, exact on any planar slope.
+Beams whose end measured nothing (no-returns, returns past max range or off the map) use
+the sensor's ground all along. Over terrain that bends down between the sensor and the
+return (a beam across a hollow), the true ground is lower than assumed and some cells
+may be cleared from too high a beam; over a crest it is the other way round (fewer
+cells cleared).
+
+``clearing="ceiling"`` is the classic alternative (every beam clears its projection
+below the ceiling ``robot_z + clearance_height``): more cells known sooner, but a beam
+over a low obstacle clears it.
 
 State convention for every map: ``-1`` unknown (never observed), ``0`` free, ``1``
 occupied (probability above ``occupied_threshold``).
@@ -124,6 +152,7 @@ class _LogOddsGrid:
         self._stamp = np.zeros(spec.size, dtype=np.uint8)
         self._scan_id = 1
         self._mark = np.zeros(0, dtype=np.uint8)
+        self._occ_stamp = np.zeros(0, dtype=np.uint8)
         self._strides = np.array(
             [int(np.prod(spec.shape[k + 1 :])) for k in range(spec.ndim)], dtype=np.int64
         )
@@ -137,43 +166,14 @@ class _LogOddsGrid:
         if self._scan_id >= 255:
             self._stamp[self._stamp != 0] = 1
             self._mark[:] = 0
+            self._occ_stamp[:] = 0
             self._scan_id = 1
         self._scan_id += 1
         return self._scan_id
 
-    def _cast(
-        self,
-        scan: Scan,
-        cls: np.ndarray,
-        max_range: float,
-        z_ceiling: float,
-        counts: np.ndarray | None = None,
-    ) -> np.ndarray:
+    def _model_args(self):
         m = self.model
-        return raycast.insert_scan_kernel(
-            self._logodds,
-            self._stamp,
-            np.uint8(self._next_scan_id()),
-            scan.points_world,
-            scan.hit,
-            cls,
-            scan.origin_world,
-            np.asarray(self._spec.origin, dtype=np.float64),
-            self._spec.resolution,
-            np.asarray(self._spec.shape, dtype=np.int64),
-            self._strides,
-            self._spec.ndim,
-            max_range,
-            self.min_range,
-            np.float32(m.l_hit),
-            np.float32(m.l_miss),
-            np.float32(m.l_min),
-            np.float32(m.l_max),
-            z_ceiling,
-            np.zeros((0, 1), np.uint8) if counts is None else counts,
-            np.zeros(0, np.int64) if scan.labels is None else scan.labels,
-            self._mark,
-        )
+        return np.float32(m.l_hit), np.float32(m.l_miss), np.float32(m.l_min), np.float32(m.l_max)
 
     @staticmethod
     def _stats(scan: Scan, raw: np.ndarray) -> UpdateStats:
@@ -228,6 +228,7 @@ class _LogOddsGrid:
         self._logodds[:] = 0.0
         self._stamp[:] = 0
         self._mark[:] = 0
+        self._occ_stamp[:] = 0
         self._scan_id = 1
 
     @property
@@ -239,12 +240,11 @@ class _LogOddsGrid:
 class OccupancyGrid2D(_LogOddsGrid):
     """World-fixed 2D occupancy grid from 3D scans, with ground segmentation.
 
-    Beams are projected on x-y. Returns standing above the local ground by more than
-    ``obstacle_height`` (and at most ``clearance_height``) mark their cell occupied;
-    ground returns mark their cell free (the floor-points problem); returns above the
-    clearance (canopies) mark nothing. Beams clear only their part below the clearance
-    ceiling ``robot_z + clearance_height``, so overhead structure never clears or blocks.
-    See :mod:`mapping.ground` for the segmentation.
+    Returns standing above the local ground by more than ``obstacle_height`` (and at most
+    ``clearance_height``) mark their cell occupied; ground returns mark their cell free
+    (the floor-points problem); returns above the clearance (canopies) mark nothing.
+    Beams clear the cells where they run through the free band around the ground (see
+    the module docstring). See :mod:`mapping.ground` for the segmentation.
 
     Args:
         grid: 2D grid geometry (world frame).
@@ -257,9 +257,17 @@ class OccupancyGrid2D(_LogOddsGrid):
         discretize: Like OctoMap's ``discretize``: one beam per distinct end cell (and
             end class: ground or obstacle), cast to the x-y centre of that cell (faster;
             free space then follows the cell centres). Default: one beam per return.
-            Either way, beams from the origin with the same x-y direction share one
-            traversal (the longest), which is exact since they cover the same cells.
+            Either way, beams from the origin with the same x-y direction lie on one
+            line, and their cleared parts are merged and traversed once (exact).
+        clearing: ``"band"`` (default): beams clear where they run within
+            ``free_height`` of the ground; ``"ceiling"``: beams clear their whole
+            projection below ``robot_z + clearance_height``.
+        free_height: Half-width of the free band, metres (default ``obstacle_height``).
+        base_height: Height of the robot base (``robot_z``) above the ground it stands
+            on, metres (Husky-sized robot: the wheel axle, 0.165 m).
     """
+
+    CLEARING_MODES = ("band", "ceiling")
 
     def __init__(
         self,
@@ -272,6 +280,9 @@ class OccupancyGrid2D(_LogOddsGrid):
         obstacle_height: float = 0.2,
         clearance_height: float = 1.5,
         discretize: bool = False,
+        clearing: str = "band",
+        free_height: float | None = None,
+        base_height: float = 0.165,
     ):
         if grid.ndim != 2:
             raise ValueError(f"grid must be 2D, got shape {grid.shape}")
@@ -285,13 +296,30 @@ class OccupancyGrid2D(_LogOddsGrid):
                 "need 0 < obstacle_height < clearance_height, got "
                 f"{obstacle_height!r}, {clearance_height!r}"
             )
+        if clearing not in self.CLEARING_MODES:
+            raise ValueError(f"clearing must be one of {self.CLEARING_MODES}, got {clearing!r}")
+        free_height = obstacle_height if free_height is None else free_height
+        if not (math.isfinite(free_height) and 0.0 < free_height < clearance_height):
+            raise ValueError(
+                f"free_height must be in (0, clearance_height={clearance_height!r}), "
+                f"got {free_height!r}"
+            )
+        if not math.isfinite(base_height):
+            raise ValueError(f"base_height must be finite, got {base_height!r}")
         self.ground_cell_size = float(ground_cell_size)
         self.max_ground_slope = float(max_ground_slope)
         self.obstacle_height = float(obstacle_height)
         self.clearance_height = float(clearance_height)
         self.discretize = bool(discretize)
+        self.clearing = clearing
+        self.free_height = float(free_height)
+        self.base_height = float(base_height)
         if self.discretize:
             self._mark = np.zeros(2 * grid.size, dtype=np.uint8)
+        self._occ_stamp = np.zeros(grid.size, dtype=np.uint8)
+        self._occ_zmax = np.zeros(grid.size, dtype=np.float64)
+        self._shape = np.asarray(grid.shape, dtype=np.int64)
+        self._lower = np.asarray(grid.lower, dtype=np.float64)
 
     @property
     def grid(self) -> GridSpec:
@@ -320,6 +348,7 @@ class OccupancyGrid2D(_LogOddsGrid):
         hit: np.ndarray | None = None,
         robot_z: float | None = None,
         classes: np.ndarray | None = None,
+        heights: np.ndarray | None = None,
     ) -> UpdateStats:
         """Update from one scan.
 
@@ -331,10 +360,13 @@ class OccupancyGrid2D(_LogOddsGrid):
             labels: Unused by the geometric map; accepted for a uniform interface.
             max_range: Override of the configured max range, metres.
             hit: ``[N]`` bool; False rows are no-returns (clear only).
-            robot_z: Robot base height, metres, for the clearance ceiling (default:
-                the sensor height ``origin_world[2]``).
-            classes: Precomputed ``[N]`` classes from :meth:`classify` of the same rows
-                (only with an already validated :class:`Scan` as ``points_world``).
+            robot_z: Robot base height, metres, world z: the ground under the sensor is
+                ``robot_z - base_height`` and the clearance ceiling
+                ``robot_z + clearance_height`` (default: the sensor height
+                ``origin_world[2]``, i.e. a sensor at the base).
+            classes, heights: Precomputed ``[N]`` classes and heights from
+                :meth:`classify` of the same rows (only with an already validated
+                :class:`Scan` as ``points_world``; both or neither).
 
         Returns:
             Update statistics.
@@ -345,10 +377,39 @@ class OccupancyGrid2D(_LogOddsGrid):
             else validate_scan(points_world, origin_world, labels, hit)
         )
         max_r = self.max_range if max_range is None else validate_range(max_range)[0]
+        if (classes is None) != (heights is None):
+            raise ValueError("classes and heights must be given together")
         if classes is None:
-            classes, _ = self.classify(scan)
+            classes, heights = self.classify(scan)
         z_ref = scan.origin_world[2] if robot_z is None else float(robot_z)
-        raw = self._cast(scan, classes, max_r, z_ref + self.clearance_height)
+        lh, lm, lmin, lmax = self._model_args()
+        raw = raycast.insert_scan_2d_kernel(
+            self._logodds,
+            self._stamp,
+            np.uint8(self._next_scan_id()),
+            scan.points_world,
+            scan.hit,
+            classes,
+            heights,
+            scan.origin_world,
+            self._lower,
+            self._spec.resolution,
+            self._shape,
+            self._strides,
+            max_r,
+            self.min_range,
+            lh,
+            lm,
+            lmin,
+            lmax,
+            self.clearing == "band",
+            z_ref - self.base_height,
+            self.free_height,
+            z_ref + self.clearance_height,
+            self._mark,
+            self._occ_stamp,
+            self._occ_zmax,
+        )
         return self._stats(scan, raw)
 
 
@@ -411,6 +472,8 @@ class VoxelGrid3D(_LogOddsGrid):
         self.num_labels = int(num_labels)
         # [cells, labels]; a single all-zero row per voxel is not stored without labels
         self._counts = np.zeros((spec.size, self.num_labels), dtype=np.uint8)
+        self._no_counts = np.zeros((0, max(self.num_labels, 1)), dtype=np.uint8)
+        self._no_labels = np.zeros(0, dtype=np.int64)
 
     # ------------------------------------------------------------------ window
     def _window_origin(self, center_world: np.ndarray) -> tuple[float, float, float]:
@@ -487,7 +550,6 @@ class VoxelGrid3D(_LogOddsGrid):
         if center_world is not None:
             self.recenter(center_world, self.scroll_threshold)
         max_r = self.max_range if max_range is None else validate_range(max_range)[0]
-        cls = np.ones(scan.points_world.shape[0], dtype=np.int8)
         counts = None
         if scan.labels is not None and self.num_labels:
             if scan.labels.size and scan.labels.max() >= self.num_labels:
@@ -495,30 +557,47 @@ class VoxelGrid3D(_LogOddsGrid):
                     f"labels must lie in [0, {self.num_labels}), got max {scan.labels.max()}"
                 )
             counts = self._counts
-        if self.discretize and scan.points_world.shape[0]:
+        shape = np.asarray(self._spec.shape, dtype=np.int64)
+        lower = np.asarray(self._spec.lower, dtype=np.float64)
+        pts, hit_a = scan.points_world, scan.hit
+        if self.discretize and pts.shape[0]:
             if counts is not None:
                 raycast.count_labels_kernel(
-                    scan.points_world,
-                    scan.hit,
+                    pts,
+                    hit_a,
                     scan.labels,
                     scan.origin_world,
                     self.min_range,
                     max_r,
-                    self._spec.lower,
+                    lower,
                     self._spec.resolution,
-                    np.asarray(self._spec.shape, dtype=np.int64),
+                    shape,
                     self._strides,
                     counts,
                 )
-            centres, hit, _ = raycast.discretize_points(
-                scan.points_world, scan.hit, self._spec.lower, self._spec.resolution
-            )
-            cast = Scan(
-                centres, scan.origin_world, None, hit, scan.points_in, scan.nonfinite_dropped
-            )
-            raw = self._cast(cast, cls[: centres.shape[0]], max_r, 0.0)
-        else:
-            raw = self._cast(scan, cls, max_r, 0.0, counts)
+                counts = None
+            pts, hit_a, _ = raycast.discretize_points(pts, hit_a, lower, self._spec.resolution)
+        lh, lm, lmin, lmax = self._model_args()
+        raw = raycast.insert_scan_kernel(
+            self._logodds,
+            self._stamp,
+            np.uint8(self._next_scan_id()),
+            pts,
+            hit_a,
+            scan.origin_world,
+            lower,
+            self._spec.resolution,
+            shape,
+            self._strides,
+            max_r,
+            self.min_range,
+            lh,
+            lm,
+            lmin,
+            lmax,
+            self._no_counts if counts is None else counts,
+            self._no_labels if scan.labels is None else scan.labels,
+        )
         return self._stats(scan, raw)
 
     # ------------------------------------------------------------------ read-out

@@ -260,6 +260,95 @@ def traverse_update_2d(
 
 
 @njit(cache=True)
+def traverse_band_2d(
+    logodds,
+    stamp,
+    scan_id,
+    g_origin,
+    g_end,
+    z_origin,
+    z_end,
+    s0,
+    shape,
+    strides,
+    include_end,
+    delta,
+    lmin,
+    lmax,
+    occ_stamp,
+    occ_zmax,
+):
+    """Free-space update of the part ``t >= s0`` of a 2D segment, stopping under obstacles.
+
+    The segment runs from ``g_origin`` (``t = 0``, the sensor) to ``g_end`` (``t = 1``) in
+    grid coordinates; its height goes linearly from ``z_origin`` to ``z_end`` (metres).
+    The traversal starts at the origin, updates only the cells it meets at ``t >= s0``,
+    and stops at the first cell holding an obstacle return of this scan
+    (``occ_stamp == scan_id``) that it does not pass entirely above (``z <= occ_zmax``
+    somewhere in the cell): under or through an obstacle, nothing beyond is proven free.
+
+    Returns:
+        Number of cells updated.
+    """
+    ox = g_origin[0]
+    oy = g_origin[1]
+    ex = g_end[0]
+    ey = g_end[1]
+    nx = shape[0]
+    ny = shape[1]
+    dx = ex - ox
+    dy = ey - oy
+    dz = z_end - z_origin
+    ix = 1.0 / dx if dx != 0.0 else 0.0
+    iy = 1.0 / dy if dy != 0.0 else 0.0
+    t_in = 0.0
+    t_end = 1.0
+    if not (
+        ox >= 0.0 and ox < nx and oy >= 0.0 and oy < ny
+        and ex >= 0.0 and ex < nx and ey >= 0.0 and ey < ny
+    ):  # fmt: skip
+        t0, t1 = _clip_axis(ox, dx, ix, nx, 0.0, 1.0)
+        t0, t1 = _clip_axis(oy, dy, iy, ny, t0, t1)
+        if t0 > t1:
+            return 0
+        if t1 < 1.0:
+            include_end = True
+            t_end = t1
+            ex, ey = ox + t1 * dx, oy + t1 * dy
+        if t0 > 0.0:
+            t_in = t0
+    cx = _cell(ox + t_in * dx, nx)
+    cy = _cell(oy + t_in * dy, ny)
+    sx, tx, ddx, rx = _axis_setup(ox, dx, ix, cx, _cell(ex, nx), strides[0])
+    sy, ty, ddy, ry = _axis_setup(oy, dy, iy, cy, _cell(ey, ny), strides[1])
+    idx = cx * strides[0] + cy * strides[1]
+    n_updated = 0
+    last = rx + ry
+    for step in range(last + 1):
+        t_out = min(tx, ty) if step < last else t_end
+        if occ_stamp[idx] == scan_id:
+            if min(z_origin + t_in * dz, z_origin + t_out * dz) <= occ_zmax[idx]:
+                return n_updated
+        elif (t_out > s0 or s0 <= 0.0) and (step < last or include_end) and stamp[idx] != scan_id:
+            stamp[idx] = scan_id
+            v = logodds[idx] + delta
+            logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+            n_updated += 1
+        if step == last:
+            break
+        t_in = t_out
+        if tx < ty:
+            idx += sx
+            rx -= 1
+            tx = tx + ddx if rx > 0 else np.inf
+        else:
+            idx += sy
+            ry -= 1
+            ty = ty + ddy if ry > 0 else np.inf
+    return n_updated
+
+
+@njit(cache=True)
 def point_cell(g, shape, strides, ndim):
     """Flat index of the cell containing grid-coordinate point ``g``, or -1 if outside."""
     idx = 0
@@ -278,49 +367,36 @@ def insert_scan_kernel(
     scan_id,
     points,
     hit,
-    cls,
     origin,
     lower,
     resolution,
     shape,
     strides,
-    ndim,
     max_range,
     min_range,
     l_hit,
     l_miss,
     lmin,
     lmax,
-    z_ceiling,
     counts,
     labels,
-    mark,
 ):
-    """OctoMap-style scan insertion into a dense 2D or 3D log-odds grid.
+    """OctoMap-style scan insertion into a dense 3D log-odds grid.
 
     Args:
         logodds, stamp: Flat grid arrays (modified in place).
         scan_id: Id of this scan (>= 2).
         points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
         hit: ``[N]`` bool, False for no-return rows.
-        cls: ``[N]`` int8 return class for 2D grids: 0 ground (end cell free),
-            1 obstacle (end cell occupied), 2 overhead (clear only). For 3D grids pass
-            all ones.
         origin: ``[3]`` sensor origin, world frame, metres.
-        lower: ``[ndim]`` grid minimum corner, metres.
+        lower: ``[3]`` grid minimum corner, metres.
         resolution: Cell size, metres.
-        shape, strides: ``[ndim]`` int64.
-        ndim: 2 or 3 (a 2D grid uses the x-y projection of each beam).
+        shape, strides: ``[3]`` int64.
         max_range, min_range: Range limits, metres.
         l_hit, l_miss, lmin, lmax: Log-odds increments and clamping bounds.
-        z_ceiling: 2D only: beams are clipped to ``z <= z_ceiling`` before clearing.
         counts: ``[cells, C]`` uint8 label counts, updated for every return inside max
             range whose end cell is in the grid (empty ``[0, C]`` to skip).
         labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
-        mark: 2D only: ``[2 * cells]`` uint8 marks enabling OctoMap-style
-            discretisation of returns (one beam per end cell and end class, cast to the
-            cell centre; ``mark[2k + ground] == scan_id`` once cast); empty to cast every
-            beam exactly.
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants).
@@ -329,37 +405,32 @@ def insert_scan_kernel(
     n = points.shape[0]
     g_o = np.empty(3)
     g_e = np.empty(3)
-    g_o2 = np.empty(3)
     inv = 1.0 / resolution
-    for a in range(ndim):
+    for a in range(3):
         g_o[a] = (origin[a] - lower[a]) * inv
-    rng = np.empty(n)
-    cell = np.full(n, -1, np.int64)
     count_labels = counts.shape[0] > 0
     nc = counts.shape[1]
     # pass 1: occupied endpoints
     for i in range(n):
+        if not hit[i]:
+            continue
         dx = points[i, 0] - origin[0]
         dy = points[i, 1] - origin[1]
         dz = points[i, 2] - origin[2]
         r = np.sqrt(dx * dx + dy * dy + dz * dz)
-        rng[i] = r
-        if r <= min_range or not hit[i]:
+        if r <= min_range or r > max_range:
             continue
-        if max_range >= 0.0 and r > max_range:
-            continue
-        for a in range(ndim):
+        for a in range(3):
             g_e[a] = (points[i, a] - lower[a]) * inv
-        idx = point_cell(g_e, shape, strides, ndim)
-        cell[i] = idx
-        if idx >= 0 and count_labels:
+        idx = point_cell(g_e, shape, strides, 3)
+        if idx < 0:
+            continue
+        if count_labels:
             lab = labels[i]
             if counts[idx, lab] == 255:
                 for c in range(nc):
                     counts[idx, c] = counts[idx, c] >> 1
             counts[idx, lab] += 1
-        if idx < 0 or cls[i] != 1:
-            continue
         if stamp[idx] != scan_id:
             stamp[idx] = scan_id
             v = logodds[idx] + l_hit
@@ -370,30 +441,23 @@ def insert_scan_kernel(
             logodds[idx] = v
             stats[STAT_OCC_CELLS] += 1
     # pass 2: free cells along every beam
-    # 2D: beams from the origin with the same x-y direction (same pseudo-angle to 1e-10)
-    # cover the same cells up to the shorter one's length: only the longest is traversed.
-    n_slots = 1
-    if ndim == 2:
-        while n_slots < 2 * n:
-            n_slots *= 2
-    slot_key = np.full(n_slots if ndim == 2 else 0, -(2**62), np.int64)
-    slot_ray = np.full(n_slots if ndim == 2 else 0, -1, np.int64)
-    seg = np.empty((n if ndim == 2 else 0, 5))
     for i in range(n):
-        r = rng[i]
+        ex = points[i, 0]
+        ey = points[i, 1]
+        ez = points[i, 2]
+        dx = ex - origin[0]
+        dy = ey - origin[1]
+        dz = ez - origin[2]
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
         if r <= min_range:
             stats[STAT_TOO_CLOSE] += 1
             continue
         stats[STAT_VALID] += 1
-        include_end = False
-        ex = points[i, 0]
-        ey = points[i, 1]
-        ez = points[i, 2]
-        if max_range >= 0.0 and r > max_range:
+        if r > max_range:
             s = max_range / r
-            ex = origin[0] + (ex - origin[0]) * s
-            ey = origin[1] + (ey - origin[1]) * s
-            ez = origin[2] + (ez - origin[2]) * s
+            ex = origin[0] + dx * s
+            ey = origin[1] + dy * s
+            ez = origin[2] + dz * s
             if hit[i]:
                 stats[STAT_BEYOND] += 1
             else:
@@ -402,49 +466,266 @@ def insert_scan_kernel(
             stats[STAT_NO_RETURN] += 1
         else:
             stats[STAT_HITS] += 1
-            if cls[i] == 0:
-                include_end = True
-            if cell[i] < 0:
-                stats[STAT_ENDPOINT_OUTSIDE] += 1
-        if ndim == 3:
             g_e[0] = (ex - lower[0]) * inv
             g_e[1] = (ey - lower[1]) * inv
             g_e[2] = (ez - lower[2]) * inv
-            stats[STAT_FREE_CELLS] += traverse_update(
-                logodds, stamp, scan_id, g_o, g_e, shape, strides, 3, False, l_miss, lmin, lmax
-            )
+            if point_cell(g_e, shape, strides, 3) < 0:
+                stats[STAT_ENDPOINT_OUTSIDE] += 1
+        g_e[0] = (ex - lower[0]) * inv
+        g_e[1] = (ey - lower[1]) * inv
+        g_e[2] = (ez - lower[2]) * inv
+        stats[STAT_FREE_CELLS] += traverse_update(
+            logodds, stamp, scan_id, g_o, g_e, shape, strides, 3, False, l_miss, lmin, lmax
+        )
+    return stats
+
+
+@njit(cache=True, inline="always")
+def _free_update(logodds, stamp, scan_id, idx, delta, lmin, lmax):
+    if stamp[idx] == scan_id:
+        return 0
+    stamp[idx] = scan_id
+    v = logodds[idx] + delta
+    logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+    return 1
+
+
+@njit(cache=True)
+def insert_scan_2d_kernel(
+    logodds,
+    stamp,
+    scan_id,
+    points,
+    hit,
+    cls,
+    height,
+    origin,
+    lower,
+    resolution,
+    shape,
+    strides,
+    max_range,
+    min_range,
+    l_hit,
+    l_miss,
+    lmin,
+    lmax,
+    band,
+    ground_origin,
+    free_height,
+    z_ceiling,
+    mark,
+    occ_stamp,
+    occ_zmax,
+):
+    """Scan insertion into a 2D log-odds grid, on the x-y projection of every beam.
+
+    Per scan, in this order (each cell updated at most once, occupied first):
+
+    1. obstacle returns (``cls == 1``) inside the range limits mark their cell occupied;
+    2. every beam clears the cells under the part of it that runs through the free band
+       (``band``) or below the ceiling (otherwise), see :mod:`mapping.occupancy`. A part
+       cut short by the band or ceiling includes its exit cell; the end cell of a
+       truncated beam is not cleared (as in OctoMap); ground returns (``cls == 0``)
+       clear their end cell.
+
+    Band rule: the ground return's beam ends on the ground; a beam stops clearing at
+    the first cell holding an obstacle return of this scan that it does not pass
+    entirely above (it passes under an overhang there, or through a porous obstacle, or
+    grazes it: the cells beyond are not proven free), see :func:`traverse_band_2d`.
+    Ceiling rule: ground returns below the ceiling mark their cell free; beams with the
+    same x-y direction from the origin (same pseudo-angle to 1e-10) lie on one line, so
+    their parts are merged into disjoint intervals, each traversed once.
+
+    Args:
+        logodds, stamp: Flat grid arrays (modified in place).
+        scan_id: Id of this scan (>= 2).
+        points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
+        hit: ``[N]`` bool, False for no-return rows.
+        cls: ``[N]`` int8 return class: 0 ground, 1 obstacle, 2 overhead.
+        height: ``[N]`` float64 height of each return above its local ground, metres.
+        origin: ``[3]`` sensor origin, world frame, metres.
+        lower: ``[2]`` grid minimum corner, metres.
+        resolution: Cell size, metres.
+        shape, strides: ``[2]`` int64.
+        max_range, min_range: Range limits, metres.
+        l_hit, l_miss, lmin, lmax: Log-odds increments and clamping bounds.
+        band: Free-band rule (True) or ceiling rule (False).
+        ground_origin: Band rule: ground height under the sensor, metres (world z).
+        free_height: Band rule: half-width of the free band around the ground, metres.
+        z_ceiling: Ceiling rule: beams clear only where ``z <= z_ceiling``, metres.
+        mark: ``[2 * cells]`` uint8 marks for OctoMap-style discretisation (one beam per
+            end cell and end class, cast to the x-y cell centre; ``mark[2k + ground] ==
+            scan_id`` once cast); empty to cast every beam exactly.
+        occ_stamp: ``[cells]`` uint8, set to ``scan_id`` on the cells holding obstacle
+            returns of this scan.
+        occ_zmax: ``[cells]`` float64, the highest obstacle return of this scan in each
+            such cell, metres.
+
+    Returns:
+        ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants).
+    """
+    stats = np.zeros(N_STATS, np.int64)
+    n = points.shape[0]
+    nx = shape[0]
+    ny = shape[1]
+    inv = 1.0 / resolution
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
+    g_o = np.empty(2)
+    g_e = np.empty(2)
+    rng = np.empty(n)
+    cell = np.full(n, -1, np.int64)
+    # 1. occupied endpoints
+    for i in range(n):
+        dx = points[i, 0] - ox
+        dy = points[i, 1] - oy
+        dz = points[i, 2] - oz
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        rng[i] = r
+        if r <= min_range or r > max_range or not hit[i]:
             continue
-        # 2D: keep the part of the beam below the clearance ceiling
-        ox = origin[0]
-        oy = origin[1]
-        oz = origin[2]
-        sz = ez - oz
-        t0 = 0.0
-        t1 = 1.0
-        if sz > 0.0:
-            t1 = min(1.0, (z_ceiling - oz) / sz)
-        elif sz < 0.0:
-            t0 = max(0.0, (z_ceiling - oz) / sz)
-        elif oz > z_ceiling:
+        gx = np.floor((points[i, 0] - lower[0]) * inv)
+        gy = np.floor((points[i, 1] - lower[1]) * inv)
+        if not (gx >= 0.0 and gx < nx and gy >= 0.0 and gy < ny):
             continue
-        if t0 >= t1:
+        idx = int(gx) * strides[0] + int(gy) * strides[1]
+        cell[i] = idx
+        if cls[i] != 1:
             continue
-        if t1 < 1.0:
-            include_end = True
-        if (
-            mark.shape[0] > 0
-            and t0 == 0.0
-            and t1 >= 1.0
-            and hit[i]
-            and cell[i] >= 0
-            and (r <= max_range or max_range < 0.0)
-        ):
-            mk = 2 * cell[i] + (1 if include_end else 0)
+        if occ_stamp[idx] != scan_id:
+            occ_stamp[idx] = scan_id
+            occ_zmax[idx] = points[i, 2]
+        elif points[i, 2] > occ_zmax[idx]:
+            occ_zmax[idx] = points[i, 2]
+        if stamp[idx] != scan_id:
+            stamp[idx] = scan_id
+            v = logodds[idx] + l_hit
+            logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+            stats[STAT_OCC_CELLS] += 1
+    # ceiling rule: ground endpoints first
+    if not band:
+        for i in range(n):
+            idx = cell[i]
+            if idx >= 0 and cls[i] == 0 and points[i, 2] <= z_ceiling and stamp[idx] != scan_id:
+                stamp[idx] = scan_id
+                v = logodds[idx] + l_miss
+                logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+                stats[STAT_FREE_CELLS] += 1
+    # 2. beams: clear interval [t0, t1] of each
+    n_slots = 1
+    if not band:
+        while n_slots < 2 * n:
+            n_slots *= 2
+    slot_key = np.empty(n_slots, np.int64)
+    slot_head = np.full(n_slots, -1, np.int64)
+    n_seg = 0 if band else n
+    used = np.empty(n_seg, np.int64)
+    n_used = 0
+    nxt = np.empty(n_seg, np.int64)
+    seg = np.empty((n_seg, 6))
+    h0 = oz - ground_origin
+    for i in range(n):
+        r = rng[i]
+        if r <= min_range:
+            stats[STAT_TOO_CLOSE] += 1
+            continue
+        stats[STAT_VALID] += 1
+        ex = points[i, 0]
+        ey = points[i, 1]
+        ez = points[i, 2]
+        measured = False
+        if r > max_range:
+            s = max_range / r
+            ex = ox + (ex - ox) * s
+            ey = oy + (ey - oy) * s
+            ez = oz + (ez - oz) * s
+            if hit[i]:
+                stats[STAT_BEYOND] += 1
+            else:
+                stats[STAT_NO_RETURN] += 1
+        elif not hit[i]:
+            stats[STAT_NO_RETURN] += 1
+        else:
+            stats[STAT_HITS] += 1
+            if cell[i] < 0:
+                stats[STAT_ENDPOINT_OUTSIDE] += 1
+            else:
+                measured = True
+        # the clear interval, as fractions of the beam
+        if band:
+            # height above the ground, linear between the sensor's ground and the
+            # return's ground (the sensor's ground throughout for unmeasured ends)
+            h1 = ez - ground_origin
+            if measured:
+                h1 = 0.0 if cls[i] == 0 else height[i]
+            dh = h1 - h0
+            if dh == 0.0:
+                if abs(h0) > free_height:
+                    continue
+                t0 = 0.0
+                t1 = 1.0
+            else:
+                ta = (-free_height - h0) / dh
+                tb = (free_height - h0) / dh
+                if ta > tb:
+                    ta, tb = tb, ta
+                t0 = max(ta, 0.0)
+                t1 = min(tb, 1.0)
+        else:
+            sz = ez - oz
+            t0 = 0.0
+            t1 = 1.0
+            if sz > 0.0:
+                t1 = min(1.0, (z_ceiling - oz) / sz)
+            elif sz < 0.0:
+                t0 = max(0.0, (z_ceiling - oz) / sz)
+            elif oz > z_ceiling:
+                continue
+        if not t0 < t1:
+            continue
+        include_end = t1 < 1.0 or (band and measured and cls[i] == 0)
+        wx = ex - ox
+        wy = ey - oy
+        if mark.shape[0] > 0 and measured:
+            mk = 2 * cell[i] + (1 if cls[i] == 0 else 0)
             if mark[mk] == scan_id:
                 continue
             mark[mk] = scan_id
-            g_e[0] = np.floor((ex - lower[0]) * inv) + 0.5
-            g_e[1] = np.floor((ey - lower[1]) * inv) + 0.5
+            # cast to the x-y centre of the end cell
+            wx = lower[0] + (np.floor((ex - lower[0]) * inv) + 0.5) * resolution - ox
+            wy = lower[1] + (np.floor((ey - lower[1]) * inv) + 0.5) * resolution - oy
+        if band:
+            # from the sensor, to see what the beam passes before its band part
+            g_o[0] = (ox - lower[0]) * inv
+            g_o[1] = (oy - lower[1]) * inv
+            g_e[0] = (ox + t1 * wx - lower[0]) * inv
+            g_e[1] = (oy + t1 * wy - lower[1]) * inv
+            stats[STAT_FREE_CELLS] += traverse_band_2d(
+                logodds,
+                stamp,
+                scan_id,
+                g_o,
+                g_e,
+                oz,
+                oz + t1 * (ez - oz),
+                t0 / t1,
+                shape,
+                strides,
+                include_end or (wx == 0.0 and wy == 0.0),
+                l_miss,
+                lmin,
+                lmax,
+                occ_stamp,
+                occ_zmax,
+            )
+            continue
+        if (mark.shape[0] > 0 and measured) or (wx == 0.0 and wy == 0.0):
+            g_o[0] = (ox + t0 * wx - lower[0]) * inv
+            g_o[1] = (oy + t0 * wy - lower[1]) * inv
+            g_e[0] = (ox + t1 * wx - lower[0]) * inv
+            g_e[1] = (oy + t1 * wy - lower[1]) * inv
             stats[STAT_FREE_CELLS] += traverse_update_2d(
                 logodds,
                 stamp,
@@ -453,77 +734,92 @@ def insert_scan_kernel(
                 g_e,
                 shape,
                 strides,
-                include_end,
+                include_end or (wx == 0.0 and wy == 0.0),
                 l_miss,
                 lmin,
                 lmax,
             )
             continue
-        wx = t1 * (ex - ox)
-        wy = t1 * (ey - oy)
-        if t0 > 0.0 or (wx == 0.0 and wy == 0.0):
-            g_o2[0] = (ox + t0 * (ex - ox) - lower[0]) * inv
-            g_o2[1] = (oy + t0 * (ey - oy) - lower[1]) * inv
-            g_e[0] = (ox + wx - lower[0]) * inv
-            g_e[1] = (oy + wy - lower[1]) * inv
-            stats[STAT_FREE_CELLS] += traverse_update_2d(
-                logodds,
-                stamp,
-                scan_id,
-                g_o2,
-                g_e,
-                shape,
-                strides,
-                include_end,
-                l_miss,
-                lmin,
-                lmax,
-            )
-            continue
+        seg[i, 0] = ox + t0 * wx
+        seg[i, 1] = oy + t0 * wy
+        seg[i, 2] = ox + t1 * wx
+        seg[i, 3] = oy + t1 * wy
+        length = np.sqrt(wx * wx + wy * wy)
+        seg[i, 4] = t0 * length
+        # the end distance carries the include_end flag in its sign bit (> 0 always)
+        seg[i, 5] = -t1 * length if include_end else t1 * length
         # pseudo-angle in (-2, 2], monotone in the azimuth
         pa = wy / (abs(wx) + abs(wy))
         if wx < 0.0:
             pa = (2.0 if wy >= 0.0 else -2.0) - pa
         key = np.int64(np.floor(pa * 1e10))
-        length2 = wx * wx + wy * wy
-        seg[i, 0] = ox + wx
-        seg[i, 1] = oy + wy
-        seg[i, 2] = length2
-        seg[i, 3] = 1.0 if include_end else 0.0
         h = (key * np.int64(-7046029254386353131)) & (n_slots - 1)
         while True:
-            if slot_ray[h] < 0:
+            if slot_head[h] < 0:
                 slot_key[h] = key
-                slot_ray[h] = i
+                slot_head[h] = i
+                nxt[i] = -1
+                used[n_used] = h
+                n_used += 1
                 break
             if slot_key[h] == key:
-                j = slot_ray[h]
-                if length2 > seg[j, 2] or (length2 == seg[j, 2] and include_end):
-                    slot_ray[h] = i
+                nxt[i] = slot_head[h]
+                slot_head[h] = i
                 break
             h = (h + 1) & (n_slots - 1)
-    if ndim == 2:
-        g_o2[0] = g_o[0]
-        g_o2[1] = g_o[1]
-        for h in range(n_slots):
-            j = slot_ray[h]
-            if j < 0:
-                continue
-            g_e[0] = (seg[j, 0] - lower[0]) * inv
-            g_e[1] = (seg[j, 1] - lower[1]) * inv
+    # ceiling rule: one traversal per disjoint union of collinear parts
+    order = np.empty(n_seg, np.int64)
+    for u in range(n_used):
+        # the parts on one line, sorted by start distance (insertion sort: few)
+        m = 0
+        j = slot_head[used[u]]
+        while j >= 0:
+            s0 = seg[j, 4]
+            p = m
+            while p > 0 and seg[order[p - 1], 4] > s0:
+                order[p] = order[p - 1]
+                p -= 1
+            order[p] = j
+            m += 1
+            j = nxt[j]
+        a = order[0]
+        e = a
+        e_end = abs(seg[a, 5])
+        e_incl = seg[a, 5] < 0.0
+        for q in range(1, m + 1):
+            if q < m:
+                j = order[q]
+                if seg[j, 4] <= e_end:
+                    je = abs(seg[j, 5])
+                    if je > e_end:
+                        e = j
+                        e_end = je
+                        e_incl = seg[j, 5] < 0.0
+                    elif je == e_end and seg[j, 5] < 0.0:
+                        e_incl = True
+                    continue
+            g_o[0] = (seg[a, 0] - lower[0]) * inv
+            g_o[1] = (seg[a, 1] - lower[1]) * inv
+            g_e[0] = (seg[e, 2] - lower[0]) * inv
+            g_e[1] = (seg[e, 3] - lower[1]) * inv
             stats[STAT_FREE_CELLS] += traverse_update_2d(
                 logodds,
                 stamp,
                 scan_id,
-                g_o2,
+                g_o,
                 g_e,
                 shape,
                 strides,
-                seg[j, 3] > 0.5,
+                e_incl,
                 l_miss,
                 lmin,
                 lmax,
             )
+            if q < m:
+                a = order[q]
+                e = a
+                e_end = abs(seg[a, 5])
+                e_incl = seg[a, 5] < 0.0
     return stats
 
 

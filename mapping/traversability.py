@@ -11,8 +11,13 @@ Per cell (ETH traversability_estimation, Wermelinger et al. 2016):
 * semantic cost: ``cost[label]`` of the cell's majority label;
 * occupancy: the 2D occupancy state.
 
-Each geometric layer becomes ``t = 1 - value / critical`` (0 at or above critical); the
-cost is ``1 - sum(w_i t_i) / sum(w_i)`` over the layers that have data, in [0, 1].
+Each geometric layer becomes ``t = 1 - value / critical`` (0 at or above critical), the
+semantic layer ``t = 1 - cost[label]``; the cost is
+``max(1 - sum(w_i t_i) / sum(w_i), cost[label])`` over the layers that have data, in
+[0, 1]. The semantic cost is a floor, not just one more term of the weighted mean: a
+weighted mean dilutes it (flat mud, cost 0.5 at weight 0.2 of 1.0, would cost 0.1, and
+a planner would never go round mud or water), while the floor keeps what the label says
+and lets geometry only add to it (a steep bushy cell costs more than a flat one).
 
 Lethal: any geometric layer at or above its critical value, a lethal majority label, or
 an occupied cell. Cells whose majority label is *passable* (porous vegetation: bushes)
@@ -195,6 +200,9 @@ def _recompute_kernel(
                     c_val = 1.0
                 else:
                     c_val = 1.0 - tsum / wsum
+                    if has_lab:
+                        # the semantic cost is a floor: geometry never dilutes it
+                        c_val = max(c_val, cost_lut[lab])
                     c_val = min(max(c_val, 0.0), 1.0)
                 # report a change only when it shows in the graded (Nav2) cost
                 if (

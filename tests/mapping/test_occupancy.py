@@ -249,16 +249,24 @@ def test_2d_floor_points_are_free_obstacles_occupied(lidar):
     origin = np.array([0.05, 0.05, 0.7])
     box = ((3.0, -0.5, 0.0), (3.6, 0.5, 0.8), lidar.ROCK)
     pts, lab, hit = flat_ground_scan(lidar, origin, [box])
-    g.insert_scan(pts, origin, hit=hit)
+    g.insert_scan(pts, origin, hit=hit, robot_z=g.base_height)
     state = g.state()
     ground_pts = pts[hit & (lab == lidar.TERRAIN)]
     idx, ok = grid.world_to_index(ground_pts)
     gs = state[tuple(idx[ok].T)]
+    # a ground return whose beam crosses a cell holding the box (grazing its edge) is in
+    # the box's shadow; every other ground return marks its cell free
+    occupied = state == 1
+    t = np.linspace(0.0, 1.0, 400)
+    seg = origin[:2] + t[None, :, None] * (ground_pts[ok, None, :2] - origin[:2])
+    sidx, sok = grid.world_to_index(seg.reshape(-1, 2))
+    shadow = (occupied[tuple(sidx.T)] & sok).reshape(seg.shape[:2]).any(axis=1)
+    assert (gs[~shadow] == 0).all() and (~shadow).sum() > 0.95 * len(gs)
     # ground returns never mark occupied (except cells also holding the box's face)
     box_x = (
         (ground_pts[ok, 0] > 2.8) & (ground_pts[ok, 0] < 3.8) & (np.abs(ground_pts[ok, 1]) < 0.7)
     )
-    assert (gs[~box_x] == 0).all()
+    assert (gs[~box_x] != 1).all()
     face = g.grid.world_to_index(np.array([3.01, 0.0]))[0]
     assert state[tuple(face)] == 1
     assert (state == 1).sum() <= 20

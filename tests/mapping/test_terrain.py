@@ -179,3 +179,41 @@ def test_unknown_without_data_and_bad_args():
         TraversabilityMap(GRID, semantic_cost=(0.0, 2.0))
     with pytest.raises(ValueError, match="step_critical"):
         TraversabilityMap(GRID, step_critical=-1.0)
+
+
+def test_semantic_cost_is_a_floor_of_the_cell_cost():
+    from mapping.labels import DEFAULT_COST
+
+    mud, water, bush, rock = 6, 7, 3, 2
+    flat = ElevationMap(GRID)
+    flat.insert(surface_points(lambda x, y: 0.0 * x), np.array([0.0, 0.0, 3.0]))
+    labels = np.full(GRID.shape, 1, dtype=np.int16)
+    labels[5:15, 5:15] = mud
+    labels[25:35, 5:15] = water
+    labels[5:15, 25:35] = bush
+    labels[25:35, 25:35] = rock
+    trav = TraversabilityMap(GRID)
+    trav.update_all(flat.mean, flat.count, labels=labels)
+    inner = (slice(7, 13), slice(7, 13))
+    # flat mud and water cost at least their semantic cost (the weighted mean gave 0.1)
+    assert np.all(trav.cost[inner] >= DEFAULT_COST[mud] - 1e-6)
+    assert np.all(trav.cost[25 + 2 : 35 - 2, 7:13] >= DEFAULT_COST[water] - 1e-6)
+    assert not trav.lethal[5:15, 5:15].any() and not trav.lethal[25:35, 5:15].any()
+    assert np.all(trav.cost[20, 20:] < 0.1)  # plain flat terrain stays cheap
+    # bushes traversable, rocks lethal
+    assert not trav.lethal[5:15, 25:35].any()
+    assert np.all(trav.cost[7:13, 27:33] >= DEFAULT_COST[bush] - 1e-6)
+    assert trav.lethal[25:35, 25:35].all()
+    # a steep bushy cell still reflects the slope: costlier than a flat bushy one
+    g = math.tan(math.radians(17.0))
+    steep = ElevationMap(GRID)
+    steep.insert(surface_points(lambda x, y: g * x), np.array([0.0, 0.0, 3.0]))
+    bushy = np.full(GRID.shape, bush, dtype=np.int16)
+    trav_steep = TraversabilityMap(GRID)
+    trav_steep.update_all(steep.mean, steep.count, labels=bushy)
+    trav_flat = TraversabilityMap(GRID)
+    trav_flat.update_all(flat.mean, flat.count, labels=bushy)
+    c_steep = trav_steep.cost[interior()]
+    c_flat = trav_flat.cost[interior()]
+    assert np.all(c_flat >= DEFAULT_COST[bush] - 1e-6)
+    assert np.all(c_steep > c_flat + 0.1) and not trav_steep.lethal[interior()].any()

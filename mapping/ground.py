@@ -31,16 +31,41 @@ OBSTACLE = 1
 OVERHEAD = 2
 
 
-@njit(cache=True, inline="always")
-def _relax(zeff, px, py, k, q, tan_slope):
-    """Lower ``zeff[k]`` to the cone from ``q`` if that is lower."""
-    zq = zeff[q]
-    if zq < zeff[k]:
-        dx = px[k] - px[q]
-        dy = py[k] - py[q]
-        v = zq + tan_slope * np.sqrt(dx * dx + dy * dy)
-        if v < zeff[k]:
-            zeff[k] = v
+@njit(cache=True)
+def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, forward):
+    """One raster pass: lower each cell to the cones from its four already-visited
+    neighbours (``forward``: those before it in C order, else those after it)."""
+    nxs = x1 - x0 + 1
+    nys = y1 - y0 + 1
+    s = 1 if forward else -1
+    for a in range(nxs):
+        ix = x0 + a if forward else x1 - a
+        for b in range(nys):
+            iy = y0 + b if forward else y1 - b
+            k = ix * ny + iy
+            zk = zeff[k]
+            xk = px[k]
+            yk = py[k]
+            for m in range(4):
+                if m == 0:
+                    if b == 0:
+                        continue
+                    q = k - s
+                else:
+                    if a == 0:
+                        continue
+                    jy = iy - s * (m - 2)
+                    if jy < y0 or jy > y1:
+                        continue
+                    q = k - s * ny + (jy - iy)
+                zq = zeff[q]
+                if zq < zk:
+                    dx = xk - px[q]
+                    dy = yk - py[q]
+                    v = zq + tan_slope * np.sqrt(dx * dx + dy * dy)
+                    if v < zk:
+                        zk = v
+            zeff[k] = zk
 
 
 @njit(cache=True)
@@ -82,30 +107,9 @@ def _segment_kernel(
                 px[k] = lower[0] + (ix + 0.5) * cell
                 py[k] = lower[1] + (iy + 0.5) * cell
     # two-pass chamfer propagation of the candidate cones over the candidates' box
-    for ix in range(x0, x1 + 1):
-        for iy in range(y0, y1 + 1):
-            k = ix * ny + iy
-            if iy > y0:
-                _relax(zeff, px, py, k, k - 1, tan_slope)
-            if ix > x0:
-                q = k - ny
-                _relax(zeff, px, py, k, q, tan_slope)
-                if iy > y0:
-                    _relax(zeff, px, py, k, q - 1, tan_slope)
-                if iy < y1:
-                    _relax(zeff, px, py, k, q + 1, tan_slope)
-    for ix in range(x1, x0 - 1, -1):
-        for iy in range(y1, y0 - 1, -1):
-            k = ix * ny + iy
-            if iy < y1:
-                _relax(zeff, px, py, k, k + 1, tan_slope)
-            if ix < x1:
-                q = k + ny
-                _relax(zeff, px, py, k, q, tan_slope)
-                if iy > y0:
-                    _relax(zeff, px, py, k, q - 1, tan_slope)
-                if iy < y1:
-                    _relax(zeff, px, py, k, q + 1, tan_slope)
+    if x1 >= x0:
+        _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, True)
+        _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, False)
     for i in range(n):
         k0 = ck[i]
         if k0 < 0:

@@ -110,15 +110,17 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
         "time / pyastar2d time (below 1: A* is faster). Each planner instance is reused "
         "across repeats, as a replanning robot would (work arrays are kept); the column "
         "'fresh' is A* sqrt2 with a new planner per call (its arrays' first-touch cost "
-        "included). Uniform-cost grids (walls) run the exact multi-queue kernel, graded ones "
-        "the 4-ary heap.\n"
+        "included). Uniform-cost grids (walls) run Jump Point Search for sqrt(2) diagonals "
+        "(expansions: distinct cells its rays reached; jump points: points it expanded) and "
+        "the exact multi-queue A* kernel for unit diagonals; graded grids run A* on a 4-ary "
+        "heap (expansions: cells closed).\n"
     )
     print(
         "| grid | A* sqrt2 ms | A* sqrt2 fresh ms | A* sqrt2 corner-cut ms | A* unit-diag ms "
         "| pyastar2d ms | ratio sqrt2 | ratio sqrt2 corner-cut | ratio unit-diag "
-        "| scipy Dijkstra ms | A* cost == Dijkstra | A* sqrt2 expansions |"
+        "| scipy Dijkstra ms | A* cost == Dijkstra | A* sqrt2 expansions | A* sqrt2 jump points |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         for label, make in (("unit + 20% walls", grid_walls), ("cost 1-10 + discs", grid_discs)):
             cost = make(n, seed=n)
@@ -150,7 +152,7 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
                 f"| {n}^2 {label} | {t_sq:.1f} | {t_fr:.1f} | {t_cc:.1f} | {t_un:.1f} "
                 f"| {t_py:.1f} | "
                 f"{t_sq / t_py:.2f} | {t_cc / t_py:.2f} | {t_un / t_py:.2f} | {dj} | {agree} "
-                f"| {r_sq.expansions} |"
+                f"| {r_sq.expansions} | {r_sq.stats.get('jump_points', '-')} |"
             )
 
 

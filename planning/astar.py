@@ -16,11 +16,20 @@ passability mask with a one-cell impassable border (so the search needs no bound
 Two search kernels share that mask:
 
 * graded costs: a 4-ary heap on f with lazy deletion;
-* uniform costs (every passable cell costs the same, or ``w == 0``): every move then costs
-  ``a`` or ``a * step`` and so does the heuristic, so g and f are exact integer pairs
-  ``(p, q)`` meaning ``a * (p + q * step)``. Each move changes f by one of a few fixed
-  amounts; one FIFO per amount holds its entries already sorted (f of the expanded cell never
-  decreases), so the open list is a handful of queues and a pop compares their heads.
+* uniform costs (every passable cell costs the same, or ``w == 0``) with true ``sqrt(2)``
+  diagonals: Jump Point Search (:mod:`planning.jps`), which returns a path of the same
+  optimal cost while putting only jump points on its open list;
+* uniform costs in ``unit_diagonal`` mode: every move then costs ``a`` and so does the
+  heuristic, so g and f are exact integer pairs ``(p, q)`` meaning ``a * (p + q * step)``.
+  Each move changes f by one of a few fixed amounts; one FIFO per amount holds its entries
+  already sorted (f of the expanded cell never decreases), so the open list is a handful of
+  queues and a pop compares their heads.
+
+``PlanResult.expansions`` counts the cells the search expanded (closed before the goal) for
+the A* kernels, and the distinct cells reached by its rays (start included) for JPS; when no
+path exists both equal the number of cells reachable from the start (the goal excluded).
+``PlanResult.stats["kernel"]`` names the kernel (``"graded"``, ``"jps"`` or ``"uniform"``);
+JPS also reports ``stats["jump_points"]``, the jump points it expanded.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ from numba import njit
 from mapping.grid import GridSpec
 from planning.costs import validate_cost_min
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
+from planning.jps import jps_kernel
 from planning.result import PlanResult
 
 SQRT2 = math.sqrt(2.0)
@@ -464,6 +474,8 @@ class AStarPlanner:
         self.corner_cutting = bool(corner_cutting)
         self.snap_radius = float(snap_radius)
         self._work: tuple | None = None
+        self._jps_work: tuple | None = None
+        self._jps_heap_cap: int | None = None  # initial JPS open-list capacity (None: auto)
 
     @property
     def diag_step(self) -> float:
@@ -500,7 +512,19 @@ class AStarPlanner:
         if self._work is None or self._work[0] != shape:
             size = (shape[0] + 2) * (shape[1] + 2)
             self._work = (shape, np.empty(size, np.uint8), np.empty(size, np.float64))
+            self._jps_work = None
         return self._work[1:]
+
+    def _jps_buffers(self, heap_cap: int):
+        """(parent, heap keys, heap cells) of the JPS kernel, reused between calls."""
+        size = self._work[1].size
+        if self._jps_work is None or self._jps_work[1].size != heap_cap:
+            self._jps_work = (
+                np.empty(size, np.int32),
+                np.empty(heap_cap, np.float64),
+                np.empty(heap_cap, np.int32),
+            )
+        return self._jps_work
 
     def _prepare(self, cost: np.ndarray, spec: GridSpec):
         """Validate ``cost``; return it (float64, C order), its finite min and max, and the
@@ -537,12 +561,33 @@ class AStarPlanner:
         if not math.isfinite(min_cost):
             min_cost = 0.0
         step = spec.resolution * (1.0 + self.cost_weight * min_cost)
-        if min_cost == max_cost or self.cost_weight == 0.0:
+        stats = {}
+        uniform = min_cost == max_cost or self.cost_weight == 0.0
+        if uniform and not self.unit_diagonal:
+            # Rare overflow of the open list: rerun with a larger one.
+            cap = self._jps_heap_cap or max(4096, nx * ny // 16)
+            while True:
+                parent, hk, hn = self._jps_buffers(cap)
+                status, jump_points, expansions, path = jps_kernel(
+                    passable, ny, sp, gp, self.corner_cutting, g, parent, hk, hn
+                )
+                if status >= 0:
+                    break
+                passable &= 1
+                cap = 4 * hk.size
+            stats = {"kernel": "jps", "jump_points": int(jump_points)}
+            if status == 1:
+                d = np.abs(np.diff(np.stack([path // ny, path % ny], axis=1), axis=0))
+                q = int(np.count_nonzero(d[:, 0] & d[:, 1]))
+                total = step * ((len(path) - 1 - q) + q * SQRT2)
+        elif uniform:
             status, p, q, expansions, path = _astar_uniform(
                 passable, ny, sp, gp, self.diag_step, self.corner_cutting, g.view(np.int32)
             )
             total = step * (p + q * self.diag_step)
+            stats = {"kernel": "uniform"}
         else:
+            stats = {"kernel": "graded"}
             # Lazy deletion pushes at most 8 entries per cell; start smaller, rerun if needed.
             n = nx * ny
             for cap in (2 * n + 16, 8 * n + 16):
@@ -564,9 +609,11 @@ class AStarPlanner:
                     break
                 passable &= 1
         if status != 1:
-            return PlanResult.no_path(
+            result = PlanResult.no_path(
                 f"goal cell {gcell} is not reachable from start cell {s}", expansions, s, gcell
             )
+            result.stats.update(stats)
+            return result
         cells = np.stack([path // ny, path % ny], axis=1)
         return PlanResult(
             found=True,
@@ -576,6 +623,7 @@ class AStarPlanner:
             expansions=int(expansions),
             start_cell=s,
             goal_cell=gcell,
+            stats=stats,
         )
 
 

@@ -8,7 +8,8 @@ Per scan (:meth:`Mapper.update`):
 4. 2D occupancy: obstacle returns occupied, ground returns and beams free;
 5. elevation: fuse the supporting-surface returns (no vegetation, nothing overhead);
 6. 2D semantics: majority label per cell;
-7. traversability: recompute the cells around those whose inputs changed;
+7. traversability: recompute the cells whose inputs changed (around elevation changes,
+   the cell itself for occupancy and label changes);
 8. costmap: regrade and re-inflate the changed cells.
 
 All 2D layers share one world-fixed :class:`GridSpec` given by the user.
@@ -218,6 +219,7 @@ class Mapper:
                 el.sigma_per_metre,
                 el.mahalanobis_threshold,
                 el.multi_height_noise,
+                el.change_epsilon,
             )
         tr = cfg.traversability
         traversability = None
@@ -340,13 +342,14 @@ class Mapper:
         }
         timings["ground"] = time.perf_counter() - t
 
-        touched = []
+        touched = []  # cells whose elevation changed (windowed input)
+        touched_cells = []  # cells whose occupancy state or label changed
         if self.occupancy2d is not None:
             t = time.perf_counter()
             stats.occupancy2d = self.occupancy2d.insert_scan(
                 scan, scan.origin_world, robot_z=pose[2], classes=classes, heights=heights
             )
-            touched.append(self.occupancy2d.state_changes(self._occ_prev))
+            touched_cells.append(self.occupancy2d.state_changes(self._occ_prev))
             timings["occupancy2d"] = time.perf_counter() - t
 
         # returns that measure something at their end point
@@ -372,7 +375,7 @@ class Mapper:
 
         if self.semantics2d is not None and has_labels:
             t = time.perf_counter()
-            touched.append(
+            touched_cells.append(
                 self.semantics2d.insert(scan.points_world[sem_rows], scan.labels[sem_rows])
             )
             timings["semantics2d"] = time.perf_counter() - t
@@ -386,6 +389,7 @@ class Mapper:
                 self.elevation.count,
                 None if self.occupancy2d is None else self._occ_prev.reshape(self.grid2d.shape),
                 None if self.semantics2d is None else self.semantics2d.label,
+                touched_cells=np.concatenate(touched_cells) if touched_cells else None,
             )
             stats.traversability_recomputed = self.traversability.last_recomputed
             stats.costmap_changed = int(changed.size)

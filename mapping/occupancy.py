@@ -153,6 +153,7 @@ class _LogOddsGrid:
         self._scan_id = 1
         self._mark = np.zeros(0, dtype=np.uint8)
         self._occ_stamp = np.zeros(0, dtype=np.uint8)
+        self._blk_stamp = np.zeros(0, dtype=np.uint8)
         self._strides = np.array(
             [int(np.prod(spec.shape[k + 1 :])) for k in range(spec.ndim)], dtype=np.int64
         )
@@ -167,6 +168,7 @@ class _LogOddsGrid:
             self._stamp[self._stamp != 0] = 1
             self._mark[:] = 0
             self._occ_stamp[:] = 0
+            self._blk_stamp[:] = 0
             self._scan_id = 1
         self._scan_id += 1
         return self._scan_id
@@ -229,6 +231,7 @@ class _LogOddsGrid:
         self._stamp[:] = 0
         self._mark[:] = 0
         self._occ_stamp[:] = 0
+        self._blk_stamp[:] = 0
         self._scan_id = 1
 
     @property
@@ -318,6 +321,8 @@ class OccupancyGrid2D(_LogOddsGrid):
             self._mark = np.zeros(2 * grid.size, dtype=np.uint8)
         self._occ_stamp = np.zeros(grid.size, dtype=np.uint8)
         self._occ_zmax = np.zeros(grid.size, dtype=np.float64)
+        nb = [-(-n // raycast.BLOCK) for n in grid.shape]
+        self._blk_stamp = np.zeros(nb[0] * nb[1], dtype=np.uint8)
         self._shape = np.asarray(grid.shape, dtype=np.int64)
         self._lower = np.asarray(grid.lower, dtype=np.float64)
 
@@ -409,6 +414,7 @@ class OccupancyGrid2D(_LogOddsGrid):
             self._mark,
             self._occ_stamp,
             self._occ_zmax,
+            self._blk_stamp,
         )
         return self._stats(scan, raw)
 

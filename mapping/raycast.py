@@ -288,7 +288,7 @@ def traverse_band_2d(
     somewhere in the cell): under or through an obstacle, nothing beyond is proven free.
 
     Returns:
-        Number of cells updated.
+        ``(cells updated, stopped)``.
     """
     ox = g_origin[0]
     oy = g_origin[1]
@@ -310,7 +310,7 @@ def traverse_band_2d(
         t0, t1 = _clip_axis(ox, dx, ix, nx, 0.0, 1.0)
         t0, t1 = _clip_axis(oy, dy, iy, ny, t0, t1)
         if t0 > t1:
-            return 0
+            return 0, False
         if t1 < 1.0:
             include_end = True
             t_end = t1
@@ -328,7 +328,7 @@ def traverse_band_2d(
         t_out = min(tx, ty) if step < last else t_end
         if occ_stamp[idx] == scan_id:
             if min(z_origin + t_in * dz, z_origin + t_out * dz) <= occ_zmax[idx]:
-                return n_updated
+                return n_updated, True
         elif (t_out > s0 or s0 <= 0.0) and (step < last or include_end) and stamp[idx] != scan_id:
             stamp[idx] = scan_id
             v = logodds[idx] + delta
@@ -345,7 +345,140 @@ def traverse_band_2d(
             idx += sy
             ry -= 1
             ty = ty + ddy if ry > 0 else np.inf
-    return n_updated
+    return n_updated, False
+
+
+#: Fine cells per side of the blocks that flag obstacle returns of the scan (2D).
+BLOCK = 8
+
+
+@njit(cache=True)
+def band_beam_2d(
+    logodds,
+    stamp,
+    scan_id,
+    g_origin,
+    g_end,
+    z_origin,
+    z_end,
+    t0,
+    t1,
+    shape,
+    strides,
+    include_end,
+    delta,
+    lmin,
+    lmax,
+    occ_stamp,
+    occ_zmax,
+    blk_stamp,
+    blk_ny,
+    g_a,
+    g_b,
+):
+    """Clear the part ``[t0, t1]`` of one beam (2D, grid coordinates, ``t = 0`` at the
+    sensor), stopping under obstacles as :func:`traverse_band_2d` does from the sensor.
+
+    The part before ``t0`` is only looked at inside the ``BLOCK x BLOCK`` blocks that
+    hold obstacle returns of this scan (``blk_stamp == scan_id``): it is walked block by
+    block, and cell by cell only inside those blocks (the same cells are checked as by
+    a walk from the sensor). ``g_a``, ``g_b``: ``[2]`` scratch.
+
+    Returns:
+        Number of cells updated.
+    """
+    dx = g_end[0] - g_origin[0]
+    dy = g_end[1] - g_origin[1]
+    dz = z_end - z_origin
+    if t0 > 0.0:
+        inv_b = 1.0 / BLOCK
+        nbx = (shape[0] + BLOCK - 1) // BLOCK
+        nby = blk_ny
+        bx0 = g_origin[0] * inv_b
+        by0 = g_origin[1] * inv_b
+        bdx = dx * t0 * inv_b
+        bdy = dy * t0 * inv_b
+        ix = 1.0 / bdx if bdx != 0.0 else 0.0
+        iy = 1.0 / bdy if bdy != 0.0 else 0.0
+        u0, u1 = _clip_axis(bx0, bdx, ix, nbx, 0.0, 1.0)
+        u0, u1 = _clip_axis(by0, bdy, iy, nby, u0, u1)
+        if u0 <= u1:
+            cx = _cell(bx0 + u0 * bdx, nbx)
+            cy = _cell(by0 + u0 * bdy, nby)
+            sx, tx, ddx, rx = _axis_setup(bx0, bdx, ix, cx, _cell(bx0 + u1 * bdx, nbx), nby)
+            sy, ty, ddy, ry = _axis_setup(by0, bdy, iy, cy, _cell(by0 + u1 * bdy, nby), 1)
+            b = cx * nby + cy
+            u_in = u0
+            run_start = -1.0
+            last = rx + ry
+            for step in range(last + 1):
+                u_out = min(tx, ty) if step < last else u1
+                flagged = blk_stamp[b] == scan_id
+                if flagged and run_start < 0.0:
+                    run_start = u_in
+                if run_start >= 0.0 and (not flagged or step == last):
+                    run_end = u_out if flagged else u_in
+                    ta = max(run_start * t0 - 1e-9, 0.0)
+                    tb = min(run_end * t0 + 1e-9, t0)
+                    g_a[0] = g_origin[0] + ta * dx
+                    g_a[1] = g_origin[1] + ta * dy
+                    g_b[0] = g_origin[0] + tb * dx
+                    g_b[1] = g_origin[1] + tb * dy
+                    _, stopped = traverse_band_2d(
+                        logodds,
+                        stamp,
+                        scan_id,
+                        g_a,
+                        g_b,
+                        z_origin + ta * dz,
+                        z_origin + tb * dz,
+                        2.0,
+                        shape,
+                        strides,
+                        True,
+                        delta,
+                        lmin,
+                        lmax,
+                        occ_stamp,
+                        occ_zmax,
+                    )
+                    if stopped:
+                        return 0
+                    run_start = -1.0
+                if step == last:
+                    break
+                u_in = u_out
+                if tx < ty:
+                    b += sx
+                    rx -= 1
+                    tx = tx + ddx if rx > 0 else np.inf
+                else:
+                    b += sy
+                    ry -= 1
+                    ty = ty + ddy if ry > 0 else np.inf
+    g_a[0] = g_origin[0] + t0 * dx
+    g_a[1] = g_origin[1] + t0 * dy
+    g_b[0] = g_origin[0] + t1 * dx
+    g_b[1] = g_origin[1] + t1 * dy
+    n, _ = traverse_band_2d(
+        logodds,
+        stamp,
+        scan_id,
+        g_a,
+        g_b,
+        z_origin + t0 * dz,
+        z_origin + t1 * dz,
+        0.0,
+        shape,
+        strides,
+        include_end,
+        delta,
+        lmin,
+        lmax,
+        occ_stamp,
+        occ_zmax,
+    )
+    return n
 
 
 @njit(cache=True)
@@ -517,6 +650,7 @@ def insert_scan_2d_kernel(
     mark,
     occ_stamp,
     occ_zmax,
+    blk_stamp,
 ):
     """Scan insertion into a 2D log-odds grid, on the x-y projection of every beam.
 
@@ -561,6 +695,8 @@ def insert_scan_2d_kernel(
             returns of this scan.
         occ_zmax: ``[cells]`` float64, the highest obstacle return of this scan in each
             such cell, metres.
+        blk_stamp: ``[ceil(nx / BLOCK) * ceil(ny / BLOCK)]`` uint8, set to ``scan_id`` on
+            the blocks of ``BLOCK x BLOCK`` cells holding obstacle returns of this scan.
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants).
@@ -575,6 +711,9 @@ def insert_scan_2d_kernel(
     oz = origin[2]
     g_o = np.empty(2)
     g_e = np.empty(2)
+    g_a = np.empty(2)
+    g_b = np.empty(2)
+    blk_ny = (ny + BLOCK - 1) // BLOCK
     rng = np.empty(n)
     cell = np.full(n, -1, np.int64)
     # 1. occupied endpoints
@@ -597,6 +736,7 @@ def insert_scan_2d_kernel(
         if occ_stamp[idx] != scan_id:
             occ_stamp[idx] = scan_id
             occ_zmax[idx] = points[i, 2]
+            blk_stamp[(int(gx) // BLOCK) * blk_ny + int(gy) // BLOCK] = scan_id
         elif points[i, 2] > occ_zmax[idx]:
             occ_zmax[idx] = points[i, 2]
         if stamp[idx] != scan_id:
@@ -697,20 +837,20 @@ def insert_scan_2d_kernel(
             wx = lower[0] + (np.floor((ex - lower[0]) * inv) + 0.5) * resolution - ox
             wy = lower[1] + (np.floor((ey - lower[1]) * inv) + 0.5) * resolution - oy
         if band:
-            # from the sensor, to see what the beam passes before its band part
             g_o[0] = (ox - lower[0]) * inv
             g_o[1] = (oy - lower[1]) * inv
-            g_e[0] = (ox + t1 * wx - lower[0]) * inv
-            g_e[1] = (oy + t1 * wy - lower[1]) * inv
-            stats[STAT_FREE_CELLS] += traverse_band_2d(
+            g_e[0] = (ox + wx - lower[0]) * inv
+            g_e[1] = (oy + wy - lower[1]) * inv
+            stats[STAT_FREE_CELLS] += band_beam_2d(
                 logodds,
                 stamp,
                 scan_id,
                 g_o,
                 g_e,
                 oz,
-                oz + t1 * (ez - oz),
-                t0 / t1,
+                ez,
+                t0,
+                t1,
                 shape,
                 strides,
                 include_end or (wx == 0.0 and wy == 0.0),
@@ -719,6 +859,10 @@ def insert_scan_2d_kernel(
                 lmax,
                 occ_stamp,
                 occ_zmax,
+                blk_stamp,
+                blk_ny,
+                g_a,
+                g_b,
             )
             continue
         if (mark.shape[0] > 0 and measured) or (wx == 0.0 and wy == 0.0):

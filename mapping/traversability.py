@@ -59,6 +59,7 @@ from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lu
 @njit(cache=True)
 def _recompute_kernel(
     touched,
+    n_window,
     nx,
     ny,
     mean,
@@ -92,8 +93,11 @@ def _recompute_kernel(
         k0 = touched[t]
         i0 = k0 // ny
         j0 = k0 % ny
-        for i in range(max(i0 - rd, 0), min(i0 + rd + 1, nx)):
-            for j in range(max(j0 - rd, 0), min(j0 + rd + 1, ny)):
+        # an elevation change reaches every window holding the cell; an occupancy or
+        # label change only the cell itself
+        r = rd if t < n_window else 0
+        for i in range(max(i0 - r, 0), min(i0 + r + 1, nx)):
+            for j in range(max(j0 - r, 0), min(j0 + r + 1, ny)):
                 k = i * ny + j
                 if done[k] == done_id:
                     continue
@@ -296,6 +300,7 @@ class TraversabilityMap:
         self._lethal = np.zeros(n, dtype=np.bool_)
         self._unknown = np.ones(n, dtype=np.bool_)
         self._done = np.zeros(n, dtype=np.uint32)
+        self._changed = np.empty(n, dtype=np.int64)
         self._done_id = 0
         self.last_recomputed = 0
 
@@ -306,15 +311,19 @@ class TraversabilityMap:
         elevation_count: np.ndarray,
         occupancy_state: np.ndarray | None = None,
         labels: np.ndarray | None = None,
+        touched_cells: np.ndarray | None = None,
     ) -> np.ndarray:
         """Recompute the cells within the window radius of ``touched``.
 
         Args:
-            touched: Flat indices (C order) of cells whose inputs changed.
+            touched: Flat indices (C order) of cells whose elevation changed (every
+                cell whose window holds one is recomputed).
             elevation_mean: ``[nx, ny]`` heights, metres.
             elevation_count: ``[nx, ny]`` returns per cell (0 = no data).
             occupancy_state: ``[nx, ny]`` int8 (-1 unknown, 0 free, 1 occupied) or None.
             labels: ``[nx, ny]`` majority label per cell (-1 none) or None.
+            touched_cells: Flat indices of cells whose occupancy state or label changed
+                (only these cells are recomputed: those inputs are not windowed).
 
         Returns:
             Flat indices of the cells whose lethal or unknown state, or graded cost
@@ -330,6 +339,11 @@ class TraversabilityMap:
             if a is not None and np.shape(a) != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {np.shape(a)}")
         touched = np.ascontiguousarray(touched, dtype=np.int64).ravel()
+        n_window = touched.size
+        if touched_cells is not None:
+            touched = np.concatenate(
+                [touched, np.ascontiguousarray(touched_cells, dtype=np.int64).ravel()]
+            )
         if touched.size and (touched.min() < 0 or touched.max() >= self.grid.size):
             raise ValueError(f"touched indices must lie in [0, {self.grid.size})")
         occ = (
@@ -346,16 +360,10 @@ class TraversabilityMap:
         if self._done_id >= 2**32 - 1:
             self._done[:] = 0
             self._done_id = 1
-        changed = np.empty(
-            min(
-                self.grid.size,
-                max(1, touched.size)
-                * (2 * max(self.slope_radius_cells, self.step_radius_cells) + 1) ** 2,
-            ),
-            np.int64,
-        )
+        changed = self._changed
         n_changed, n_rec = _recompute_kernel(
             touched,
+            n_window,
             shape[0],
             shape[1],
             np.ascontiguousarray(elevation_mean, dtype=np.float64).ravel(),

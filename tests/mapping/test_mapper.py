@@ -9,9 +9,10 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from mapping.config import MapperConfig
-from mapping.costmap import LETHAL_OBSTACLE
+from mapping.costmap import LETHAL_OBSTACLE, Costmap2D
 from mapping.grid import GridSpec
 from mapping.mapper import Mapper
+from mapping.traversability import TraversabilityMap
 
 GRID = GridSpec((-15.0, -15.0), 0.2, (150, 150))
 
@@ -237,3 +238,28 @@ def test_property_no_nan_in_any_layer(points, origin):
     lo = m.occupancy2d.logodds
     assert lo.min() >= np.float32(m.occupancy2d.model.l_min) - 1e-6
     assert lo.max() <= np.float32(m.occupancy2d.model.l_max) + 1e-6
+
+
+def test_incremental_layers_match_full_recompute(lidar):
+    # every traversability cell whose inputs changed is recomputed: with no elevation
+    # change threshold, the incremental layers equal a recompute from scratch
+    rng = np.random.default_rng(5)
+    boxes = field_boxes(rng, 2.0, -2.0, lidar.ROCK, n=6) + field_boxes(rng, 2.0, 1.5, lidar.BUSH)
+    m = Mapper.from_config(small_config(elevation={"change_epsilon": 0.0}), GRID)
+    assert m.elevation.change_epsilon == 0.0
+    for pts, lab, hit, origin in scan_sequence(lidar, boxes, n=4):
+        m.update(pts, origin, labels=lab, hit=hit, robot_pose=np.r_[origin[:2], 0.0, 0, 0, 0])
+    tr = m.traversability
+    full = TraversabilityMap(
+        GRID,
+        slope_critical=float(tr.critical[0]),
+        roughness_critical=float(tr.critical[1]),
+        step_critical=float(tr.critical[2]),
+    )
+    full.update_all(m.elevation.mean, m.elevation.count, m.occupancy2d.state(), m.semantics2d.label)
+    for name in ("slope", "roughness", "step", "cost", "lethal", "unknown"):
+        np.testing.assert_array_equal(getattr(tr, name), getattr(full, name), err_msg=name)
+    assert tr.lethal.any() and (~tr.unknown).sum() > 1000
+    cm = Costmap2D(GRID)
+    cm.update(np.arange(GRID.size), full.cost, full.lethal, full.unknown)
+    np.testing.assert_array_equal(m.costmap(), cm.costmap)

@@ -15,7 +15,7 @@ One pass over the cost array validates it, finds its finite minimum and maximum 
 passability mask with a one-cell impassable border (so the search needs no bounds checks).
 Two search kernels share that mask:
 
-* graded costs: a 4-ary heap on f with lazy deletion;
+* graded costs: a radix heap on f (:mod:`planning.radix_heap`) with lazy deletion;
 * uniform costs (every passable cell costs the same, or ``w == 0``) with true ``sqrt(2)``
   diagonals: Jump Point Search (:mod:`planning.jps`), which returns a path of the same
   optimal cost while putting only jump points on its open list;
@@ -43,6 +43,7 @@ from mapping.grid import GridSpec
 from planning.costs import validate_cost_min
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
 from planning.jps import jps_kernel
+from planning.radix_heap import float_bits, rh_pop, rh_push
 from planning.result import PlanResult
 
 SQRT2 = math.sqrt(2.0)
@@ -200,15 +201,28 @@ def _open_moves(cells, u, w, allowed):
 
 @njit(error_model="numpy", cache=True)
 def _astar_graded(
-    cost, cells, start, goal, cost_weight, resolution, diag_step, corner_cutting, h_scale, g, hk, hn
+    cost,
+    cells,
+    start,
+    goal,
+    cost_weight,
+    resolution,
+    diag_step,
+    corner_cutting,
+    h_scale,
+    g,
+    hkey,
+    hnode,
+    hnext,
 ):
     """A* on graded costs between padded flat cells ``start`` and ``goal``.
 
     ``cost`` is ``[nx, ny]``; ``cells`` the padded flags of :func:`_prepare` (the search
     adds the closed bit and the move into each reached cell); ``g`` (float64, padded size,
-    any content) a work array; ``hk`` (float64) and ``hn`` (int32) a 4-ary min-heap on f
-    with lazy deletion. Returns ``(status, total_cost, expansions, path_flat)`` with status
-    1 found, 0 unreachable, -1 heap capacity exceeded (rerun with ``8 nx ny``).
+    any content) a work array; ``hkey`` (int64), ``hnode`` and ``hnext`` (int32) the entry
+    pool of a radix heap on f (:mod:`planning.radix_heap`) with lazy deletion. Returns
+    ``(status, total_cost, expansions, path_flat)`` with status 1 found, 0 unreachable, -1
+    heap capacity exceeded (rerun with ``8 nx ny``).
     """
     nx, ny = cost.shape
     flat = cost.reshape(nx * ny)
@@ -217,13 +231,17 @@ def _astar_graded(
     fofs = np.empty(8, np.int64)  # the same moves in the unpadded cost array
     for k in range(8):
         fofs[k] = offset[k] - 2 * (-1 if k < 3 else (0 if k < 5 else 1))
-    cap = hn.size
+    cap = hnode.size - 8
     gx = goal // w
     gy = goal - gx * w
     g[start] = 0.0
     cells[start] |= _START << 2
-    hk[0] = 0.0
-    hn[0] = start
+    head = np.full(65, -1, np.int32)
+    mask = np.int64(0)
+    free = -1
+    top = 0
+    last = np.int64(0)
+    mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, last, start)
     size = 1
     straight_len = resolution
     diag_len = resolution * diag_step
@@ -232,30 +250,8 @@ def _astar_graded(
     expansions = 0
     found = False
     while size > 0:
-        u = hn[0]
+        u, mask, free, last = rh_pop(hkey, hnode, hnext, head, mask, free, last)
         size -= 1
-        kf = hk[size]
-        kn = hn[size]
-        i = 0
-        while True:
-            c = 4 * i + 1
-            if c >= size:
-                break
-            m = c
-            mk = hk[c]
-            e = min(c + 4, size)
-            for q in range(c + 1, e):
-                if hk[q] < mk:
-                    mk = hk[q]
-                    m = q
-            if mk < kf:
-                hk[i] = mk
-                hn[i] = hn[m]
-                i = m
-            else:
-                break
-        hk[i] = kf
-        hn[i] = kn
         cu = cells[u]
         if cu & _CLOSED:
             continue  # stale entry
@@ -280,7 +276,7 @@ def _astar_graded(
             cv = cells[v]
             if cv > 1 and not ng < g[v]:
                 continue
-            if size == cap:
+            if top >= cap:
                 return -1, np.inf, expansions, np.empty(0, np.int64)
             g[v] = ng
             cells[v] = (cv & 3) | mcodes[k]
@@ -288,19 +284,9 @@ def _astar_graded(
             ax = abs(vx - gx)
             ay = abs(v - vx * w - gy)
             h = ax + dm1 * ay if ax > ay else ay + dm1 * ax
-            f = ng + h_scale * h
-            jj = size
+            key = max(float_bits(ng + h_scale * h), last)
+            mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, key, v)
             size += 1
-            while jj > 0:
-                p = (jj - 1) >> 2
-                if f < hk[p]:
-                    hk[jj] = hk[p]
-                    hn[jj] = hn[p]
-                    jj = p
-                else:
-                    break
-            hk[jj] = f
-            hn[jj] = v
     if not found:
         return 0, np.inf, expansions, np.empty(0, np.int64)
     return 1, g[goal], expansions, _path_from_moves(cells, w, ny, goal)
@@ -516,12 +502,13 @@ class AStarPlanner:
         return self._work[1:]
 
     def _jps_buffers(self, heap_cap: int):
-        """(parent, heap keys, heap cells) of the JPS kernel, reused between calls."""
+        """(parent, heap keys, heap cells, heap links) of the JPS kernel, reused."""
         size = self._work[1].size
         if self._jps_work is None or self._jps_work[1].size != heap_cap:
             self._jps_work = (
                 np.empty(size, np.int32),
-                np.empty(heap_cap, np.float64),
+                np.empty(heap_cap, np.int64),
+                np.empty(heap_cap, np.int32),
                 np.empty(heap_cap, np.int32),
             )
         return self._jps_work
@@ -567,14 +554,14 @@ class AStarPlanner:
             # Rare overflow of the open list: rerun with a larger one.
             cap = self._jps_heap_cap or max(4096, nx * ny // 16)
             while True:
-                parent, hk, hn = self._jps_buffers(cap)
+                parent, hkey, hnode, hnext = self._jps_buffers(cap)
                 status, jump_points, expansions, path = jps_kernel(
-                    passable, ny, sp, gp, self.corner_cutting, g, parent, hk, hn
+                    passable, ny, sp, gp, self.corner_cutting, g, parent, hkey, hnode, hnext
                 )
                 if status >= 0:
                     break
                 passable &= 1
-                cap = 4 * hk.size
+                cap = 4 * hkey.size
             stats = {"kernel": "jps", "jump_points": int(jump_points)}
             if status == 1:
                 d = np.abs(np.diff(np.stack([path // ny, path % ny], axis=1), axis=0))
@@ -602,7 +589,8 @@ class AStarPlanner:
                     self.corner_cutting,
                     step,
                     g,
-                    np.empty(cap, np.float64),
+                    np.empty(cap, np.int64),
+                    np.empty(cap, np.int32),
                     np.empty(cap, np.int32),
                 )
                 if status >= 0:

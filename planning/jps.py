@@ -8,7 +8,8 @@ returned has exactly the optimal cost of the same 8-connected graph.
 
 Search, step by step:
 
-1. Pop the open point with the smallest ``f = g + h`` (octile ``h``) from a 4-ary heap.
+1. Pop the open point with the smallest ``f = g + h`` (octile ``h``) from a radix heap
+   (:mod:`planning.radix_heap`; ``f`` never decreases with the consistent octile ``h``).
 2. From its arrival direction, keep only the natural and forced neighbour directions.
 3. Scan a ray in each kept direction. A straight ray stops at a blocked cell, the goal or a
    cell with a forced neighbour (a jump point, pushed on the heap). A diagonal ray scans both
@@ -34,6 +35,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from planning.radix_heap import float_bits, rh_pop, rh_push
 
 SQRT2 = math.sqrt(2.0)
 _CLOSED = 2
@@ -83,28 +86,18 @@ def _scan(cells, n, d, s, goal, corner_cutting, g, parent, origin, g0, code):
 
 
 @njit(error_model="numpy", cache=True)
-def _push(hk, hn, size, v, gv, w, inv_w, gx, gy):
-    """Push cell ``v`` with ``f = gv + octile(v, goal)`` on the 4-ary heap; new size."""
+def _f_key(v, gv, w, inv_w, gx, gy, last):
+    """Radix-heap key of cell ``v`` at cost ``gv``: bits of ``gv + octile(v, goal)``, at
+    least ``last`` (rounding must not undercut the popped key)."""
     vx = int((v + 0.5) * inv_w)
     hx = abs(vx - gx)
     hy = abs(v - vx * w - gy)
     f = gv + (hx + (SQRT2 - 1.0) * hy if hx > hy else hy + (SQRT2 - 1.0) * hx)
-    j = size
-    while j > 0:
-        p = (j - 1) >> 2
-        if f < hk[p]:
-            hk[j] = hk[p]
-            hn[j] = hn[p]
-            j = p
-        else:
-            break
-    hk[j] = f
-    hn[j] = v
-    return size + 1
+    return max(float_bits(f), last)
 
 
 @njit(error_model="numpy", cache=True)
-def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
+def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hkey, hnode, hnext):
     """Jump Point Search between padded flat cells ``start`` and ``goal``.
 
     Args:
@@ -115,8 +108,9 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
         corner_cutting: Allow diagonal moves between two blocked cells.
         g: ``float64`` work array of the padded size (any content).
         parent: ``int32`` work array of the padded size (any content).
-        hk: ``float64`` heap keys (any content); its size is the heap capacity.
-        hn: ``int32`` heap cells, the same size.
+        hkey: ``int64`` radix-heap entry keys (any content); its size is the capacity.
+        hnode: ``int32`` radix-heap entry cells, the same size.
+        hnext: ``int32`` radix-heap entry links, the same size.
 
     Returns:
         ``(status, jump_points_expanded, cells_reached, path_flat)``: status 1 found, 0 not
@@ -128,12 +122,16 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
     gx = goal // w
     gy = goal - gx * w
     inv_w = 1.0 / w  # floor(u / w) without an integer division; exact for u < 2**40
-    cap = hk.size - 4  # a diagonal step pushes at most 3 points
+    cap = hkey.size - 4  # a diagonal step pushes at most 3 points
+    head = np.full(65, -1, np.int32)
+    mask = np.int64(0)
+    free = -1
+    top = 0
+    last = np.int64(0)
     g[start] = 0.0
     cells[start] = (cells[start] & 1) | _REACHED | _START_DIR
     parent[start] = -1
-    hk[0] = 0.0
-    hn[0] = start
+    mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, last, start)
     size = 1
     expansions = 0
     reached = 1
@@ -141,31 +139,8 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
     ddx = np.empty(8, np.int64)
     ddy = np.empty(8, np.int64)
     while size > 0:
-        # Pop the smallest f.
-        u = hn[0]
+        u, mask, free, last = rh_pop(hkey, hnode, hnext, head, mask, free, last)
         size -= 1
-        kf = hk[size]
-        kn = hn[size]
-        i = 0
-        while True:
-            c = 4 * i + 1
-            if c >= size:
-                break
-            m = c
-            mk = hk[c]
-            e = min(c + 4, size)
-            for q in range(c + 1, e):
-                if hk[q] < mk:
-                    mk = hk[q]
-                    m = q
-            if mk < kf:
-                hk[i] = mk
-                hn[i] = hn[m]
-                i = m
-            else:
-                break
-        hk[i] = kf
-        hn[i] = kn
         cu = cells[u]
         if cu & _CLOSED:
             continue  # stale entry
@@ -226,7 +201,7 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
         for j in range(nd):
             dx = ddx[j]
             dy = ddy[j]
-            if size > cap:
+            if top > cap:
                 return -1, expansions, reached, np.empty(0, np.int64)
             if dx == 0 or dy == 0:
                 d = dx * w + dy
@@ -236,7 +211,11 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
                 )
                 reached += new
                 if jp >= 0:
-                    size = _push(hk, hn, size, jp, g[jp], w, inv_w, gx, gy)
+                    k = _f_key(jp, g[jp], w, inv_w, gx, gy, last)
+                    mask, free, top = rh_push(
+                        hkey, hnode, hnext, head, mask, free, top, last, k, jp
+                    )
+                    size += 1
                 continue
             # Diagonal ray with its two straight rays from every cell.
             dxw = dx * w
@@ -262,7 +241,7 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
                 g[n] = gd
                 parent[n] = u
                 cells[n] = (cn & 3) | _REACHED | dcode
-                if size > cap:
+                if top > cap:
                     return -1, expansions, reached, np.empty(0, np.int64)
                 stop = n == goal
                 if corner_cutting and not stop:
@@ -272,20 +251,30 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hk, hn):
                     stop = (fa | fb) & 1 != 0
                 if stop:
                     # The goal or a forced diagonal point: an open point itself.
-                    size = _push(hk, hn, size, n, gd, w, inv_w, gx, gy)
+                    k = _f_key(n, gd, w, inv_w, gx, gy, last)
+                    mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, k, n)
+                    size += 1
                     break
                 jp, new = _scan(
                     cells, n + dxw, dxw, dx, goal, corner_cutting, g, parent, u, gd, xcode
                 )
                 reached += new
                 if jp >= 0:
-                    size = _push(hk, hn, size, jp, g[jp], w, inv_w, gx, gy)
+                    k = _f_key(jp, g[jp], w, inv_w, gx, gy, last)
+                    mask, free, top = rh_push(
+                        hkey, hnode, hnext, head, mask, free, top, last, k, jp
+                    )
+                    size += 1
                 jp, new = _scan(
                     cells, n + dy, dy, dy * w, goal, corner_cutting, g, parent, u, gd, ycode
                 )
                 reached += new
                 if jp >= 0:
-                    size = _push(hk, hn, size, jp, g[jp], w, inv_w, gx, gy)
+                    k = _f_key(jp, g[jp], w, inv_w, gx, gy, last)
+                    mask, free, top = rh_push(
+                        hkey, hnode, hnext, head, mask, free, top, last, k, jp
+                    )
+                    size += 1
     if not found:
         return 0, expansions, reached, np.empty(0, np.int64)
     return 1, expansions, reached, _expand_path(parent, w, ny, goal)

@@ -112,7 +112,7 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
         "'fresh' is A* sqrt2 with a new planner per call (its arrays' first-touch cost "
         "included). Uniform-cost grids (walls) run Jump Point Search for sqrt(2) diagonals "
         "(expansions: distinct cells its rays reached; jump points: points it expanded) and "
-        "the exact multi-queue A* kernel for unit diagonals; graded grids run A* on a 4-ary "
+        "the exact multi-queue A* kernel for unit diagonals; graded grids run A* on a radix "
         "heap (expansions: cells closed).\n"
     )
     print(
@@ -264,19 +264,26 @@ cost = np.zeros((8, 8))
 t1 = time.perf_counter()
 AStarPlanner().plan_cells(spec, cost, (0, 0), (7, 7))
 t2 = time.perf_counter()
+AStarPlanner().plan_cells(spec, np.arange(64.0).reshape(8, 8), (0, 0), (7, 7))
+t2b = time.perf_counter()
+AStarPlanner(unit_diagonal=True).plan_cells(spec, cost, (0, 0), (7, 7))
+t2c = time.perf_counter()
 d = DStarLite(spec, cost, (7, 7), goal_is_cell=True)
 d.plan_cell((0, 0))
 d.update_costs(np.array([[3, 3]]), np.array([np.inf]))
 d.plan_cell((0, 1))
 t3 = time.perf_counter()
-print(f"{t1 - t0:.3f} {t2 - t1:.3f} {t3 - t2:.3f}")
+print(f"{t1 - t0:.3f} {t2 - t1:.3f} {t2b - t2:.3f} {t2c - t2b:.3f} {t3 - t2c:.3f}")
 """
 
 
 def bench_compile() -> None:
     print("\n## numba first-call time (fresh process)\n")
-    print("| cache | import s | A* first call s | D* Lite first calls s |")
-    print("|---|---|---|---|")
+    print(
+        "| cache | import s | A* first call, uniform (JPS) s | A* first call, graded s "
+        "| A* first call, uniform unit-diag s | D* Lite first calls s |"
+    )
+    print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for label in ("cold (compile)", "warm (load from cache)"):
@@ -287,7 +294,7 @@ def bench_compile() -> None:
                 text=True,
                 check=True,
             ).stdout.split()
-            print(f"| {label} | {out[0]} | {out[1]} | {out[2]} |")
+            print(f"| {label} | {' | '.join(out)} |")
 
 
 def main() -> None:

@@ -349,7 +349,7 @@ class Mapper:
             stats.occupancy2d = self.occupancy2d.insert_scan(
                 scan, scan.origin_world, robot_z=pose[2], classes=classes, heights=heights
             )
-            touched_cells.append(self.occupancy2d.state_changes(self._occ_prev))
+            touched_cells.append(self.occupancy2d.state_changes(self._occ_prev, latest_only=True))
             timings["occupancy2d"] = time.perf_counter() - t
 
         # returns that measure something at their end point

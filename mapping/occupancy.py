@@ -64,11 +64,14 @@ from mapping.semantic import (
 
 
 @njit(cache=True)
-def _state_changes(logodds, stamp, l_occ, prev):
-    """Flat indices where the state (-1/0/1) differs from ``prev``; updates ``prev``."""
+def _state_changes(logodds, stamp, l_occ, prev, only_id):
+    """Flat indices where the state (-1/0/1) differs from ``prev``; updates ``prev``.
+    With ``only_id > 0``, only the cells stamped ``only_id`` are compared."""
     out = np.empty(prev.shape[0], np.int64)
     n = 0
     for k in range(prev.shape[0]):
+        if only_id > 0 and stamp[k] != only_id:
+            continue
         if stamp[k] == 0:
             s = -1
         elif logodds[k] > l_occ:
@@ -220,10 +223,20 @@ class _LogOddsGrid:
         st[self._stamp == 0] = -1
         return st.reshape(self._spec.shape)
 
-    def state_changes(self, prev_state: np.ndarray) -> np.ndarray:
+    def state_changes(self, prev_state: np.ndarray, latest_only: bool = False) -> np.ndarray:
         """Flat indices whose state differs from ``prev_state`` (flat int8, updated in
-        place to the current state)."""
-        return _state_changes(self._logodds, self._stamp, np.float32(self.model.l_occ), prev_state)
+        place to the current state).
+
+        With ``latest_only``, only the cells updated by the latest scan are compared:
+        the same result when ``prev_state`` is the state before that scan, faster.
+        """
+        return _state_changes(
+            self._logodds,
+            self._stamp,
+            np.float32(self.model.l_occ),
+            prev_state,
+            np.uint8(self._scan_id if latest_only else 0),
+        )
 
     def reset(self) -> None:
         """Forget everything (all cells unknown)."""
@@ -565,29 +578,33 @@ class VoxelGrid3D(_LogOddsGrid):
             counts = self._counts
         shape = np.asarray(self._spec.shape, dtype=np.int64)
         lower = np.asarray(self._spec.lower, dtype=np.float64)
+        scan_id = np.uint8(self._next_scan_id())
         pts, hit_a = scan.points_world, scan.hit
         if self.discretize and pts.shape[0]:
-            if counts is not None:
-                raycast.count_labels_kernel(
-                    pts,
-                    hit_a,
-                    scan.labels,
-                    scan.origin_world,
-                    self.min_range,
-                    max_r,
-                    lower,
-                    self._spec.resolution,
-                    shape,
-                    self._strides,
-                    counts,
-                )
-                counts = None
-            pts, hit_a, _ = raycast.discretize_points(pts, hit_a, lower, self._spec.resolution)
+            if self._mark.shape[0] != self._spec.size:
+                self._mark = np.zeros(self._spec.size, dtype=np.uint8)
+            pts, hit_a = raycast.discretize_scan_3d(
+                pts,
+                hit_a,
+                self._no_labels if counts is None else scan.labels,
+                counts is not None,
+                scan.origin_world,
+                self.min_range,
+                max_r,
+                lower,
+                self._spec.resolution,
+                shape,
+                self._strides,
+                self._mark,
+                scan_id,
+                self._no_counts if counts is None else counts,
+            )
+            counts = None
         lh, lm, lmin, lmax = self._model_args()
         raw = raycast.insert_scan_kernel(
             self._logodds,
             self._stamp,
-            np.uint8(self._next_scan_id()),
+            scan_id,
             pts,
             hit_a,
             scan.origin_world,

@@ -1030,6 +1030,94 @@ def discretize_points(points, hit, lower, resolution):
 
 
 @njit(cache=True)
+def discretize_scan_3d(
+    points,
+    hit,
+    labels,
+    count,
+    origin,
+    min_range,
+    max_range,
+    lower,
+    resolution,
+    shape,
+    strides,
+    mark,
+    scan_id,
+    counts,
+):
+    """:func:`discretize_points` for a 3D window, with the label counting in the same pass.
+
+    The same points are kept as by :func:`discretize_points` (first row per lattice
+    cell), but cells inside the window are de-duplicated with ``mark`` (``[cells]``
+    uint8, ``== scan_id`` once taken) instead of the hash. With ``count``, every return
+    inside ``(min_range, max_range]`` whose cell lies in the window adds its label to
+    ``counts`` (as :func:`count_labels_kernel`).
+
+    Returns:
+        ``(centres [M, 3], hit [M])``.
+    """
+    n = points.shape[0]
+    nc = counts.shape[1]
+    inv = 1.0 / resolution
+    out = np.empty((n, 3))
+    out_hit = np.empty(n, np.bool_)
+    outside = np.empty(n, np.int64)
+    keep = np.zeros(n, np.bool_)
+    n_out = 0
+    for i in range(n):
+        gx = np.floor((points[i, 0] - lower[0]) * inv)
+        gy = np.floor((points[i, 1] - lower[1]) * inv)
+        gz = np.floor((points[i, 2] - lower[2]) * inv)
+        if not (
+            gx >= 0 and gx < shape[0] and gy >= 0 and gy < shape[1] and gz >= 0 and gz < shape[2]
+        ):
+            outside[n_out] = i
+            n_out += 1
+            continue
+        k = int(gx) * strides[0] + int(gy) * strides[1] + int(gz) * strides[2]
+        if count and hit[i]:
+            dx = points[i, 0] - origin[0]
+            dy = points[i, 1] - origin[1]
+            dz = points[i, 2] - origin[2]
+            r = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if r > min_range and r <= max_range:
+                lab = labels[i]
+                if counts[k, lab] == 255:
+                    for c in range(nc):
+                        counts[k, c] = counts[k, c] >> 1
+                counts[k, lab] += 1
+        if mark[k] != scan_id:
+            mark[k] = scan_id
+            keep[i] = True
+    # points outside the window: de-duplicated on the lattice with the hash
+    if n_out:
+        c_out, h_out, rows = discretize_points(
+            points[outside[:n_out]], hit[outside[:n_out]], lower, resolution
+        )
+        for j in range(rows.shape[0]):
+            keep[outside[rows[j]]] = True
+    m = 0
+    for i in range(n):
+        if not keep[i]:
+            continue
+        gx = np.floor((points[i, 0] - lower[0]) * inv)
+        gy = np.floor((points[i, 1] - lower[1]) * inv)
+        gz = np.floor((points[i, 2] - lower[2]) * inv)
+        if abs(gx) > 2.0**40 or abs(gy) > 2.0**40 or abs(gz) > 2.0**40:
+            out[m, 0] = points[i, 0]
+            out[m, 1] = points[i, 1]
+            out[m, 2] = points[i, 2]
+        else:
+            out[m, 0] = lower[0] + (gx + 0.5) * resolution
+            out[m, 1] = lower[1] + (gy + 0.5) * resolution
+            out[m, 2] = lower[2] + (gz + 0.5) * resolution
+        out_hit[m] = hit[i]
+        m += 1
+    return out[:m], out_hit[:m]
+
+
+@njit(cache=True)
 def count_labels_kernel(
     points, hit, labels, origin, min_range, max_range, lower, resolution, shape, strides, counts
 ):

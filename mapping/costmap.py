@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from numba import njit
 from scipy import ndimage
 
 from mapping.grid import GridSpec
@@ -103,13 +104,93 @@ def inflate(
     )
 
 
+@njit(cache=True)
+def _update_kernel(
+    changed, cost, lethal, unknown, base, inflation, costmap, nx, ny, off_i, off_j, off_cost, mark
+):
+    """Incremental Nav2 costmap update on flat arrays (see :meth:`Costmap2D.update`).
+
+    ``off_i, off_j, off_cost``: the cell offsets within the inflation radius and their
+    inflation cost, sorted by decreasing cost. ``mark``: ``[cells]`` bool scratch, all
+    False on entry and on return.
+    """
+    n = changed.shape[0]
+    flipped = np.empty(n, np.int64)
+    n_flipped = 0
+    for t in range(n):
+        k = changed[t]
+        if lethal[k]:
+            v = LETHAL_OBSTACLE
+        elif unknown[k]:
+            v = NO_INFORMATION
+        else:
+            c = np.float64(cost[k])
+            if np.isnan(c):
+                c = 1.0
+            c = min(max(c, 0.0), 1.0)
+            v = np.uint8(np.rint(c * MAX_NON_OBSTACLE))
+        if (base[k] == LETHAL_OBSTACLE) != (v == LETHAL_OBSTACLE):
+            flipped[n_flipped] = k
+            n_flipped += 1
+        base[k] = v
+    # cells within the inflation radius of a cell whose lethal state flipped
+    n_off = off_i.shape[0]
+    dirty = np.empty(n_flipped * n_off + n, np.int64)
+    n_dirty = 0
+    for t in range(n_flipped):
+        k = flipped[t]
+        i0 = k // ny
+        j0 = k - i0 * ny
+        for o in range(n_off):
+            i = i0 + off_i[o]
+            j = j0 + off_j[o]
+            if i < 0 or i >= nx or j < 0 or j >= ny:
+                continue
+            q = i * ny + j
+            if not mark[q]:
+                mark[q] = True
+                dirty[n_dirty] = q
+                n_dirty += 1
+    for t in range(n_dirty):
+        q = dirty[t]
+        i0 = q // ny
+        j0 = q - i0 * ny
+        best = 0
+        for o in range(n_off):  # by decreasing cost: the first lethal cell is the nearest
+            i = i0 + off_i[o]
+            j = j0 + off_j[o]
+            if i < 0 or i >= nx or j < 0 or j >= ny:
+                continue
+            if base[i * ny + j] == LETHAL_OBSTACLE:
+                best = off_cost[o]
+                break
+        inflation[q] = best
+    for t in range(n):
+        q = changed[t]
+        if not mark[q]:
+            mark[q] = True
+            dirty[n_dirty] = q
+            n_dirty += 1
+    for t in range(n_dirty):
+        q = dirty[t]
+        mark[q] = False
+        b = base[q]
+        f = inflation[q]
+        if b == NO_INFORMATION:
+            costmap[q] = f if f >= INSCRIBED_INFLATED_OBSTACLE else NO_INFORMATION
+        else:
+            costmap[q] = b if b >= f else f
+
+
 class Costmap2D:
     """Nav2 costmap maintained incrementally from traversability.
 
     Base costs are graded from the traversability cost; lethal cells are inflated with
-    Nav2's formula. Only the neighbourhood of changed cells is recomputed: the distance
-    transform runs on the bounding box of the cells whose lethal state changed, grown by
-    twice the inflation radius.
+    Nav2's formula. Only the changed cells and, around the cells whose lethal state
+    changed, the cells within the inflation radius are recomputed: each takes the cost of
+    its nearest lethal cell, found by scanning the offsets within the radius by
+    increasing distance (the same distances as the Euclidean distance transform of
+    :func:`inflate`, so the result equals a full re-inflation).
 
     Args:
         grid: 2D grid geometry.
@@ -147,7 +228,22 @@ class Costmap2D:
         self._inflation = np.zeros(grid.shape, dtype=np.uint8)
         self._costmap = self._base.copy()
         self._margin = int(math.ceil(self.inflation_radius / grid.resolution)) + 1
-        self.tile_size = 32
+        # the offsets within the inflation radius, with their inflation cost (distances
+        # computed as scipy's distance transform does), by decreasing cost
+        m = self._margin
+        di, dj = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1), indexing="ij")
+        dt = np.stack([di, dj]).astype(np.float64) * grid.resolution
+        np.multiply(dt, dt, dt)
+        dist = np.sqrt(np.add.reduce(dt, axis=0))
+        cost = inflation_cost(
+            dist, self.inscribed_radius, self.inflation_radius, self.cost_scaling_factor
+        ).ravel()
+        keep = np.flatnonzero(cost > 0)
+        order = keep[np.argsort(-cost[keep].astype(np.int64), kind="stable")]
+        self._off_i = np.ascontiguousarray(di.ravel()[order], dtype=np.int64)
+        self._off_j = np.ascontiguousarray(dj.ravel()[order], dtype=np.int64)
+        self._off_cost = np.ascontiguousarray(cost[order], dtype=np.uint8)
+        self._mark = np.zeros(grid.size, dtype=np.bool_)
 
     @property
     def costmap(self) -> np.ndarray:
@@ -160,49 +256,24 @@ class Costmap2D:
         self, changed: np.ndarray, cost: np.ndarray, lethal: np.ndarray, unknown: np.ndarray
     ) -> None:
         """Refresh after the traversability cells ``changed`` (flat indices) changed."""
-        changed = np.asarray(changed, dtype=np.int64).ravel()
+        changed = np.ascontiguousarray(changed, dtype=np.int64).ravel()
         if changed.size == 0:
             return
-        base = self._base.ravel()
-        old_lethal = base[changed] == LETHAL_OBSTACLE
-        base[changed] = grade_cost(
-            cost.ravel()[changed], lethal.ravel()[changed], unknown.ravel()[changed]
+        _update_kernel(
+            changed,
+            np.ascontiguousarray(cost).ravel(),
+            np.ascontiguousarray(lethal, dtype=np.bool_).ravel(),
+            np.ascontiguousarray(unknown, dtype=np.bool_).ravel(),
+            self._base.ravel(),
+            self._inflation.ravel(),
+            self._costmap.ravel(),
+            self.grid.shape[0],
+            self.grid.shape[1],
+            self._off_i,
+            self._off_j,
+            self._off_cost,
+            self._mark,
         )
-        lethal_changed = changed[old_lethal != (base[changed] == LETHAL_OBSTACLE)]
-        ny = self.grid.shape[1]
-        if lethal_changed.size:
-            # re-inflate per tile of changed lethal cells, so that a few scattered
-            # changes never cost a distance transform of the whole map
-            tile = self.tile_size
-            ix, iy = lethal_changed // ny, lethal_changed % ny
-            tiles = np.unique((ix // tile) * (ny // tile + 1) + iy // tile)
-            for t in tiles:
-                tx, ty = divmod(int(t), ny // tile + 1)
-                sel = (ix // tile == tx) & (iy // tile == ty)
-                self._reinflate(ix[sel].min(), ix[sel].max(), iy[sel].min(), iy[sel].max())
-        out = self._costmap.ravel()
-        out[changed] = combine(base[changed], self._inflation.ravel()[changed])
-
-    def _reinflate(self, x0: int, x1: int, y0: int, y1: int) -> None:
-        """Recompute inflation in the box grown by one radius (it depends on the lethal
-        cells within one more radius)."""
-        nx, ny = self.grid.shape
-        m = self._margin
-        ox0, ox1 = max(x0 - m, 0), min(x1 + m + 1, nx)
-        oy0, oy1 = max(y0 - m, 0), min(y1 + m + 1, ny)
-        ex0, ex1 = max(ox0 - m, 0), min(ox1 + m, nx)
-        ey0, ey1 = max(oy0 - m, 0), min(oy1 + m, ny)
-        lethal = self._base[ex0:ex1, ey0:ey1] == LETHAL_OBSTACLE
-        if lethal.any():
-            dist = ndimage.distance_transform_edt(~lethal, sampling=self.grid.resolution)
-            infl = inflation_cost(
-                dist, self.inscribed_radius, self.inflation_radius, self.cost_scaling_factor
-            )
-        else:
-            infl = np.zeros(lethal.shape, dtype=np.uint8)
-        sl = (slice(ox0, ox1), slice(oy0, oy1))
-        self._inflation[sl] = infl[ox0 - ex0 : ox1 - ex0, oy0 - ey0 : oy1 - ey0]
-        self._costmap[sl] = combine(self._base[sl], self._inflation[sl])
 
     def reset(self) -> None:
         """All cells unknown."""

@@ -229,8 +229,12 @@ def _astar_graded(
     w = ny + 2
     allowed, count, moves, offset, straight, mcodes = _move_tables(w, corner_cutting)
     fofs = np.empty(8, np.int64)  # the same moves in the unpadded cost array
+    mdx = np.empty(8, np.int64)  # and as (dx, dy)
+    mdy = np.empty(8, np.int64)
     for k in range(8):
         fofs[k] = offset[k] - 2 * (-1 if k < 3 else (0 if k < 5 else 1))
+        mdx[k] = -1 if k < 3 else (0 if k < 5 else 1)
+        mdy[k] = offset[k] - mdx[k] * w
     cap = hnode.size - 8
     gx = goal // w
     gy = goal - gx * w
@@ -267,6 +271,8 @@ def _astar_graded(
         ux = int((u + 0.5) * inv_w)
         uy = u - ux * w
         uflat = (ux - 1) * ny + uy - 1
+        hx0 = ux - gx
+        hy0 = uy - gy
         gu = g[u]
         for j in range(ncand):
             k = moves[mc, j]
@@ -280,9 +286,8 @@ def _astar_graded(
                 return -1, np.inf, expansions, np.empty(0, np.int64)
             g[v] = ng
             cells[v] = (cv & 3) | mcodes[k]
-            vx = int((v + 0.5) * inv_w)
-            ax = abs(vx - gx)
-            ay = abs(v - vx * w - gy)
+            ax = abs(hx0 + mdx[k])
+            ay = abs(hy0 + mdy[k])
             h = ax + dm1 * ay if ax > ay else ay + dm1 * ax
             key = max(float_bits(ng + h_scale * h), last)
             mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, key, v)

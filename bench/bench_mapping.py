@@ -163,8 +163,9 @@ def bench_mapper(n_scans: int) -> tuple[list[str], list[tuple[str, int]]]:
     n_rays = 0
     for k in range(warmup + n_scans):
         x = 0.1 * k  # 1 m/s at 10 Hz
-        pose = np.array([x, 0.3 * np.sin(0.05 * k), 0.0, 0.0, 0.0, 0.02 * k])
-        origin = pose[:3] + np.array([0.0, 0.0, 0.7])
+        # robot base 0.165 m above the ground (the default base_height), sensor at 0.7 m
+        pose = np.array([x, 0.3 * np.sin(0.05 * k), 0.165, 0.0, 0.0, 0.02 * k])
+        origin = pose[:3] + np.array([0.0, 0.0, 0.535])
         pts, lab, hit = cast(origin, d, boxes, 50.0, rng)
         t = time.perf_counter()
         stats = mapper.update(pts, origin, labels=lab, hit=hit, robot_pose=pose)

@@ -31,40 +31,46 @@ OBSTACLE = 1
 OVERHEAD = 2
 
 
+@njit(cache=True, inline="always")
+def _cone(zk, xk, yk, zq, xq, yq, tan_slope, inv_tan):
+    """``zk`` lowered to the cone from ``(xq, yq, zq)`` if that is lower (squared-distance
+    test first: one square root per improvement)."""
+    if zq < zk:
+        dx = xk - xq
+        dy = yk - yq
+        d2 = dx * dx + dy * dy
+        lim = (zk - zq) * inv_tan
+        if d2 < lim * lim:
+            v = zq + tan_slope * np.sqrt(d2)
+            if v < zk:
+                return v
+    return zk
+
+
 @njit(cache=True)
 def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, forward):
     """One raster pass: lower each cell to the cones from its four already-visited
     neighbours (``forward``: those before it in C order, else those after it)."""
-    nxs = x1 - x0 + 1
-    nys = y1 - y0 + 1
+    inv_tan = 1.0 / tan_slope if tan_slope > 0.0 else np.inf
     s = 1 if forward else -1
-    for a in range(nxs):
+    for a in range(x1 - x0 + 1):
         ix = x0 + a if forward else x1 - a
-        for b in range(nys):
+        for b in range(y1 - y0 + 1):
             iy = y0 + b if forward else y1 - b
             k = ix * ny + iy
             zk = zeff[k]
             xk = px[k]
             yk = py[k]
-            for m in range(4):
-                if m == 0:
-                    if b == 0:
-                        continue
-                    q = k - s
-                else:
-                    if a == 0:
-                        continue
-                    jy = iy - s * (m - 2)
-                    if jy < y0 or jy > y1:
-                        continue
-                    q = k - s * ny + (jy - iy)
-                zq = zeff[q]
-                if zq < zk:
-                    dx = xk - px[q]
-                    dy = yk - py[q]
-                    v = zq + tan_slope * np.sqrt(dx * dx + dy * dy)
-                    if v < zk:
-                        zk = v
+            if b > 0:
+                q = k - s
+                zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
+            if a > 0:
+                q = k - s * ny
+                zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
+                if iy - 1 >= y0:
+                    zk = _cone(zk, xk, yk, zeff[q - 1], px[q - 1], py[q - 1], tan_slope, inv_tan)
+                if iy + 1 <= y1:
+                    zk = _cone(zk, xk, yk, zeff[q + 1], px[q + 1], py[q + 1], tan_slope, inv_tan)
             zeff[k] = zk
 
 
@@ -99,6 +105,7 @@ def _segment_kernel(
             y0 = min(y0, iy)
             y1 = max(y1, iy)
     zeff = zmin.copy()
+    inv_tan = 1.0 / tan_slope if tan_slope > 0.0 else np.inf
     # empty cells relay the cones from their centres
     for ix in range(x0, x1 + 1):
         for iy in range(y0, y1 + 1):
@@ -118,20 +125,27 @@ def _segment_kernel(
             continue
         cx = k0 // ny
         cy = k0 - cx * ny
-        ground = np.inf
-        lowest = np.inf
+        # own cell first, then the neighbours whose cone can be lower (compared on
+        # squared distances: one square root per improvement)
+        ddx = points[i, 0] - px[k0]
+        ddy = points[i, 1] - py[k0]
+        ground = zeff[k0] + tan_slope * np.sqrt(ddx * ddx + ddy * ddy)
+        lowest = zmin[k0]
         for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
             for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
                 k = jx * ny + jy
                 if zmin[k] < lowest:
                     lowest = zmin[k]
                 zk = zeff[k]
-                if zk < ground:
+                if zk < ground and k != k0:
                     ddx = points[i, 0] - px[k]
                     ddy = points[i, 1] - py[k]
-                    g = zk + tan_slope * np.sqrt(ddx * ddx + ddy * ddy)
-                    if g < ground:
-                        ground = g
+                    d2 = ddx * ddx + ddy * ddy
+                    lim = (ground - zk) * inv_tan
+                    if d2 < lim * lim:
+                        g = zk + tan_slope * np.sqrt(d2)
+                        if g < ground:
+                            ground = g
         h = points[i, 2] - ground
         if h < 0.0:
             h = 0.0

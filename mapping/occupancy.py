@@ -43,6 +43,7 @@ occupied (probability above ``occupied_threshold``).
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
 
@@ -64,14 +65,13 @@ from mapping.semantic import (
 
 
 @njit(cache=True)
-def _state_changes(logodds, stamp, l_occ, prev, only_id):
-    """Flat indices where the state (-1/0/1) differs from ``prev``; updates ``prev``.
-    With ``only_id > 0``, only the cells stamped ``only_id`` are compared."""
-    out = np.empty(prev.shape[0], np.int64)
+def _state_changes(logodds, stamp, l_occ, prev, cells):
+    """Flat indices among ``cells`` where the state (-1/0/1) differs from ``prev``;
+    updates ``prev``."""
+    out = np.empty(cells.shape[0], np.int64)
     n = 0
-    for k in range(prev.shape[0]):
-        if only_id > 0 and stamp[k] != only_id:
-            continue
+    for t in range(cells.shape[0]):
+        k = cells[t]
         if stamp[k] == 0:
             s = -1
         elif logodds[k] > l_occ:
@@ -157,6 +157,7 @@ class _LogOddsGrid:
         self._mark = np.zeros(0, dtype=np.uint8)
         self._occ_stamp = np.zeros(0, dtype=np.uint8)
         self._blk_stamp = np.zeros(0, dtype=np.uint8)
+        self._changed = np.zeros(0, dtype=np.int64)
         self._strides = np.array(
             [int(np.prod(spec.shape[k + 1 :])) for k in range(spec.ndim)], dtype=np.int64
         )
@@ -227,15 +228,16 @@ class _LogOddsGrid:
         """Flat indices whose state differs from ``prev_state`` (flat int8, updated in
         place to the current state).
 
-        With ``latest_only``, only the cells updated by the latest scan are compared:
-        the same result when ``prev_state`` is the state before that scan, faster.
+        With ``latest_only``, only the cells whose state the latest scan flipped are
+        compared: the same result when ``prev_state`` is the state before that scan.
         """
+        if latest_only and self._changed.shape[0]:
+            # the 2D update lists the cells whose state it flipped
+            cells = self._changed[: self._changed[-1]]
+        else:
+            cells = np.arange(self._stamp.shape[0])
         return _state_changes(
-            self._logodds,
-            self._stamp,
-            np.float32(self.model.l_occ),
-            prev_state,
-            np.uint8(self._scan_id if latest_only else 0),
+            self._logodds, self._stamp, np.float32(self.model.l_occ), prev_state, cells
         )
 
     def reset(self) -> None:
@@ -245,6 +247,7 @@ class _LogOddsGrid:
         self._mark[:] = 0
         self._occ_stamp[:] = 0
         self._blk_stamp[:] = 0
+        self._changed[-1:] = 0
         self._scan_id = 1
 
     @property
@@ -336,6 +339,7 @@ class OccupancyGrid2D(_LogOddsGrid):
         self._occ_zmax = np.zeros(grid.size, dtype=np.float64)
         nb = [-(-n // raycast.BLOCK) for n in grid.shape]
         self._blk_stamp = np.zeros(nb[0] * nb[1], dtype=np.uint8)
+        self._changed = np.zeros(grid.size + 1, dtype=np.int64)
         self._shape = np.asarray(grid.shape, dtype=np.int64)
         self._lower = np.asarray(grid.lower, dtype=np.float64)
 
@@ -428,6 +432,8 @@ class OccupancyGrid2D(_LogOddsGrid):
             self._occ_stamp,
             self._occ_zmax,
             self._blk_stamp,
+            self._changed,
+            np.float32(self.model.l_occ),
         )
         return self._stats(scan, raw)
 
@@ -738,17 +744,53 @@ class VoxelGrid3D(_LogOddsGrid):
 
 
 def _shift_inplace(arr: np.ndarray, shift: tuple[int, ...]) -> None:
-    """In place on the first ``len(shift)`` axes: ``new[i] = old[i + shift]``, zero where
-    the source lies outside (numpy handles the overlapping copy)."""
-    src, dst = [], []
-    for s, n in zip(shift, arr.shape, strict=False):
-        if abs(s) >= n:
-            arr[...] = 0
-            return
-        src.append(slice(s, n) if s >= 0 else slice(0, n + s))
-        dst.append(slice(0, n - s) if s >= 0 else slice(-s, n))
-    arr[tuple(dst)] = arr[tuple(src)]
-    for axis, (s, n) in enumerate(zip(shift, arr.shape, strict=False)):
-        if s:
-            vacated = slice(n - s, n) if s > 0 else slice(0, -s)
-            arr[(slice(None),) * axis + (vacated,)] = 0
+    """In place on the first three axes of a C-contiguous array: ``new[i] = old[i +
+    shift]``, zero where the source lies outside.
+
+    Horizontal shifts move whole rows with ``memmove`` (overlap-safe, no temporary copy):
+    one block for x, one per x-slab for y. A vertical shift goes through numpy.
+    """
+    if any(abs(s) >= n for s, n in zip(shift, arr.shape, strict=False)):
+        arr[...] = 0
+        return
+    sx, sy, sz = (int(s) for s in shift[:3])
+    if sz:
+        src = tuple(
+            slice(s, n) if s >= 0 else slice(0, n + s)
+            for s, n in zip(shift, arr.shape, strict=False)
+        )
+        dst = tuple(
+            slice(0, n - s) if s >= 0 else slice(-s, n)
+            for s, n in zip(shift, arr.shape, strict=False)
+        )
+        arr[dst] = arr[src].copy()
+        for axis, (s, n) in enumerate(zip(shift, arr.shape, strict=False)):
+            if s:
+                vacated = slice(n - s, n) if s > 0 else slice(0, -s)
+                arr[(slice(None),) * axis + (vacated,)] = 0
+        return
+    nx, ny = arr.shape[:2]
+    base = arr.ctypes.data
+    row = arr[0].nbytes
+    if sx:
+        off = abs(sx) * row
+        if sx > 0:
+            ctypes.memmove(base, base + off, (nx - sx) * row)
+            arr[nx - sx :] = 0
+        else:
+            ctypes.memmove(base + off, base, (nx + sx) * row)
+            arr[:-sx] = 0
+    if sy:
+        col = arr[0, 0].nbytes
+        off = abs(sy) * col
+        n = (ny - abs(sy)) * col
+        for i in range(nx):
+            b = base + i * row
+            if sy > 0:
+                ctypes.memmove(b, b + off, n)
+            else:
+                ctypes.memmove(b + off, b, n)
+        if sy > 0:
+            arr[:, ny - sy :] = 0
+        else:
+            arr[:, :-sy] = 0

@@ -202,11 +202,43 @@ def traverse_update(
     return n_updated
 
 
+@njit(cache=True, inline="always")
+def _set_cell(logodds, stamp, scan_id, idx, delta, lmin, lmax, l_occ, changed):
+    """Once-per-scan log-odds update of a 2D cell; appends it to ``changed`` (length in
+    ``changed[-1]``) when its state (-1 unknown, 0 free, 1 occupied) flips."""
+    before = stamp[idx]
+    lo = logodds[idx]
+    stamp[idx] = scan_id
+    v = lo + delta
+    v = lmin if v < lmin else (lmax if v > lmax else v)
+    logodds[idx] = v
+    was = -1 if before == 0 else (1 if lo > l_occ else 0)
+    if was != (1 if v > l_occ else 0):
+        changed[changed[-1]] = idx
+        changed[-1] += 1
+
+
 @njit(cache=True)
 def traverse_update_2d(
-    logodds, stamp, scan_id, g_origin, g_end, shape, strides, include_end, delta, lmin, lmax
+    logodds,
+    stamp,
+    scan_id,
+    g_origin,
+    g_end,
+    shape,
+    strides,
+    include_end,
+    delta,
+    lmin,
+    lmax,
+    upd,
+    l_occ,
 ):
-    """2D specialisation of :func:`traverse_update` (same arguments, without ``ndim``)."""
+    """2D specialisation of :func:`traverse_update` (same arguments, without ``ndim``).
+
+    ``upd``: int64 list of the cells whose state (at threshold ``l_occ``) flipped, its
+    length in ``upd[-1]`` (appended to).
+    """
     ox = g_origin[0]
     oy = g_origin[1]
     ex = g_end[0]
@@ -239,9 +271,7 @@ def traverse_update_2d(
     n_updated = 0
     for _ in range(rx + ry):
         if stamp[idx] != scan_id:
-            stamp[idx] = scan_id
-            v = logodds[idx] + delta
-            logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+            _set_cell(logodds, stamp, scan_id, idx, delta, lmin, lmax, l_occ, upd)
             n_updated += 1
         if tx < ty:
             idx += sx
@@ -252,9 +282,7 @@ def traverse_update_2d(
             ry -= 1
             ty = ty + ddy if ry > 0 else np.inf
     if include_end and stamp[idx] != scan_id:
-        stamp[idx] = scan_id
-        v = logodds[idx] + delta
-        logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+        _set_cell(logodds, stamp, scan_id, idx, delta, lmin, lmax, l_occ, upd)
         n_updated += 1
     return n_updated
 
@@ -277,6 +305,8 @@ def traverse_band_2d(
     lmax,
     occ_stamp,
     occ_zmax,
+    upd,
+    l_occ,
 ):
     """Free-space update of the part ``t >= s0`` of a 2D segment, stopping under obstacles.
 
@@ -286,6 +316,8 @@ def traverse_band_2d(
     and stops at the first cell holding an obstacle return of this scan
     (``occ_stamp == scan_id``) that it does not pass entirely above (``z <= occ_zmax``
     somewhere in the cell): under or through an obstacle, nothing beyond is proven free.
+
+    ``upd``, ``l_occ``: as in :func:`traverse_update_2d`.
 
     Returns:
         ``(cells updated, stopped)``.
@@ -330,9 +362,7 @@ def traverse_band_2d(
             if min(z_origin + t_in * dz, z_origin + t_out * dz) <= occ_zmax[idx]:
                 return n_updated, True
         elif (t_out > s0 or s0 <= 0.0) and (step < last or include_end) and stamp[idx] != scan_id:
-            stamp[idx] = scan_id
-            v = logodds[idx] + delta
-            logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+            _set_cell(logodds, stamp, scan_id, idx, delta, lmin, lmax, l_occ, upd)
             n_updated += 1
         if step == last:
             break
@@ -375,6 +405,8 @@ def band_beam_2d(
     blk_ny,
     g_a,
     g_b,
+    upd,
+    l_occ,
 ):
     """Clear the part ``[t0, t1]`` of one beam (2D, grid coordinates, ``t = 0`` at the
     sensor), stopping under obstacles as :func:`traverse_band_2d` does from the sensor.
@@ -382,7 +414,8 @@ def band_beam_2d(
     The part before ``t0`` is only looked at inside the ``BLOCK x BLOCK`` blocks that
     hold obstacle returns of this scan (``blk_stamp == scan_id``): it is walked block by
     block, and cell by cell only inside those blocks (the same cells are checked as by
-    a walk from the sensor). ``g_a``, ``g_b``: ``[2]`` scratch.
+    a walk from the sensor). ``g_a``, ``g_b``: ``[2]`` scratch; ``upd``: as in
+    :func:`traverse_band_2d`.
 
     Returns:
         Number of cells updated.
@@ -441,6 +474,8 @@ def band_beam_2d(
                         lmax,
                         occ_stamp,
                         occ_zmax,
+                        upd,
+                        l_occ,
                     )
                     if stopped:
                         return 0
@@ -477,6 +512,8 @@ def band_beam_2d(
         lmax,
         occ_stamp,
         occ_zmax,
+        upd,
+        l_occ,
     )
     return n
 
@@ -651,6 +688,8 @@ def insert_scan_2d_kernel(
     occ_stamp,
     occ_zmax,
     blk_stamp,
+    upd,
+    l_occ,
 ):
     """Scan insertion into a 2D log-odds grid, on the x-y projection of every beam.
 
@@ -697,11 +736,16 @@ def insert_scan_2d_kernel(
             such cell, metres.
         blk_stamp: ``[ceil(nx / BLOCK) * ceil(ny / BLOCK)]`` uint8, set to ``scan_id`` on
             the blocks of ``BLOCK x BLOCK`` cells holding obstacle returns of this scan.
+        upd: ``[cells + 1]`` int64: receives the cells whose state (-1/0/1 at the
+            log-odds threshold ``l_occ``) this scan flipped, their number in ``upd[-1]``
+            (reset here).
+        l_occ: float32 occupied threshold, log-odds.
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants).
     """
     stats = np.zeros(N_STATS, np.int64)
+    upd[-1] = 0
     n = points.shape[0]
     nx = shape[0]
     ny = shape[1]
@@ -740,18 +784,14 @@ def insert_scan_2d_kernel(
         elif points[i, 2] > occ_zmax[idx]:
             occ_zmax[idx] = points[i, 2]
         if stamp[idx] != scan_id:
-            stamp[idx] = scan_id
-            v = logodds[idx] + l_hit
-            logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+            _set_cell(logodds, stamp, scan_id, idx, l_hit, lmin, lmax, l_occ, upd)
             stats[STAT_OCC_CELLS] += 1
     # ceiling rule: ground endpoints first
     if not band:
         for i in range(n):
             idx = cell[i]
             if idx >= 0 and cls[i] == 0 and points[i, 2] <= z_ceiling and stamp[idx] != scan_id:
-                stamp[idx] = scan_id
-                v = logodds[idx] + l_miss
-                logodds[idx] = lmin if v < lmin else (lmax if v > lmax else v)
+                _set_cell(logodds, stamp, scan_id, idx, l_miss, lmin, lmax, l_occ, upd)
                 stats[STAT_FREE_CELLS] += 1
     # 2. beams: clear interval [t0, t1] of each
     n_slots = 1
@@ -863,6 +903,8 @@ def insert_scan_2d_kernel(
                 blk_ny,
                 g_a,
                 g_b,
+                upd,
+                l_occ,
             )
             continue
         if (mark.shape[0] > 0 and measured) or (wx == 0.0 and wy == 0.0):
@@ -882,6 +924,8 @@ def insert_scan_2d_kernel(
                 l_miss,
                 lmin,
                 lmax,
+                upd,
+                l_occ,
             )
             continue
         seg[i, 0] = ox + t0 * wx
@@ -958,6 +1002,8 @@ def insert_scan_2d_kernel(
                 l_miss,
                 lmin,
                 lmax,
+                upd,
+                l_occ,
             )
             if q < m:
                 a = order[q]

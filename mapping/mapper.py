@@ -49,37 +49,51 @@ def _select_returns(
     surface,
     exclude_overhead,
 ):
-    """Split the returns: rows for the elevation map and rows for the 2D semantics.
+    """Split the returns: points for the elevation map, points and labels for the 2D
+    semantics, and the count of each ground class among the hits.
 
     A return is a ``hit`` inside ``(min_range, max_range]``. Elevation takes the returns
     whose label is a surface label (all, without labels) and, if ``exclude_overhead``,
     not overhead; semantics takes the labelled returns that are not overhead.
+
+    Returns:
+        ``(elevation points [E, 3], semantic points [S, 3], semantic labels [S],
+        class counts [3])``.
     """
     n = points.shape[0]
-    elev = np.empty(n, np.int64)
-    sem = np.empty(n if has_labels else 0, np.int64)
+    elev = np.empty((n, 3))
+    sem = np.empty((n if has_labels else 0, 3))
+    sem_lab = np.empty(n if has_labels else 0, np.int64)
+    counts = np.zeros(3, np.int64)
     ne = 0
     ns = 0
     for i in range(n):
         if not hit[i]:
             continue
+        c = classes[i]
+        counts[c] += 1
         dx = points[i, 0] - origin[0]
         dy = points[i, 1] - origin[1]
         dz = points[i, 2] - origin[2]
         r = np.sqrt(dx * dx + dy * dy + dz * dz)
         if r <= min_range or r > max_range:
             continue
-        overhead = classes[i] == OVERHEAD
+        overhead = c == OVERHEAD
         if has_labels and not overhead:
-            sem[ns] = i
+            sem[ns, 0] = points[i, 0]
+            sem[ns, 1] = points[i, 1]
+            sem[ns, 2] = points[i, 2]
+            sem_lab[ns] = labels[i]
             ns += 1
         if exclude_overhead and overhead:
             continue
         if has_labels and not surface[labels[i]]:
             continue
-        elev[ne] = i
+        elev[ne, 0] = points[i, 0]
+        elev[ne, 1] = points[i, 1]
+        elev[ne, 2] = points[i, 2]
         ne += 1
-    return elev[:ne], sem[:ns]
+    return elev[:ne], sem[:ns], sem_lab[:ns], counts
 
 
 @dataclass
@@ -164,6 +178,7 @@ class Mapper:
         self.max_range = float(max_range)
         self.min_range = float(min_range)
         self._occ_prev = np.full(grid2d.size, -1, dtype=np.int8)
+        self._no_labels = np.zeros(0, np.int64)
 
     # ------------------------------------------------------------------ factory
     @classmethod
@@ -334,12 +349,6 @@ class Mapper:
                 gp["clearance_height"],
                 scan.hit,
             )
-        counts = np.bincount(classes[scan.hit], minlength=3)
-        stats.ground = {
-            "ground": int(counts[0]),
-            "obstacle": int(counts[1]),
-            "overhead": int(counts[2]),
-        }
         timings["ground"] = time.perf_counter() - t
 
         touched = []  # cells whose elevation changed (windowed input)
@@ -354,30 +363,33 @@ class Mapper:
 
         # returns that measure something at their end point
         has_labels = scan.labels is not None
-        elev_rows, sem_rows = _select_returns(
+        elev_pts, sem_pts, sem_lab, counts = _select_returns(
             scan.points_world,
             scan.origin_world,
             scan.hit,
             classes,
-            scan.labels if has_labels else np.zeros(0, np.int64),
+            scan.labels if has_labels else self._no_labels,
             has_labels,
             self.min_range,
             self.max_range,
             self.surface_labels,
             self.exclude_overhead,
         )
+        stats.ground = {
+            "ground": int(counts[0]),
+            "obstacle": int(counts[1]),
+            "overhead": int(counts[2]),
+        }
 
         if self.elevation is not None:
             t = time.perf_counter()
-            stats.elevation_points = int(elev_rows.size)
-            touched.append(self.elevation.insert(scan.points_world[elev_rows], scan.origin_world))
+            stats.elevation_points = int(elev_pts.shape[0])
+            touched.append(self.elevation.insert(elev_pts, scan.origin_world))
             timings["elevation"] = time.perf_counter() - t
 
         if self.semantics2d is not None and has_labels:
             t = time.perf_counter()
-            touched_cells.append(
-                self.semantics2d.insert(scan.points_world[sem_rows], scan.labels[sem_rows])
-            )
+            touched_cells.append(self.semantics2d.insert(sem_pts, sem_lab))
             timings["semantics2d"] = time.perf_counter() - t
 
         if self.traversability is not None:

@@ -89,6 +89,9 @@ def _recompute_kernel(
     n_changed = 0
     n_recomputed = 0
     nlab = cost_lut.shape[0]
+    # 1. mark the cells to recompute, and the span of marked cells on each row
+    row_lo = np.full(nx, ny, np.int64)
+    row_hi = np.full(nx, -1, np.int64)
     for t in range(touched.shape[0]):
         k0 = touched[t]
         i0 = k0 // ny
@@ -96,48 +99,124 @@ def _recompute_kernel(
         # an elevation change reaches every window holding the cell; an occupancy or
         # label change only the cell itself
         r = rd if t < n_window else 0
+        ja = max(j0 - r, 0)
+        jb = min(j0 + r + 1, ny) - 1
         for i in range(max(i0 - r, 0), min(i0 + r + 1, nx)):
-            for j in range(max(j0 - r, 0), min(j0 + r + 1, ny)):
-                k = i * ny + j
-                if done[k] == done_id:
-                    continue
-                done[k] = done_id
+            for j in range(ja, jb + 1):
+                done[i * ny + j] = done_id
+            if ja < row_lo[i]:
+                row_lo[i] = ja
+            if jb > row_hi[i]:
+                row_hi[i] = jb
+    # 2. row by row, runs of marked cells: per-column sums over the window rows, then
+    # per cell the sum of its window's columns. Every sum is taken in a fixed order
+    # (rows, then columns, ascending), so a cell's result depends on its window only.
+    width = ny + 2 * rs
+    c_n = np.zeros(width, np.int64)
+    c_a = np.zeros(width, np.int64)
+    c_aa = np.zeros(width, np.int64)
+    c_z = np.zeros(width)
+    c_az = np.zeros(width)
+    c_zz = np.zeros(width)
+    c_lo = np.zeros(width)
+    c_hi = np.zeros(width)
+    for i in range(nx):
+        if row_hi[i] < 0:
+            continue
+        j = row_lo[i]
+        while j <= row_hi[i]:
+            if done[i * ny + j] != done_id:
+                j += 1
+                continue
+            ja = j
+            while j <= row_hi[i] and done[i * ny + j] == done_id:
+                j += 1
+            jb = j - 1
+            # column sums for the columns of this run's windows
+            for b in range(max(ja - rs, 0), min(jb + rs + 1, ny)):
+                n_b = 0
+                a_b = 0
+                aa_b = 0
+                z_b = 0.0
+                az_b = 0.0
+                zz_b = 0.0
+                lo_b = np.inf
+                hi_b = -np.inf
+                for a in range(max(i - rs, 0), min(i + rs + 1, nx)):
+                    q = a * ny + b
+                    if count[q] == 0:
+                        continue
+                    zq = mean[q]
+                    da = a - i
+                    n_b += 1
+                    a_b += da
+                    aa_b += da * da
+                    z_b += zq
+                    az_b += da * zq
+                    zz_b += zq * zq
+                    if abs(da) <= rh:
+                        if zq < lo_b:
+                            lo_b = zq
+                        if zq > hi_b:
+                            hi_b = zq
+                c = b + rs
+                c_n[c] = n_b
+                c_a[c] = a_b
+                c_aa[c] = aa_b
+                c_z[c] = z_b
+                c_az[c] = az_b
+                c_zz[c] = zz_b
+                c_lo[c] = lo_b
+                c_hi[c] = hi_b
+            for jc in range(ja, jb + 1):
+                k = i * ny + jc
                 n_recomputed += 1
-                # plane fit z = a + b x + c y over the slope window
-                n = 0.0
-                sx = sy = sz = sxx = sxy = syy = sxz = syz = szz = 0.0
-                z0 = 0.0
-                have_ref = False
+                ni = 0
+                ia = 0
+                ib = 0
+                iaa = 0
+                iab = 0
+                ibb = 0
+                sz = 0.0
+                saz = 0.0
+                sbz = 0.0
+                szz = 0.0
                 zlo = np.inf
                 zhi = -np.inf
-                for a in range(max(i - rs, 0), min(i + rs + 1, nx)):
-                    in_step_x = abs(a - i) <= rh
-                    for b in range(max(j - rs, 0), min(j + rs + 1, ny)):
-                        q = a * ny + b
-                        if count[q] == 0:
-                            continue
-                        zq = mean[q]
-                        if in_step_x and abs(b - j) <= rh:
-                            if zq < zlo:
-                                zlo = zq
-                            if zq > zhi:
-                                zhi = zq
-                        if not have_ref:
-                            z0 = zq
-                            have_ref = True
-                        x = (a - i) * res
-                        y = (b - j) * res
-                        z = zq - z0
-                        n += 1.0
-                        sx += x
-                        sy += y
-                        sz += z
-                        sxx += x * x
-                        sxy += x * y
-                        syy += y * y
-                        sxz += x * z
-                        syz += y * z
-                        szz += z * z
+                for b in range(max(jc - rs, 0), min(jc + rs + 1, ny)):
+                    c = b + rs
+                    nb = c_n[c]
+                    if nb == 0:
+                        continue
+                    db = b - jc
+                    ni += nb
+                    ia += c_a[c]
+                    ib += db * nb
+                    iaa += c_aa[c]
+                    iab += db * c_a[c]
+                    ibb += db * db * nb
+                    sz += c_z[c]
+                    saz += c_az[c]
+                    sbz += db * c_z[c]
+                    szz += c_zz[c]
+                    if abs(db) <= rh:
+                        if c_lo[c] < zlo:
+                            zlo = c_lo[c]
+                        if c_hi[c] > zhi:
+                            zhi = c_hi[c]
+                # moments in metres, heights centred on the window mean (exact x-y
+                # moments from the integer offsets)
+                n = float(ni)
+                sx = ia * res
+                sy = ib * res
+                sxx = iaa * res * res
+                sxy = iab * res * res
+                syy = ibb * res * res
+                zm = sz / n if ni > 0 else 0.0
+                sxz = (saz - ia * zm) * res
+                syz = (sbz - ib * zm) * res
+                szz = szz - sz * zm
+                sz = 0.0
                 fit = False
                 s_val = 0.0
                 r_val = 0.0

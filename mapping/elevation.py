@@ -178,7 +178,9 @@ class ElevationMap:
         pts = np.ascontiguousarray(points_world, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
-        if pts.size and not np.isfinite(pts).all():
+        with np.errstate(over="ignore", invalid="ignore"):
+            suspect = pts.size and not np.isfinite(pts.sum())
+        if suspect and not np.isfinite(pts).all():
             raise ValueError("points_world must be finite (validate the scan first)")
         self._scan_id += 1
         nx, ny = self.grid.shape

@@ -5,7 +5,8 @@ Per scan (:meth:`Mapper.update`):
 1. validate the scan, drop NaN/inf rows and rows whose label is in the drop table;
 2. 3D voxels: scroll the robot-centric window to the robot, insert the scan;
 3. ground segmentation: height of each return above the local ground;
-4. 2D occupancy: obstacle returns occupied, ground returns and beams free;
+4. 2D occupancy: obstacle returns occupied, ground returns free, beams free only where
+   they run through the free band near the ground (see :mod:`mapping.occupancy`);
 5. elevation: fuse the supporting-surface returns (no vegetation, nothing overhead);
 6. 2D semantics: majority label per cell;
 7. traversability: recompute the cells whose inputs changed (around elevation changes,
@@ -294,8 +295,9 @@ class Mapper:
             labels: ``[N]`` integer label ids in ``[0, num_labels)`` or None.
             hit: ``[N]`` bool; False rows are no-returns (clear only) or None (all hits).
             robot_pose: ``(x, y, z, roll, pitch, yaw)`` of the robot base, world frame,
-                metres/radians; centres the voxel window and sets the 2D clearance
-                ceiling. Default: ``(*origin_world, 0, 0, 0)``.
+                metres/radians; centres the voxel window and gives the ground under the
+                sensor (``z - occupancy.base_height``) for the 2D free band. Default:
+                ``(*origin_world, 0, 0, 0)``.
 
         Returns:
             Per-layer statistics and timings.

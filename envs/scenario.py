@@ -108,7 +108,7 @@ class DriverSettings(_Model):
     kind: Literal["astar", "random"] = "astar"
     costs: Literal["traversability", "occupancy"] = "traversability"
     """Plan on traversability (default) or on occupancy alone."""
-    unknown_cost: Annotated[float, Field(ge=0.0)] | None = 0.5
+    unknown_cost: Annotated[float, Field(ge=0.0)] | None = 0.2
     """Cost of never-observed cells; null makes them impassable."""
 
     @property

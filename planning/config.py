@@ -24,7 +24,10 @@ class GridPlannerConfig(_Section):
 
     cost_weight: float = Field(3.0, ge=0.0, description="w in step * res * (1 + w * cost)")
     unknown_cost: float | None = Field(
-        0.5, ge=0.0, description="cost of unknown (255) cells; null = impassable"
+        0.2,
+        ge=0.0,
+        description="cost of unknown (255) cells; null = impassable. Below the cost of known "
+        "costly terrain (mud 0.5, water 0.6), so unexplored ground is not mistaken for mud",
     )
     inscribed_is_lethal: bool = True
     corner_cutting: bool = False

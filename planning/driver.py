@@ -27,7 +27,7 @@ from planning.dstar_lite import DStarLite
 from planning.endpoints import world_to_cell
 from planning.follower import RegulatedPurePursuit
 from planning.result import OutsideMapError, PlanResult
-from planning.smoothing import shortcut_path, smooth_path
+from planning.smoothing import shortcut_path_by_cost, smooth_path
 
 
 class DriverStatus(StrEnum):
@@ -96,7 +96,7 @@ class AStarDriver:
         *,
         follower: RegulatedPurePursuit,
         cost_weight: float = 3.0,
-        unknown_cost: float | None = 0.5,
+        unknown_cost: float | None = 0.2,
         inscribed_is_lethal: bool = True,
         corner_cutting: bool = False,
         snap_radius: float = 1.0,
@@ -359,7 +359,10 @@ class AStarDriver:
         path = np.concatenate([pose[None, :2], path[1:]], axis=0) if len(path) > 1 else path
         blocked = ~np.isfinite(cost)
         if self.shortcut and len(path) > 2:
-            path = shortcut_path(spec, blocked | (cost > self.shortcut_max_cost), path)
+            # Shortcuts never cross costlier terrain than the planned path does there
+            # (the planner went around mud for a reason), nor cells above the cap.
+            capped = np.where(cost > self.shortcut_max_cost, np.inf, cost)
+            path = shortcut_path_by_cost(spec, capped, path)
         if self.smooth and len(path) > 1:
             path = smooth_path(spec, blocked, path, spacing=self.smoothing_spacing)
         return path

@@ -16,12 +16,11 @@ from mapping.grid import GridSpec
 
 
 @njit(cache=True)
-def _los(blocked, x0, y0, x1, y1):
-    """True if the segment (grid units) crosses no blocked cell (supercover traversal).
-
-    Passing exactly through a cell corner counts both side cells as crossed.
-    """
-    nx, ny = blocked.shape
+def _segment_max(values, x0, y0, x1, y1):
+    """Largest value over the cells the segment (grid units) crosses (supercover
+    traversal); ``inf`` if it leaves the grid. Passing exactly through a cell corner counts
+    both side cells as crossed."""
+    nx, ny = values.shape
     ix = int(math.floor(x0))
     iy = int(math.floor(y0))
     ex = int(math.floor(x1))
@@ -44,12 +43,14 @@ def _los(blocked, x0, y0, x1, y1):
         tmy = (y0 - iy) / -dy
     else:
         tmy = np.inf
+    best = -np.inf
     limit = abs(ex - ix) + abs(ey - iy) + 2
     for _ in range(limit):
-        if ix < 0 or ix >= nx or iy < 0 or iy >= ny or blocked[ix, iy]:
-            return False
+        if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            return np.inf
+        best = max(best, values[ix, iy] * 1.0)
         if ix == ex and iy == ey:
-            return True
+            return best
         if tmx < tmy:
             ix += sx
             tmx += tdx
@@ -60,14 +61,21 @@ def _los(blocked, x0, y0, x1, y1):
             ax = ix + sx
             ay = iy + sy
             if ax < 0 or ax >= nx or ay < 0 or ay >= ny:
-                return False
-            if blocked[ax, iy] or blocked[ix, ay]:
-                return False
+                return np.inf
+            best = max(best, values[ax, iy] * 1.0, values[ix, ay] * 1.0)
             ix = ax
             iy = ay
             tmx += tdx
             tmy += tdy
-    return ix == ex and iy == ey and not blocked[ix, iy]
+    if ix == ex and iy == ey:
+        return max(best, values[ix, iy] * 1.0)
+    return np.inf
+
+
+@njit(cache=True)
+def _los(blocked, x0, y0, x1, y1):
+    """True if the segment (grid units) crosses no blocked cell."""
+    return _segment_max(blocked, x0, y0, x1, y1) <= 0.0
 
 
 def _grid_units(spec: GridSpec, points_world: np.ndarray) -> np.ndarray:
@@ -112,6 +120,59 @@ def _shortcut(blocked, g):
         n += 1
         i = j
     return keep[:n]
+
+
+@njit(cache=True)
+def _shortcut_by_cost(cost, g, tolerance):
+    k = g.shape[0]
+    edge = np.empty(k - 1)  # worst cell on each original segment
+    for m in range(k - 1):
+        edge[m] = _segment_max(cost, g[m, 0], g[m, 1], g[m + 1, 0], g[m + 1, 1])
+    keep = np.empty(k, np.int64)
+    worst = np.empty(k)
+    n = 0
+    i = 0
+    keep[n] = 0
+    n += 1
+    while i < k - 1:
+        worst[i + 1] = edge[i]
+        for m in range(i + 2, k):
+            worst[m] = max(worst[m - 1], edge[m - 1])
+        j = k - 1
+        while j > i + 1:
+            seg = _segment_max(cost, g[i, 0], g[i, 1], g[j, 0], g[j, 1])
+            if seg < np.inf and seg <= worst[j] + tolerance:
+                break
+            j -= 1
+        keep[n] = j
+        n += 1
+        i = j
+    return keep[:n]
+
+
+def shortcut_path_by_cost(
+    spec: GridSpec, cost: np.ndarray, points_world: np.ndarray, tolerance: float = 0.02
+) -> np.ndarray:
+    """Line-of-sight shortcut that keeps the planner's choice of terrain: a shortcut over
+    vertices ``i..j`` is taken only if no cell it crosses costs more than the costliest
+    cell the path itself crosses between them (plus ``tolerance``). Impassable cells are
+    ``inf`` and are never crossed.
+
+    Args:
+        spec: 2D grid of ``cost``.
+        cost: ``[nx, ny]`` float cell costs (``inf`` = impassable).
+        points_world: ``[K, 2]`` path, world metres.
+        tolerance: Cost slack, in the units of ``cost``.
+
+    Returns:
+        ``[K', 2]`` subset of the input vertices, same endpoints.
+    """
+    cost = np.asarray(cost, dtype=np.float64)
+    _, path = _check(spec, np.zeros(spec.shape, dtype=bool), points_world)
+    if len(path) <= 2:
+        return path
+    keep = _shortcut_by_cost(np.ascontiguousarray(cost), _grid_units(spec, path), float(tolerance))
+    return path[keep]
 
 
 def shortcut_path(spec: GridSpec, blocked: np.ndarray, points_world: np.ndarray) -> np.ndarray:

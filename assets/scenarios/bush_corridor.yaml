@@ -41,11 +41,11 @@ mission:
 runs:
 - driver: {costs: traversability}
   expect:
-    reach_goal: {within: 50}
+    reach_goal: {within: 60}
     pass_through:
-    - box: [-2.0, -3, 2.0, 3]
-    max_path_length: 30
+    - box: [-1.5, -12.0, 1.5, 12.0]
+    max_path_length: 32
 - driver: {costs: occupancy}
   expect:
     never_enter:
-    - box: [-1.5, -10.0, 1.5, 10.0]
+    - box: [-1.5, -12.0, 1.5, 12.0]

@@ -28,6 +28,8 @@ mission:
   start: [-14, 0, 0.0]
   goal: [14, 0]
   time_limit: 90
+  lidar: vlp16
+  lidar_columns: 450
 runs:
 - expect:
     reach_goal: {within: 80}

@@ -26,7 +26,7 @@ mission:
   goal: [15, 0]
   time_limit: 100
 runs:
-- driver: {unknown_cost: 0.5}
+- driver: {unknown_cost: 0.2}
   expect:
     reach_goal: {within: 80}
     pass_through:

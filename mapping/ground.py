@@ -48,11 +48,18 @@ def _cone(zk, xk, yk, zq, xq, yq, tan_slope, inv_tan):
 
 
 @njit(cache=True)
-def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, forward):
-    """One raster pass: lower each cell to the cones from its four already-visited
-    neighbours (``forward``: those before it in C order, else those after it)."""
+def _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope):
+    """Two raster passes over ``[x0, x1] x [y0, y1]``: lower each cell to the cones from
+    its four already-visited neighbours (those before it in C order, then those after)."""
     inv_tan = 1.0 / tan_slope if tan_slope > 0.0 else np.inf
-    s = 1 if forward else -1
+    for s in (1, -1):
+        _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s)
+
+
+@njit(cache=True)
+def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s):
+    """One raster pass of :func:`_chamfer` (``s = 1`` forward, ``-1`` backward)."""
+    forward = s > 0
     for a in range(x1 - x0 + 1):
         ix = x0 + a if forward else x1 - a
         for b in range(y1 - y0 + 1):
@@ -84,7 +91,10 @@ def _segment_kernel(
     py = np.empty(nx * ny)
     ck = np.empty(n, np.int64)
     inv = 1.0 / cell
-    x0, x1, y0, y1 = nx, -1, ny, -1
+    x0 = np.int64(nx)
+    x1 = np.int64(-1)
+    y0 = np.int64(ny)
+    y1 = np.int64(-1)
     for i in range(n):
         ck[i] = -1
         if not hit[i]:
@@ -115,8 +125,7 @@ def _segment_kernel(
                 py[k] = lower[1] + (iy + 0.5) * cell
     # two-pass chamfer propagation of the candidate cones over the candidates' box
     if x1 >= x0:
-        _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, True)
-        _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, False)
+        _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope)
     for i in range(n):
         k0 = ck[i]
         if k0 < 0:

@@ -423,7 +423,8 @@ def band_beam_2d(
     dx = g_end[0] - g_origin[0]
     dy = g_end[1] - g_origin[1]
     dz = z_end - z_origin
-    if t0 > 0.0:
+    check_end = t0 > 0.0  # a runtime flag: one compiled signature for both calls below
+    if check_end:
         inv_b = 1.0 / BLOCK
         nbx = (shape[0] + BLOCK - 1) // BLOCK
         nby = blk_ny
@@ -468,7 +469,7 @@ def band_beam_2d(
                         2.0,
                         shape,
                         strides,
-                        True,
+                        check_end,
                         delta,
                         lmin,
                         lmax,

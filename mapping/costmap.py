@@ -283,7 +283,9 @@ class Costmap2D:
 
     @property
     def nbytes(self) -> int:
-        return int(self._base.nbytes + self._inflation.nbytes + self._costmap.nbytes)
+        return int(
+            self._base.nbytes + self._inflation.nbytes + self._costmap.nbytes + self._mark.nbytes
+        )
 
 
 # ---------------------------------------------------------------------- ROS messages

@@ -156,6 +156,7 @@ class _LogOddsGrid:
         self._scan_id = 1
         self._mark = np.zeros(0, dtype=np.uint8)
         self._occ_stamp = np.zeros(0, dtype=np.uint8)
+        self._occ_zmax = np.zeros(0, dtype=np.float64)
         self._blk_stamp = np.zeros(0, dtype=np.uint8)
         self._changed = np.zeros(0, dtype=np.int64)
         self._strides = np.array(
@@ -252,8 +253,21 @@ class _LogOddsGrid:
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the map arrays."""
-        return int(self._logodds.nbytes + self._stamp.nbytes)
+        """Bytes held by the map arrays and the per-scan scratch arrays."""
+        return int(
+            sum(
+                a.nbytes
+                for a in (
+                    self._logodds,
+                    self._stamp,
+                    self._mark,
+                    self._occ_stamp,
+                    self._occ_zmax,
+                    self._blk_stamp,
+                    self._changed,
+                )
+            )
+        )
 
 
 class OccupancyGrid2D(_LogOddsGrid):

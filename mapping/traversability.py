@@ -535,6 +535,7 @@ class TraversabilityMap:
                     self._lethal,
                     self._unknown,
                     self._done,
+                    self._changed,
                 )
             )
         )

@@ -159,6 +159,7 @@ class OnlineMaps(_Costmaps):
         self.last_stats = self.mapper.update(
             points, scan.origin_world, labels=scan.labels.ravel(), hit=hit, robot_pose=state.pose
         )
+        self._invalidate()
 
     def occupancy(self) -> np.ndarray:
         return self.mapper.occupancy2d.probability()

@@ -35,16 +35,16 @@ world:
       size: 1.7
   lidar: {bush_porosity: 0.1}
 mission:
-  start: [-12, 0, 0.0]
-  goal: [12, 0]
+  start: [-8, 0, 0.0]
+  goal: [8, 0]
   time_limit: 120
 runs:
 - driver: {costs: traversability}
   expect:
-    reach_goal: {within: 60}
+    reach_goal: {within: 45}
     pass_through:
     - box: [-1.5, -12.0, 1.5, 12.0]
-    max_path_length: 32
+    max_path_length: 22
 - driver: {costs: occupancy}
   expect:
     never_enter:

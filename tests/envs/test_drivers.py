@@ -35,6 +35,21 @@ def test_random_driver_is_seeded_and_in_range():
     assert np.array_equal(a.act({}, {}), xs[0])
 
 
+def test_occupancy_costmap_follows_the_growing_map():
+    env = OffRoadNavEnv(**SMALL_KW)
+    env.reset(seed=4)
+    _, first = env.costmap("occupancy")
+    first = first.copy()
+    for _ in range(20):
+        env.step(np.array([1.0, 0.3], np.float32))
+    _, later = env.costmap("occupancy")
+    _, trav = env.costmap("traversability")
+    assert (later != 255).sum() > (first != 255).sum()  # more of the map is known now
+    occupied = env.maps.mapper.occupancy2d.state() == 1
+    assert np.all(later[occupied] == 254)  # every occupied cell is lethal in it
+    assert trav.shape == later.shape
+
+
 def test_driver_names():
     env = OffRoadNavEnv(**SMALL_KW)
     assert isinstance(make_driver_by_name("astar", env), AStarDriver)

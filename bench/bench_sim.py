@@ -68,6 +68,18 @@ def lidar_rows(preset: str, subset: int, repeat: int) -> list[tuple[str, int, fl
         )
 
     rows.append(("raw mj_multiRay", subset, subset / _best(multiray, 2)))
+    all_dirs = (pattern.directions_sensor() @ rot.T).astype(np.float32)
+    origins = np.tile(pos.astype(np.float32), (n, 1))
+    tmax = np.full(n, pattern.max_range, np.float32)
+    scene = world.ground_truth.caster._scene
+    rows.insert(
+        1,
+        (
+            "embreex first hit only (no noise, labels, porosity, points)",
+            n,
+            n / _best(lambda: scene.run(origins, all_dirs, dists=tmax, query="INTERSECT"), repeat),
+        ),
+    )
     from mujoco_lidar import MjLidarWrapper
 
     site = world.model.site(world.robot.lidar_site).name

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ import yaml
 from numba import njit
 from scipy import ndimage
 
+from mapping.atomic import atomic_write_bytes
 from mapping.grid import GridSpec
 
 # Nav2 cost values (nav2_costmap_2d/cost_values.hpp).
@@ -335,22 +335,6 @@ def from_occupancy_grid_data(data: np.ndarray, width: int, height: int) -> np.nd
 
 
 # ---------------------------------------------------------------------- map_server files
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then replace)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def occupancy_to_pgm_pixels(state: np.ndarray) -> np.ndarray:
     """Trinary map_server pixels from an int8 state ``[nx, ny]`` (-1/0/1): 0 occupied,
     254 free, 205 unknown. Returned as an image ``[rows, cols]``: transposed and flipped so

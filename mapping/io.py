@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mapping.costmap import atomic_write_bytes
+from mapping.atomic import atomic_write_bytes
 from mapping.grid import GridSpec
 
 FORMAT = "offroad-testbed-map"

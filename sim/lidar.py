@@ -279,25 +279,25 @@ class EmbreeCaster:
         prim = self._scene.run(
             origins, dirs, dists=np.ascontiguousarray(tmax, dtype=np.float32), query="INTERSECT"
         )
-        dist, labels, back = _resolve_hits(
-            prim, origins, dirs, self._normals, self._offsets, self.face_labels
+        return _resolve_hits(
+            prim, origins, dirs, self._normals, self._offsets, self.face_labels, self.face_part
         )
-        part = np.where(prim >= 0, self.face_part[np.maximum(prim, 0)], -1)
-        return dist, labels, back, part
 
 
 @numba.njit(cache=True, nogil=True)
-def _resolve_hits(prim, origins, dirs, normals, offsets, face_labels):
-    """Exact float64 distance to each hit triangle's plane, its label and facing."""
+def _resolve_hits(prim, origins, dirs, normals, offsets, face_labels, face_part):
+    """Exact float64 distance to each hit triangle's plane, its label, facing and part."""
     n = prim.shape[0]
     dist = np.empty(n)
     labels = np.zeros(n, dtype=np.uint8)
     back = np.zeros(n, dtype=np.bool_)
+    part = np.full(n, -1, dtype=np.int64)
     for i in range(n):
         p = prim[i]
         if p < 0:
             dist[i] = np.inf
             continue
+        part[i] = face_part[p]
         nd = 0.0
         no = 0.0
         for k in range(3):
@@ -306,7 +306,7 @@ def _resolve_hits(prim, origins, dirs, normals, offsets, face_labels):
         dist[i] = (offsets[p] - no) / nd if nd != 0.0 else 0.0
         labels[i] = face_labels[p]
         back[i] = nd > 0.0
-    return dist, labels, back
+    return dist, labels, back, part
 
 
 class MujocoCaster:

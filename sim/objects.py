@@ -109,7 +109,7 @@ def make_rock(name, x, y, diameter, yaw, terrain: Terrain, rng) -> SceneObject:
 
 def make_bush(name, x, y, diameter, yaw, terrain: Terrain, rng) -> SceneObject:
     """A convex, LiDAR-visible but non-colliding bush."""
-    sphere = trimesh.creation.icosphere(subdivisions=2)
+    sphere = trimesh.creation.icosphere(subdivisions=1)
     axes = diameter / 2 * np.array([1.0, rng.uniform(0.8, 1.0), rng.uniform(0.5, 0.8)])
     pts = sphere.vertices * axes * rng.uniform(0.85, 1.0, (len(sphere.vertices), 1))
     mesh = _convex(pts)
@@ -137,7 +137,7 @@ def make_tree(name, x, y, trunk_radius, canopy_radius, canopy_base, terrain, rng
         collides=True,
         cylinder=(trunk_radius, height / 2, x, y, cz),
     )
-    sphere = trimesh.creation.icosphere(subdivisions=2)
+    sphere = trimesh.creation.icosphere(subdivisions=1)
     axes = np.array([canopy_radius, canopy_radius * rng.uniform(0.8, 1.0), canopy_half_h])
     mesh = _convex(sphere.vertices * axes * rng.uniform(0.9, 1.0, (len(sphere.vertices), 1)))
     v = mesh.vertices

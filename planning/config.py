@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from planning.driver import AStarDriver
 from planning.follower import RegulatedPurePursuit
@@ -92,10 +92,26 @@ class PlanningConfig(_Section):
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> PlanningConfig:
-        """Load from a YAML file (missing sections/keys take their defaults)."""
-        with open(path, encoding="utf-8") as f:
-            data = yaml.safe_load(f) or {}
-        return cls.model_validate(data)
+        """Load from a YAML file (missing sections/keys take their defaults).
+
+        Raises:
+            ValueError: naming the file, and the key path and value of every bad field.
+        """
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: cannot read planning config: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: a planning config must be a mapping of sections")
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            errors = "; ".join(
+                f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']} (got {e.get('input')!r})"
+                for e in exc.errors()
+            )
+            raise ValueError(f"{path}: {errors}") from exc
 
 
 def make_follower(config: FollowerConfig) -> RegulatedPurePursuit:

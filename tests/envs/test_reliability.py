@@ -100,6 +100,10 @@ keys = st.sampled_from(
         "costmap",
         "placed",
         "kind",
+        "planner",
+        "follower",
+        "cost_weight",
+        "unknown_cost",
     ]
 )
 trees = st.recursive(
@@ -118,11 +122,17 @@ trees = st.recursive(
 def test_arbitrary_yaml_only_ever_raises_validation_errors(tmp_path, data):
     from envs.scenario import load_scenario
     from mapping.config import MapperConfig
+    from planning.config import PlanningConfig
     from sim.config import WorldConfig
 
     path = tmp_path / "fuzz.yaml"
     path.write_text(yaml.safe_dump(data))
-    for load in (WorldConfig.from_yaml, load_scenario, MapperConfig.from_yaml):
+    for load in (
+        WorldConfig.from_yaml,
+        load_scenario,
+        MapperConfig.from_yaml,
+        PlanningConfig.from_yaml,
+    ):
         try:
             load(path)
         except ValueError as exc:

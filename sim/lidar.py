@@ -396,24 +396,29 @@ class MujocoCaster:
 
 @numba.njit(cache=True, nogil=True)
 def _finalize(ranges, hit_idx, noise, dirs_sensor, dirs_world, origin, min_range, max_range):
-    """Noisy ranges (inf where no return) and the points of the kept returns."""
+    """Noisy ranges (inf where no return), the kept beam indices and their points."""
     n = ranges.shape[0]
     m = hit_idx.shape[0]
     out = np.full(n, np.inf, dtype=np.float32)
-    points_sensor = np.empty((m, 3), dtype=np.float32)
-    points_world = np.empty((m, 3), dtype=np.float32)
-    keep = np.zeros(m, dtype=np.bool_)
+    kept = np.empty(m, dtype=np.int64)
+    count = 0
     for k in range(m):
         i = hit_idx[k]
         r = ranges[i] + noise[k]
         if r < min_range or r > max_range:
             continue
-        keep[k] = True
         out[i] = r
+        kept[count] = i
+        count += 1
+    points_sensor = np.empty((count, 3), dtype=np.float32)
+    points_world = np.empty((count, 3), dtype=np.float32)
+    for c in range(count):
+        i = kept[c]
+        r = out[i]
         for j in range(3):
-            points_sensor[k, j] = dirs_sensor[i, j] * r
-            points_world[k, j] = origin[j] + dirs_world[i, j] * r
-    return out, points_sensor, points_world, keep
+            points_sensor[c, j] = dirs_sensor[i, j] * r
+            points_world[c, j] = origin[j] + dirs_world[i, j] * r
+    return out, points_sensor, points_world, kept[:count]
 
 
 def relabel_surface(labels: np.ndarray, points_world: np.ndarray, fn) -> np.ndarray:
@@ -538,8 +543,10 @@ class Lidar:
         if self.dropout > 0:
             hit &= self.rng.random(n) >= self.dropout
         hit_idx = np.flatnonzero(hit)
-        noise = self.rng.standard_normal(len(hit_idx)) * self.range_noise
-        ranges, points_sensor, points_world, keep = _finalize(
+        noise = self.rng.standard_normal(len(hit_idx), dtype=np.float32) * np.float32(
+            self.range_noise
+        )
+        ranges, points_sensor, points_world, hit_idx = _finalize(
             ranges,
             hit_idx,
             noise,
@@ -549,8 +556,6 @@ class Lidar:
             self.min_range,
             rmax,
         )
-        hit_idx = hit_idx[keep]
-        points_sensor, points_world = points_sensor[keep], points_world[keep]
         hit = np.zeros(n, dtype=bool)
         hit[hit_idx] = True
         point_labels = relabel_surface(labels[hit_idx], points_world, self.caster.surface_label_fn)

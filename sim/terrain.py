@@ -14,6 +14,7 @@ import math
 from collections.abc import Sequence
 
 import mujoco
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -143,11 +144,17 @@ class Terrain:
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
     def label_at(self, x, y) -> np.ndarray:
-        """Surface label (uint8) of the nearest sample to world ``(x, y)``."""
-        nx, ny = self.shape
-        i = np.clip(np.rint((np.asarray(x) - self.origin[0]) / self.resolution), 0, nx - 1)
-        j = np.clip(np.rint((np.asarray(y) - self.origin[1]) / self.resolution), 0, ny - 1)
-        return self.surface_labels[i.astype(np.int64), j.astype(np.int64)]
+        """Surface label (uint8) of the nearest sample to world ``(x, y)`` (clamped to the
+        field)."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        shape = np.broadcast_shapes(x.shape, y.shape)
+        xs = np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
+        ys = np.ascontiguousarray(np.broadcast_to(y, shape)).ravel()
+        out = _nearest_label(
+            xs, ys, self.origin[0], self.origin[1], self.resolution, self.surface_labels
+        )
+        return out.reshape(shape)
 
     def triangles(self) -> tuple[np.ndarray, np.ndarray]:
         """Triangle mesh of the surface with MuJoCo's split: ``(vertices [V,3], faces [F,3])``."""
@@ -273,6 +280,17 @@ class Terrain:
             heights = _apply_pad(heights, gx, gy, x, y, radius, r)
             labels[(gx - x) ** 2 + (gy - y) ** 2 < radius**2] = SemanticClass.TERRAIN
         return cls(heights, r, origin, labels)
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_label(x, y, x0, y0, res, labels):
+    nx, ny = labels.shape
+    out = np.empty(x.shape[0], dtype=np.uint8)
+    for k in range(x.shape[0]):
+        fi = min(max(np.rint((x[k] - x0) / res), 0.0), nx - 1.0)
+        fj = min(max(np.rint((y[k] - y0) / res), 0.0), ny - 1.0)
+        out[k] = labels[int(fi), int(fj)]
+    return out
 
 
 # ---------------------------------------------------------------------- features

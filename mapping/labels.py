@@ -22,7 +22,7 @@ LABEL_ROBOT = 8
 #: label -> drivable (used by bird's-eye images and the lethal table).
 DEFAULT_TRAVERSABLE: tuple[bool, ...] = (False, True, False, True, False, True, True, True, False)
 #: label -> semantic traversal cost in [0, 1].
-DEFAULT_COST: tuple[float, ...] = (0.0, 0.0, 1.0, 0.3, 1.0, 0.0, 0.5, 0.6, 1.0)
+DEFAULT_COST: tuple[float, ...] = (0.0, 0.0, 1.0, 0.3, 1.0, 0.0, 0.7, 0.8, 1.0)
 #: label -> lethal when it is the majority label of a cell.
 DEFAULT_LETHAL: tuple[bool, ...] = (False, False, True, False, True, False, False, False, True)
 #: label -> porous vegetation: occupied in the LiDAR but drivable, so geometry (steps,

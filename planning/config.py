@@ -27,7 +27,7 @@ class GridPlannerConfig(_Section):
         0.2,
         ge=0.0,
         description="cost of unknown (255) cells; null = impassable. Below the cost of known "
-        "costly terrain (mud 0.5, water 0.6), so unexplored ground is not mistaken for mud",
+        "costly terrain (mud 0.7, water 0.8), so unexplored ground is not mistaken for mud",
     )
     inscribed_is_lethal: bool = True
     corner_cutting: bool = False

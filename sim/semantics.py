@@ -42,14 +42,14 @@ class ClassInfo:
 
 
 CLASS_TABLE: dict[SemanticClass, ClassInfo] = {
-    SemanticClass.NONE: ClassInfo(False, 1.0, (0, 0, 0)),
+    SemanticClass.NONE: ClassInfo(False, 0.0, (0, 0, 0)),
     SemanticClass.TERRAIN: ClassInfo(True, 0.0, (150, 120, 80)),
     SemanticClass.ROCK: ClassInfo(False, 1.0, (110, 110, 120)),
     SemanticClass.BUSH: ClassInfo(True, 0.3, (60, 170, 60)),
     SemanticClass.TREE_TRUNK: ClassInfo(False, 1.0, (100, 60, 30)),
     SemanticClass.TREE_CANOPY: ClassInfo(True, 0.0, (20, 100, 30)),
-    SemanticClass.MUD: ClassInfo(True, 0.5, (90, 60, 40)),
-    SemanticClass.WATER: ClassInfo(True, 0.6, (40, 90, 200)),
+    SemanticClass.MUD: ClassInfo(True, 0.7, (90, 60, 40)),
+    SemanticClass.WATER: ClassInfo(True, 0.8, (40, 90, 200)),
     SemanticClass.ROBOT: ClassInfo(False, 1.0, (230, 200, 20)),
 }
 

@@ -55,3 +55,16 @@ def test_driver_names():
     assert isinstance(make_driver_by_name("astar", env), AStarDriver)
     with pytest.raises(ValueError, match="driver 'bogus'"):
         make_driver_by_name("bogus", env)
+
+
+def test_simulator_class_table_matches_mapping_defaults():
+    """mapping cannot import sim; its default label tables must agree with sim's table."""
+    from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_TRAVERSABLE
+    from sim.semantics import SemanticClass, cost_lut, traversable_lut
+
+    trav = traversable_lut()
+    np.testing.assert_array_equal(cost_lut(), DEFAULT_COST)
+    np.testing.assert_array_equal(trav, DEFAULT_TRAVERSABLE)
+    lethal = ~trav
+    lethal[SemanticClass.NONE] = False  # "no label" decides nothing
+    np.testing.assert_array_equal(lethal, DEFAULT_LETHAL)

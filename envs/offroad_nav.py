@@ -52,17 +52,12 @@ def _release_memory() -> None:
             ctypes.CDLL(name).malloc_trim(0)
 
 
-def shortest_drive(world, maps, resolution, mapper_config, tolerance) -> float:
+def shortest_drive(world, gt: GroundTruthMaps, tolerance: float) -> float:
     """Ground-truth shortest path length from start to goal, less ``tolerance`` (metres)."""
     from planning.astar import AStarPlanner
     from planning.costs import nav2_to_cost
     from planning.smoothing import shortcut_path
 
-    gt = (
-        maps
-        if isinstance(maps, GroundTruthMaps)
-        else GroundTruthMaps(world, resolution, mapper_config)
-    )
     cost = nav2_to_cost(gt.costmap())
     plan = AStarPlanner(snap_radius=1.0).plan(gt.grid, cost, world.start[:2], world.goal)
     if not plan.found:
@@ -207,6 +202,8 @@ class OffRoadNavEnv(gym.Env):
         """Costmap drawn by :meth:`render` (drivers set the one they plan on)."""
         self._episode_config: WorldConfig | None = None
         self._last_scan = None
+        self._gt: GroundTruthMaps | None = None
+        self._shortest: float | None = None
         self._camera = None
 
     # ------------------------------------------------------------------ gym API
@@ -223,7 +220,7 @@ class OffRoadNavEnv(gym.Env):
         options = options or {}
         from sim.world import World
 
-        gt = None
+        self._gt = None
         self._shortest = None
         new_world = "world_config" in options or (
             self.world is None or self.new_world_each_episode or seed is not None
@@ -237,15 +234,13 @@ class OffRoadNavEnv(gym.Env):
             cfg = cfg if isinstance(cfg, WorldConfig) else WorldConfig.model_validate(cfg)
             self.world = World(cfg)
         elif new_world:
-            self.world, gt = self._sample_reachable_world()
+            self.world, self._gt = self._sample_reachable_world()
         else:
             self.world.reset()
         self._episode_config = self.world.config
         self.goal = np.array(self.world.goal, dtype=float)
         if self.observation_mode == "ground_truth":
-            if gt is None:
-                gt = GroundTruthMaps(self.world, self.map_resolution, self.mapper_config)
-            self.maps = gt
+            self.maps = self.ground_truth_maps()
         else:
             self.maps = OnlineMaps(self.world, self.map_resolution, self.mapper_config)
         self.path_world = None
@@ -378,9 +373,15 @@ class OffRoadNavEnv(gym.Env):
         """
         if self._shortest is None:
             self._shortest = shortest_drive(
-                self.world, self.maps, self.map_resolution, self.mapper_config, self.goal_tolerance
+                self.world, self.ground_truth_maps(), self.goal_tolerance
             )
         return float(self._shortest)
+
+    def ground_truth_maps(self) -> GroundTruthMaps:
+        """The episode's ground-truth maps (privileged), computed at most once per episode."""
+        if self._gt is None:
+            self._gt = GroundTruthMaps(self.world, self.map_resolution, self.mapper_config)
+        return self._gt
 
     def set_path(self, path_world: np.ndarray | None) -> None:
         """Path to draw in renders, ``[K, 2]`` world metres (drivers call this)."""

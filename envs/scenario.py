@@ -289,9 +289,7 @@ def run_scenario(
         render_mode="rgb_array" if record else None,
     )
     obs, info = env.reset(seed=cfg.seed, options={"world_config": cfg})
-    check_buildable(
-        scenario, env.world, env.maps if m.observation_mode == "ground_truth" else _gt(env)
-    )
+    check_buildable(scenario, env.world, env.ground_truth_maps())
     if run.driver.kind == "random":
         driver = RandomDriver(seed=cfg.seed)
     else:
@@ -357,12 +355,6 @@ def run_scenario(
         atomic_write_bytes(out / f"{stem}.json", json.dumps(summary, indent=2).encode())
     env.close()
     return trace
-
-
-def _gt(env):
-    from envs.maps import GroundTruthMaps
-
-    return GroundTruthMaps(env.world, env.map_resolution, env.mapper_config)
 
 
 def results_table(traces: list[dict]) -> str:

@@ -8,7 +8,6 @@ steps), RSS must stay within 5% of its post-warm-up level and not grow per episo
 from __future__ import annotations
 
 import argparse
-import resource  # noqa: F401  (POSIX only; RSS comes from /proc)
 import time
 
 import numpy as np

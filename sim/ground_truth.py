@@ -73,7 +73,7 @@ class GroundTruth:
             self.vertices,
             self.faces,
             self.face_labels,
-            terrain.label_at,
+            terrain.label_map,
             face_part=np.concatenate(face_part),
         )
         self.convex_parts = ConvexParts([(p.vertices_world, p.faces) for p in parts])

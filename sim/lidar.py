@@ -23,11 +23,14 @@ import numpy as np
 
 from sim.config import LidarConfig
 from sim.semantics import NUM_CLASSES, SemanticClass
+from sim.terrain import SurfaceLabelMap
 
 RESUME_EPS = 1e-3
 """Distance (metres) a beam is advanced past a porous surface before it is cast again."""
 MAX_PASSES = 8
 """Most porous surfaces one beam may pass through."""
+TERRAIN_LABEL = int(SemanticClass.TERRAIN)
+_NO_SURFACE = SurfaceLabelMap((0.0, 0.0), 1.0, np.zeros((0, 0), dtype=np.uint8))
 
 
 @dataclass(frozen=True)
@@ -207,26 +210,40 @@ def _planes(vertices, faces):
     return n, np.einsum("ij,ij->i", n, a)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _exit_t(k, px, py, pz, dx, dy, dz, normals, offsets, start, end):
+    """Distance along ``d`` from ``p`` (on or in convex part ``k``) to the part's far side."""
+    # The exit plane is the one with the least t = num / nd over the planes the beam
+    # leaves through (nd > 0); compared as num * best_nd < best_num * nd, one division.
+    best_num = np.inf
+    best_nd = 1.0
+    for f in range(start[k], end[k]):
+        nd = normals[f, 0] * dx + normals[f, 1] * dy + normals[f, 2] * dz
+        if nd > 1e-12:
+            num = offsets[f] - (normals[f, 0] * px + normals[f, 1] * py + normals[f, 2] * pz)
+            if num * best_nd < best_num * nd:
+                best_num = num
+                best_nd = nd
+    return max(best_num / best_nd, 0.0) if best_num < np.inf else 0.0
+
+
 @numba.njit(cache=True, nogil=True)
 def _exit_distance(part, points, dirs, normals, offsets, start, end):
     out = np.zeros(part.shape[0])
     for i in range(part.shape[0]):
-        k = part[i]
-        tmin = np.inf
-        for f in range(start[k], end[k]):
-            nd = (
-                normals[f, 0] * dirs[i, 0] + normals[f, 1] * dirs[i, 1] + normals[f, 2] * dirs[i, 2]
-            )
-            if nd > 1e-12:
-                no = (
-                    normals[f, 0] * points[i, 0]
-                    + normals[f, 1] * points[i, 1]
-                    + normals[f, 2] * points[i, 2]
-                )
-                t = (offsets[f] - no) / nd
-                if t < tmin:
-                    tmin = t
-        out[i] = max(tmin, 0.0) if tmin < np.inf else 0.0
+        out[i] = _exit_t(
+            part[i],
+            points[i, 0],
+            points[i, 1],
+            points[i, 2],
+            dirs[i, 0],
+            dirs[i, 1],
+            dirs[i, 2],
+            normals,
+            offsets,
+            start,
+            end,
+        )
     return out
 
 
@@ -395,30 +412,175 @@ class MujocoCaster:
 
 
 @numba.njit(cache=True, nogil=True)
-def _finalize(ranges, hit_idx, noise, dirs_sensor, dirs_world, origin, min_range, max_range):
-    """Noisy ranges (inf where no return), the kept beam indices and their points."""
+def _beams_world(dirs_sensor, rot, origin, max_range):
+    """World beam directions ``[N, 3]``, per-beam origins ``[N, 3]`` and ``tmax [N]`` (float32)."""
+    n = dirs_sensor.shape[0]
+    dirs = np.empty((n, 3), dtype=np.float32)
+    origins = np.empty((n, 3), dtype=np.float32)
+    tmax = np.full(n, max_range, dtype=np.float32)
+    ox, oy, oz = np.float32(origin[0]), np.float32(origin[1]), np.float32(origin[2])
+    for i in range(n):
+        sx, sy, sz = dirs_sensor[i, 0], dirs_sensor[i, 1], dirs_sensor[i, 2]
+        dirs[i, 0] = rot[0, 0] * sx + rot[0, 1] * sy + rot[0, 2] * sz
+        dirs[i, 1] = rot[1, 0] * sx + rot[1, 1] * sy + rot[1, 2] * sz
+        dirs[i, 2] = rot[2, 0] * sx + rot[2, 1] * sy + rot[2, 2] * sz
+        origins[i, 0] = ox
+        origins[i, 1] = oy
+        origins[i, 2] = oz
+    return dirs, origins, tmax
+
+
+@numba.njit(cache=True, nogil=True)
+def _porous_hits(labels, porosity):
+    """Indices of the beams whose current hit carries a porous label."""
+    out = np.empty(labels.shape[0], dtype=np.int64)
+    count = 0
+    for i in range(labels.shape[0]):
+        if porosity[labels[i]] > 0.0:
+            out[count] = i
+            count += 1
+    return out[:count]
+
+
+@numba.njit(cache=True, nogil=True)
+def _pass_through(
+    active, draws, ranges, labels, back, part, porosity, dirs, origin, max_range,
+    normals, offsets, start, end,
+):  # fmt: skip
+    """The porous hits a beam passes, and where each such beam is cast again.
+
+    A beam passes a front-face hit when its draw is below the label's porosity, and always
+    passes a back-face hit (it was inside). It resumes just past the far side of the
+    convex part it entered (``normals`` ... ``end``; no parts: just past the surface).
+
+    Returns:
+        ``(idx [M], resume [M] metres, origins [M, 3], dirs [M, 3], remaining [M])``.
+    """
+    m = active.shape[0]
+    idx = np.empty(m, dtype=np.int64)
+    resume = np.empty(m)
+    count = 0
+    for k in range(m):
+        i = active[k]
+        if not back[i] and draws[k] >= porosity[labels[i]]:
+            continue
+        s = ranges[i] + RESUME_EPS
+        p = part[i]
+        if p >= 0 and p < start.shape[0]:
+            r = ranges[i]
+            s += _exit_t(
+                p,
+                origin[0] + dirs[i, 0] * r,
+                origin[1] + dirs[i, 1] * r,
+                origin[2] + dirs[i, 2] * r,
+                dirs[i, 0],
+                dirs[i, 1],
+                dirs[i, 2],
+                normals,
+                offsets,
+                start,
+                end,
+            )
+        idx[count] = i
+        resume[count] = s
+        count += 1
+    origins2 = np.empty((count, 3), dtype=np.float32)
+    dirs2 = np.empty((count, 3), dtype=np.float32)
+    remaining = np.empty(count, dtype=np.float32)
+    for c in range(count):
+        i = idx[c]
+        for j in range(3):
+            origins2[c, j] = origin[j] + dirs[i, j] * resume[c]
+            dirs2[c, j] = dirs[i, j]
+        remaining[c] = max(max_range - resume[c], 0.0)
+    return idx[:count], resume[:count], origins2, dirs2, remaining
+
+
+@numba.njit(cache=True, nogil=True)
+def _merge_pass(idx, resume, dist, lab, bk, prt, ranges, labels, back, part, porosity):
+    """Write the re-cast beams' results back; return those that hit a porous label again."""
+    out = np.empty(idx.shape[0], dtype=np.int64)
+    count = 0
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        ranges[i] = resume[k] + dist[k]
+        labels[i] = lab[k]
+        back[i] = bk[k]
+        part[i] = prt[k]
+        if porosity[lab[k]] > 0.0:
+            out[count] = i
+            count += 1
+    return out[:count]
+
+
+@numba.njit(cache=True, nogil=True)
+def _returns(ranges, drop_draws, dropout):
+    """Indices of the beams that return: a finite range and not dropped out."""
+    n = ranges.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        if np.isfinite(ranges[i]) and (dropout <= 0.0 or drop_draws[i] >= dropout):
+            out[count] = i
+            count += 1
+    return out[:count]
+
+
+@numba.njit(cache=True, nogil=True)
+def _finalize(
+    ranges, labels, hit_idx, noise, dirs_sensor, dirs_world, origin, min_range, max_range,
+    surface_x0, surface_y0, surface_res, surface_labels,
+):  # fmt: skip
+    """Noisy ranges, the hit mask, labels and the points of one scan.
+
+    A return keeps its noisy range if it lies in ``[min_range, max_range]``. TERRAIN hits
+    take the label painted at their world point (``surface_labels``; an empty raster
+    leaves them TERRAIN).
+
+    Returns:
+        ``(ranges [N] float32 inf where none, hit [N], labels [N], points_sensor [M, 3],
+        points_world [M, 3], point_labels [M])``.
+    """
     n = ranges.shape[0]
     m = hit_idx.shape[0]
     out = np.full(n, np.inf, dtype=np.float32)
+    hit = np.zeros(n, dtype=np.bool_)
+    labels_out = np.zeros(n, dtype=np.uint8)
     kept = np.empty(m, dtype=np.int64)
     count = 0
     for k in range(m):
         i = hit_idx[k]
-        r = ranges[i] + noise[k]
+        r = np.float32(ranges[i] + noise[k])
         if r < min_range or r > max_range:
             continue
         out[i] = r
+        hit[i] = True
         kept[count] = i
         count += 1
     points_sensor = np.empty((count, 3), dtype=np.float32)
     points_world = np.empty((count, 3), dtype=np.float32)
+    point_labels = np.empty(count, dtype=np.uint8)
+    nx, ny = surface_labels.shape
     for c in range(count):
         i = kept[c]
         r = out[i]
         for j in range(3):
             points_sensor[c, j] = dirs_sensor[i, j] * r
             points_world[c, j] = origin[j] + dirs_world[i, j] * r
-    return out, points_sensor, points_world, kept[:count]
+        label = labels[i]
+        if label == TERRAIN_LABEL and nx > 0:
+            fi = min(
+                max(np.rint((np.float64(points_world[c, 0]) - surface_x0) / surface_res), 0.0),
+                nx - 1.0,
+            )
+            fj = min(
+                max(np.rint((np.float64(points_world[c, 1]) - surface_y0) / surface_res), 0.0),
+                ny - 1.0,
+            )
+            label = surface_labels[int(fi), int(fj)]
+        point_labels[c] = label
+        labels_out[i] = label
+    return out, hit, labels_out, points_sensor, points_world, point_labels
 
 
 def relabel_surface(labels: np.ndarray, points_world: np.ndarray, fn) -> np.ndarray:
@@ -482,6 +644,7 @@ class Lidar:
         self.min_range = float(min_range)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.convex = convex
+        self._convex = convex if convex is not None else ConvexParts([])
         self._dirs_sensor = pattern.directions_sensor().astype(np.float32)
 
     @staticmethod
@@ -502,65 +665,69 @@ class Lidar:
         quat_world = np.asarray(quat_world, dtype=np.float64)
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, quat_world)
-        dirs_world = self._dirs_sensor @ rot.reshape(3, 3).T.astype(np.float32)
-        n = len(dirs_world)
         rmax = self.pattern.max_range
-        origin32 = origin_world.astype(np.float32)
-        origins = np.broadcast_to(origin32, (n, 3))
-        ranges, labels, back, part = self.caster.cast_parts(
-            origins, dirs_world, np.full(n, rmax, np.float32)
+        dirs_world, origins, tmax = _beams_world(
+            self._dirs_sensor, rot.reshape(3, 3), origin_world, rmax
         )
+        n = len(dirs_world)
+        ranges, labels, back, part = self.caster.cast_parts(origins, dirs_world, tmax)
 
         # Porous surfaces: a beam entering one passes with the label's probability (one
-        # draw per entry) and goes on from the part's far side; a beam that finds itself
-        # inside (a back-face hit) always goes on. Only re-cast beams can meet another one.
-        active = np.flatnonzero(self.porosity[labels] > 0)  # only hits carry a porous label
+        # draw per porous hit) and goes on from the part's far side; a beam that finds
+        # itself inside (a back-face hit) always goes on. Only re-cast beams can meet
+        # another one.
+        convex = self._convex
+        active = _porous_hits(labels, self.porosity)
         for _ in range(MAX_PASSES):
             if len(active) == 0:
                 break
-            go = back[active].copy()
-            front = np.flatnonzero(~go)
-            go[front] = self.rng.random(len(front)) < self.porosity[labels[active[front]]]
-            idx = active[go]
+            idx, resume, origins2, dirs2, remaining = _pass_through(
+                active,
+                self.rng.random(len(active)),
+                ranges,
+                labels,
+                back,
+                part,
+                self.porosity,
+                dirs_world,
+                origin_world,
+                rmax,
+                convex.normals,
+                convex.offsets,
+                convex.start,
+                convex.end,
+            )
             if len(idx) == 0:
                 break
-            start = ranges[idx] + RESUME_EPS
-            if self.convex is not None:
-                convex = np.flatnonzero(part[idx] >= 0)
-                ci = idx[convex]
-                entry = origin_world + dirs_world[ci] * ranges[ci, None]
-                start[convex] += self.convex.exit_distance(part[ci], entry, dirs_world[ci])
-            o2 = origin32 + dirs_world[idx] * start[:, None].astype(np.float32)
-            remaining = np.maximum(rmax - start, 0.0).astype(np.float32)
-            d2, l2, b2, p2 = self.caster.cast_parts(o2, dirs_world[idx], remaining)
-            ranges[idx] = start + d2
-            labels[idx] = l2
-            back[idx] = b2
-            part[idx] = p2
-            active = idx[self.porosity[l2] > 0]
+            d2, l2, b2, p2 = self.caster.cast_parts(origins2, dirs2, remaining)
+            active = _merge_pass(
+                idx, resume, d2, l2, b2, p2, ranges, labels, back, part, self.porosity
+            )
 
-        hit = np.isfinite(ranges)
-        if self.dropout > 0:
-            hit &= self.rng.random(n) >= self.dropout
-        hit_idx = np.flatnonzero(hit)
-        noise = self.rng.standard_normal(len(hit_idx), dtype=np.float32) * np.float32(
-            self.range_noise
-        )
-        ranges, points_sensor, points_world, hit_idx = _finalize(
+        drop = self.rng.random(n) if self.dropout > 0 else ranges[:0]
+        hit_idx = _returns(ranges, drop, self.dropout)
+        noise = self.rng.standard_normal(len(hit_idx), dtype=np.float32)
+        noise *= np.float32(self.range_noise)
+        surface = self.caster.surface_label_fn
+        table = surface if isinstance(surface, SurfaceLabelMap) else _NO_SURFACE
+        ranges, hit, labels, points_sensor, points_world, point_labels = _finalize(
             ranges,
+            labels,
             hit_idx,
             noise,
             self._dirs_sensor,
             dirs_world,
-            origin32,
+            origins[0],
             self.min_range,
             rmax,
+            table.origin[0],
+            table.origin[1],
+            table.resolution,
+            table.labels,
         )
-        hit = np.zeros(n, dtype=bool)
-        hit[hit_idx] = True
-        point_labels = relabel_surface(labels[hit_idx], points_world, self.caster.surface_label_fn)
-        labels = np.zeros(n, dtype=np.uint8)
-        labels[hit_idx] = point_labels
+        if surface is not None and table is _NO_SURFACE:  # any other labelling callable
+            point_labels = relabel_surface(point_labels, points_world, surface)
+            labels[hit] = point_labels
         shape = self.pattern.shape
         return LidarScan(
             ranges=ranges.reshape(shape),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import mujoco
 import numba
@@ -30,6 +31,34 @@ from sim.config import (
 from sim.semantics import SemanticClass
 
 Disc = tuple[float, float, float]  # (x, y, radius), metres
+
+
+@dataclass(frozen=True)
+class SurfaceLabelMap:
+    """Labels painted on the terrain surface (mud, water): the nearest raster sample.
+
+    A callable ``f(x, y) -> labels``; its fields also let compiled kernels look labels up
+    without a Python call.
+
+    Attributes:
+        origin: World ``(x0, y0)`` of sample ``(0, 0)``, metres.
+        resolution: Sample spacing, metres.
+        labels: ``[nx, ny]`` uint8 label per sample, indexed ``[ix, iy]``.
+    """
+
+    origin: tuple[float, float]
+    resolution: float
+    labels: np.ndarray
+
+    def __call__(self, x, y) -> np.ndarray:
+        """uint8 label(s) of the sample nearest to world ``(x, y)`` (clamped to the raster)."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        shape = np.broadcast_shapes(x.shape, y.shape)
+        xs = np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
+        ys = np.ascontiguousarray(np.broadcast_to(y, shape)).ravel()
+        out = _nearest_label(xs, ys, self.origin[0], self.origin[1], self.resolution, self.labels)
+        return out.reshape(shape)
 
 
 class Terrain:
@@ -143,18 +172,15 @@ class Terrain:
         n = np.stack([-dzdx, -dzdy, np.ones_like(dzdx)], axis=-1)
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
+    @property
+    def label_map(self) -> SurfaceLabelMap:
+        """The surface labels as a callable raster (see :class:`SurfaceLabelMap`)."""
+        return SurfaceLabelMap(self.origin, self.resolution, self.surface_labels)
+
     def label_at(self, x, y) -> np.ndarray:
         """Surface label (uint8) of the nearest sample to world ``(x, y)`` (clamped to the
         field)."""
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        shape = np.broadcast_shapes(x.shape, y.shape)
-        xs = np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
-        ys = np.ascontiguousarray(np.broadcast_to(y, shape)).ravel()
-        out = _nearest_label(
-            xs, ys, self.origin[0], self.origin[1], self.resolution, self.surface_labels
-        )
-        return out.reshape(shape)
+        return self.label_map(x, y)
 
     def triangles(self) -> tuple[np.ndarray, np.ndarray]:
         """Triangle mesh of the surface with MuJoCo's split: ``(vertices [V,3], faces [F,3])``."""

@@ -149,7 +149,7 @@ class World:
             return self.ground_truth.caster
         if backend == "mujoco":
             return MujocoCaster(
-                self.model, self.data, LIDAR_GEOMGROUP, self.geom_labels, self.terrain.label_at
+                self.model, self.data, LIDAR_GEOMGROUP, self.geom_labels, self.terrain.label_map
             )
         raise ValueError(f"lidar.backend {backend!r} is not one of ['embree', 'mujoco']")
 

@@ -11,7 +11,10 @@ Prints Markdown tables. Run from the repository root::
    ``updateInnerOccupancy``) and to :class:`mapping.occupancy.VoxelGrid3D` at 0.2 m
    (500 x 500 x 50) and 0.5 m (200 x 200 x 20), side by side in this run.
 2. The full :class:`mapping.mapper.Mapper` update for VLP-16 scans (16 x 1800 beams,
-   -15..+15 deg) while the robot drives at 1 m/s with 10 Hz scans, per layer.
+   -15..+15 deg), per layer, with ``threads=1`` (one core) and ``threads=2`` (the
+   voxel layer on a second thread): scans of the synthetic scene while the robot drives
+   at 1 m/s, and real LiDAR scans of the default simulated world (``sim.World``) while
+   its robot drives at 0.8 m/s; 10 Hz.
 3. Map memory, and numba first-call compile time in fresh processes (cold and warm
    cache).
 """
@@ -151,22 +154,44 @@ def bench_octomap_vs_voxels(reps: int) -> list[str]:
 
 
 # ---------------------------------------------------------------------- 2. Mapper
-def bench_mapper(n_scans: int) -> tuple[list[str], list[tuple[str, int]]]:
+def synthetic_scans(n: int):
+    """VLP-16 scans of the ground-plane-and-boxes scene, the robot at 1 m/s, 10 Hz."""
     rng = np.random.default_rng(1)
     boxes = make_boxes(rng, n=60, extent=40.0)
     d = beam_directions(16, 1800, -15.0, 15.0)
-    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
-    mapper = Mapper.from_config(MapperConfig(), grid)
-    warmup = 3
-    per_layer: dict[str, list[float]] = {}
-    totals = []
-    n_rays = 0
-    for k in range(warmup + n_scans):
-        x = 0.1 * k  # 1 m/s at 10 Hz
+    for k in range(n):
+        x = 0.1 * k
         # robot base 0.165 m above the ground (the default base_height), sensor at 0.7 m
         pose = np.array([x, 0.3 * np.sin(0.05 * k), 0.165, 0.0, 0.0, 0.02 * k])
         origin = pose[:3] + np.array([0.0, 0.0, 0.535])
         pts, lab, hit = cast(origin, d, boxes, 50.0, rng)
+        yield pts, origin, lab, hit, pose
+
+
+def world_scans(n: int):
+    """VLP-16 scans (noise, porous bushes, labels) of the default simulated world while
+    the robot drives at 0.8 m/s, 10 Hz."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from sim.config import WorldConfig
+    from sim.world import World
+
+    world = World(WorldConfig())
+    for k in range(n):
+        world.step(0.8, 0.2 * np.sin(0.1 * k), 0.1)
+        scan = world.scan()
+        pts, hit = scan.beam_endpoints_world()
+        yield pts, scan.origin_world, scan.labels.ravel(), hit, world.robot_state().pose
+
+
+def bench_mapper(n_scans: int, source: str, threads: int) -> tuple[list[str], list]:
+    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
+    mapper = Mapper.from_config(MapperConfig(threads=threads), grid)
+    warmup = 3
+    per_layer: dict[str, list[float]] = {}
+    totals = []
+    n_rays = 0
+    scans = synthetic_scans if source == "synthetic" else world_scans
+    for k, (pts, origin, lab, hit, pose) in enumerate(scans(warmup + n_scans)):
         t = time.perf_counter()
         stats = mapper.update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
         dt = time.perf_counter() - t
@@ -175,12 +200,21 @@ def bench_mapper(n_scans: int) -> tuple[list[str], list[tuple[str, int]]]:
             n_rays = pts.shape[0]
             for name, v in stats.timings_s.items():
                 per_layer.setdefault(name, []).append(v)
+    mapper.close()
+    scene = (
+        "synthetic scene (ground plane + 60 boxes, 50 m), robot at 1 m/s"
+        if source == "synthetic"
+        else "the default simulated world, robot at 0.8 m/s"
+    )
     rows = [
-        f"### Mapper.update, VLP-16 scans ({n_rays} rays, 16 x 1800, 50 m), "
-        f"robot at 1 m/s, 10 Hz; {n_scans} scans after {warmup} warm-up",
+        f"### Mapper.update, {n_rays} VLP-16 rays (16 x 1800), {scene}, 10 Hz; "
+        f"threads={threads}; {n_scans} scans after {warmup} warm-up",
         "",
         "Default MapperConfig: 2D layers on a 500 x 500 grid at 0.2 m; voxels 0.5 m "
-        "240 x 240 x 16 (discretize).",
+        "240 x 240 x 16 (discretize)"
+        + (
+            "; voxels on a second thread, concurrently with the 2D layers." if threads == 2 else "."
+        ),
         "",
         "| stage | mean (ms) | median (ms) | max (ms) |",
         "|---|---|---|---|",
@@ -246,11 +280,14 @@ def main() -> None:
     args = parser.parse_args()
     reps = 1 if args.quick else 3
     rows3d, mem3d = bench_octomap_vs_voxels(reps)
-    rows_mapper, mem_mapper = bench_mapper(10 if args.quick else 40)
     print("\n".join(rows3d))
     print()
-    print("\n".join(rows_mapper))
-    print()
+    mem_mapper = []
+    for source in ("synthetic", "world"):
+        for threads in (1, 2):
+            rows_mapper, mem_mapper = bench_mapper(10 if args.quick else 40, source, threads)
+            print("\n".join(rows_mapper))
+            print()
     print("### Memory (bytes), bounded by each map's window")
     print()
     print("| map | bytes |")

@@ -39,6 +39,17 @@ def default_env_world() -> WorldConfig:
     return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=450))
 
 
+def default_env_mapper() -> MapperConfig:
+    """The env's default mapper: every 2D layer, without the 3D voxel layer.
+
+    The observation (occupancy, traversability, elevation, known mask) and the drivers
+    read only the 2D layers; pass ``mapper_config=MapperConfig()`` to build the 3D
+    semantic voxels (``env.unwrapped.maps.mapper.voxels``) as well.
+    """
+    config = MapperConfig()
+    return config.model_copy(update={"voxels": config.voxels.model_copy(update={"enabled": False})})
+
+
 def _release_memory() -> None:
     """Collect the previous episode's world and maps now, and hand freed heap back to the OS.
 
@@ -96,6 +107,8 @@ class OffRoadNavEnv(gym.Env):
     Observation modes: ``online`` (maps from ``mapping.Mapper`` and the LiDAR, default),
     ``ground_truth`` (privileged maps from the world's geometry, no LiDAR), ``lidar``
     (raw ranges; the env still maintains online maps for drivers that plan on them).
+    Online maps use ``mapper_config``, by default :func:`default_env_mapper` (every 2D
+    layer, no 3D voxels).
 
     ## Reward
     Every term is reported in ``info`` as ``reward_*`` (same keys from reset and step):
@@ -159,7 +172,7 @@ class OffRoadNavEnv(gym.Env):
         self.world_config = world_config if world_config is not None else default_env_world()
         self.observation_mode = observation_mode
         self.map_resolution = float(map_resolution)
-        self.mapper_config = mapper_config
+        self.mapper_config = mapper_config if mapper_config is not None else default_env_mapper()
         self.goal_distance = (float(goal_distance[0]), float(goal_distance[1]))
         self.goal_tolerance = float(goal_tolerance)
         self.control_dt = float(control_dt)

@@ -148,6 +148,9 @@ class MapperConfig(_Section):
 
     num_labels: int = Field(NUM_LABELS, ge=1, le=256)
     drop_labels: tuple[bool, ...] = DEFAULT_DROP
+    threads: int = Field(2, ge=1, le=2)
+    """1: the layers update one after another; 2: the 3D voxel layer updates on a second
+    thread while the 2D layers update (every kernel releases the GIL)."""
     occupancy: OccupancyConfig = OccupancyConfig()
     voxels: VoxelConfig = VoxelConfig()
     elevation: ElevationConfig = ElevationConfig()

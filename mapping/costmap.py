@@ -104,7 +104,7 @@ def inflate(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _update_kernel(
     changed, cost, lethal, unknown, base, inflation, costmap, nx, ny, off_i, off_j, off_cost, mark
 ):

@@ -33,7 +33,7 @@ from mapping.grid import GridSpec
 MAX_ABS_HEIGHT = 1.0e5
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fuse_kernel(
     points,
     origin,

@@ -31,7 +31,7 @@ OBSTACLE = 1
 OVERHEAD = 2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cone(zk, xk, yk, zq, xq, yq, tan_slope, inv_tan):
     """``zk`` lowered to the cone from ``(xq, yq, zq)`` if that is lower (squared-distance
     test first: one square root per improvement)."""
@@ -47,7 +47,7 @@ def _cone(zk, xk, yk, zq, xq, yq, tan_slope, inv_tan):
     return zk
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope):
     """Two raster passes over ``[x0, x1] x [y0, y1]``: lower each cell to the cones from
     its four already-visited neighbours (those before it in C order, then those after)."""
@@ -56,7 +56,7 @@ def _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope):
         _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s):
     """One raster pass of :func:`_chamfer` (``s = 1`` forward, ``-1`` backward)."""
     forward = s > 0
@@ -81,7 +81,7 @@ def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s):
             zeff[k] = zk
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _segment_kernel(
     points, hit, lower, cell, nx, ny, tan_slope, obstacle_height, clearance_height, cls, height
 ):

@@ -3,7 +3,9 @@
 Per scan (:meth:`Mapper.update`):
 
 1. validate the scan, drop NaN/inf rows and rows whose label is in the drop table;
-2. 3D voxels: scroll the robot-centric window to the robot, insert the scan;
+2. 3D voxels: scroll the robot-centric window to the robot, insert the scan (with
+   ``threads=2``, on a second thread while steps 3-8 run; its result is in before
+   :meth:`Mapper.update` returns);
 3. ground segmentation: height of each return above the local ground;
 4. 2D occupancy: obstacle returns occupied, ground returns free, beams free only where
    they run through the free band near the ground (see :mod:`mapping.occupancy`);
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,7 +40,7 @@ from mapping.semantic import SemanticGrid2D
 from mapping.traversability import TraversabilityMap
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _select_returns(
     points,
     origin,
@@ -139,6 +142,8 @@ class Mapper:
         ground_params: Ground segmentation parameters, used when the 2D occupancy layer
             is off (otherwise its own are used).
         max_range, min_range: Range limits, metres.
+        threads: 1, or 2 to update the voxel layer on a second thread, concurrently
+            with the 2D layers (same results either way).
     """
 
     def __init__(
@@ -157,7 +162,10 @@ class Mapper:
         ground_params: dict,
         max_range: float,
         min_range: float,
+        threads: int = 1,
     ):
+        if threads not in (1, 2):
+            raise ValueError(f"threads must be 1 or 2, got {threads!r}")
         if grid2d.ndim != 2:
             raise ValueError(f"grid2d must be 2D, got shape {grid2d.shape}")
         if traversability is not None and elevation is None:
@@ -180,6 +188,24 @@ class Mapper:
         self.min_range = float(min_range)
         self._occ_prev = np.full(grid2d.size, -1, dtype=np.int8)
         self._no_labels = np.zeros(0, np.int64)
+        self.threads = int(threads)
+        self._pool: ThreadPoolExecutor | None = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_pool"] = None  # threads are not copied or pickled; made again on use
+        return state
+
+    def close(self) -> None:
+        """Stop the worker thread (if any); the mapper stays usable."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def _insert_voxels(self, scan, pose) -> tuple[UpdateStats, float]:
+        t = time.perf_counter()
+        stats = self.voxels.insert_scan(scan, scan.origin_world, center_world=pose[:3])
+        return stats, time.perf_counter() - t
 
     # ------------------------------------------------------------------ factory
     @classmethod
@@ -276,6 +302,7 @@ class Mapper:
             ground_params=ground,
             max_range=occ.max_range,
             min_range=occ.min_range,
+            threads=cfg.threads,
         )
 
     # ------------------------------------------------------------------ update
@@ -326,15 +353,26 @@ class Mapper:
                 scan = scan.select(~drop)
         timings["validate"] = time.perf_counter() - t
 
-        if self.voxels is not None:
-            t = time.perf_counter()
-            stats.voxels = self.voxels.insert_scan(scan, scan.origin_world, center_world=pose[:3])
-            timings["voxels"] = time.perf_counter() - t
+        if self.voxels is None:
+            self._update_2d(scan, pose, stats, timings)
+        elif self.threads == 1 or (self.occupancy2d is None and self.elevation is None):
+            stats.voxels, timings["voxels"] = self._insert_voxels(scan, pose)
+            self._update_2d(scan, pose, stats, timings)
+        else:
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix="mapper-voxels")
+            job = self._pool.submit(self._insert_voxels, scan, pose)
+            try:
+                self._update_2d(scan, pose, stats, timings)
+            finally:
+                stats.voxels, timings["voxels"] = job.result()
+        stats.timings_s = timings
+        return stats
 
-        need_2d = self.occupancy2d is not None or self.elevation is not None
-        if not need_2d:
-            stats.timings_s = timings
-            return stats
+    def _update_2d(self, scan, pose, stats: MapperStats, timings: dict[str, float]) -> None:
+        """Steps 3-8 of :meth:`update` (every 2D layer), filling ``stats``/``timings``."""
+        if self.occupancy2d is None and self.elevation is None:
+            return
 
         t = time.perf_counter()
         if self.occupancy2d is not None:
@@ -413,8 +451,6 @@ class Mapper:
                 tr = self.traversability
                 self._costmap.update(changed, tr.cost, tr.lethal, tr.unknown)
                 timings["costmap"] = time.perf_counter() - t
-        stats.timings_s = timings
-        return stats
 
     # ------------------------------------------------------------------ read-out
     def costmap(self) -> np.ndarray:

@@ -64,7 +64,7 @@ from mapping.semantic import (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _state_changes(logodds, stamp, l_occ, prev, cells):
     """Flat indices among ``cells`` where the state (-1/0/1) differs from ``prev``;
     updates ``prev``."""

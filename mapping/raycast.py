@@ -30,7 +30,7 @@ STAT_ENDPOINT_OUTSIDE = 7  # hits whose endpoint lies outside the grid
 N_STATS = 8
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _clip_axis(g0, d, inv_d, n, t0, t1):
     """Narrow ``[t0, t1]`` to where ``g0 + t*d`` lies in ``[0, n)`` along one axis."""
     if d == 0.0:
@@ -44,7 +44,7 @@ def _clip_axis(g0, d, inv_d, n, t0, t1):
     return max(t0, ta), min(t1, tb)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _axis_setup(g0, d, inv_d, cs, ce, stride):
     """Step, first crossing, crossing spacing and step count along one axis."""
     if d > 0.0:
@@ -68,7 +68,7 @@ def _axis_setup(g0, d, inv_d, cs, ce, stride):
     return step, tmax, tdel, r
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _cell(v, n):
     c = int(np.floor(v))
     if c < 0:
@@ -78,7 +78,7 @@ def _cell(v, n):
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def traverse_update(
     logodds,
     stamp,
@@ -202,7 +202,7 @@ def traverse_update(
     return n_updated
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _set_cell(logodds, stamp, scan_id, idx, delta, lmin, lmax, l_occ, changed):
     """Once-per-scan log-odds update of a 2D cell; appends it to ``changed`` (length in
     ``changed[-1]``) when its state (-1 unknown, 0 free, 1 occupied) flips."""
@@ -218,7 +218,7 @@ def _set_cell(logodds, stamp, scan_id, idx, delta, lmin, lmax, l_occ, changed):
         changed[-1] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def traverse_update_2d(
     logodds,
     stamp,
@@ -287,7 +287,7 @@ def traverse_update_2d(
     return n_updated
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def traverse_band_2d(
     logodds,
     stamp,
@@ -382,7 +382,7 @@ def traverse_band_2d(
 BLOCK = 8
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_beam_2d(
     logodds,
     stamp,
@@ -519,7 +519,7 @@ def band_beam_2d(
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def point_cell(g, shape, strides, ndim):
     """Flat index of the cell containing grid-coordinate point ``g``, or -1 if outside."""
     idx = 0
@@ -531,7 +531,7 @@ def point_cell(g, shape, strides, ndim):
     return idx
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def insert_scan_kernel(
     logodds,
     stamp,
@@ -651,7 +651,7 @@ def insert_scan_kernel(
     return stats
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _free_update(logodds, stamp, scan_id, idx, delta, lmin, lmax):
     if stamp[idx] == scan_id:
         return 0
@@ -661,7 +661,7 @@ def _free_update(logodds, stamp, scan_id, idx, delta, lmin, lmax):
     return 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def insert_scan_2d_kernel(
     logodds,
     stamp,
@@ -1014,7 +1014,7 @@ def insert_scan_2d_kernel(
     return stats
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def discretize_points(points, hit, lower, resolution):
     """OctoMap's ``discretize``: one point per distinct cell, moved to the cell centre.
 
@@ -1076,7 +1076,7 @@ def discretize_points(points, hit, lower, resolution):
     return out[:m].copy(), out_hit[:m].copy(), rows[:m].copy()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def discretize_scan_3d(
     points,
     hit,
@@ -1096,10 +1096,11 @@ def discretize_scan_3d(
     """:func:`discretize_points` for a 3D window, with the label counting in the same pass.
 
     The same points are kept as by :func:`discretize_points` (first row per lattice
-    cell), but cells inside the window are de-duplicated with ``mark`` (``[cells]``
-    uint8, ``== scan_id`` once taken) instead of the hash. With ``count``, every return
-    inside ``(min_range, max_range]`` whose cell lies in the window adds its label to
-    ``counts`` (as :func:`count_labels_kernel`).
+    cell), except that no-return rows (``hit`` False) are first pulled in to
+    ``max_range`` (where their beams end), and cells inside the window are de-duplicated
+    with ``mark`` (``[cells]`` uint8, ``== scan_id`` once taken) instead of the hash.
+    With ``count``, every return inside ``(min_range, max_range]`` whose cell lies in
+    the window adds its label to ``counts`` (as :func:`count_labels_kernel`).
 
     Returns:
         ``(centres [M, 3], hit [M])``.
@@ -1112,6 +1113,20 @@ def discretize_scan_3d(
     outside = np.empty(n, np.int64)
     keep = np.zeros(n, np.bool_)
     n_out = 0
+    # no-returns end at max range: they are keyed (and cast) there
+    points = points.copy()
+    for i in range(n):
+        if hit[i]:
+            continue
+        dx = points[i, 0] - origin[0]
+        dy = points[i, 1] - origin[1]
+        dz = points[i, 2] - origin[2]
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if r > max_range:
+            s = max_range / r
+            points[i, 0] = origin[0] + dx * s
+            points[i, 1] = origin[1] + dy * s
+            points[i, 2] = origin[2] + dz * s
     for i in range(n):
         gx = np.floor((points[i, 0] - lower[0]) * inv)
         gy = np.floor((points[i, 1] - lower[1]) * inv)
@@ -1164,7 +1179,7 @@ def discretize_scan_3d(
     return out[:m], out_hit[:m]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def count_labels_kernel(
     points, hit, labels, origin, min_range, max_range, lower, resolution, shape, strides, counts
 ):

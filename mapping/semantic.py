@@ -23,7 +23,7 @@ ORAD_FORWARD_MIN = 0.0
 ORAD_Z_MIN = -3.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def accumulate_labels(counts, flat_index, labels):
     """Add one return per row to ``counts[flat_index[i], labels[i]]`` (rows with index < 0
     are skipped), halving a cell's counts before one would overflow."""
@@ -39,7 +39,7 @@ def accumulate_labels(counts, flat_index, labels):
         counts[k, lab] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _insert_2d_kernel(points, labels, lower, resolution, nx, ny, counts, label, stamp, scan_id):
     n = points.shape[0]
     nc = counts.shape[1]

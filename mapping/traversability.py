@@ -56,7 +56,7 @@ from mapping.grid import GridSpec
 from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _recompute_kernel(
     touched,
     n_window,

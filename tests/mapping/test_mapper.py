@@ -263,3 +263,38 @@ def test_incremental_layers_match_full_recompute(lidar):
     cm = Costmap2D(GRID)
     cm.update(np.arange(GRID.size), full.cost, full.lethal, full.unknown)
     np.testing.assert_array_equal(m.costmap(), cm.costmap)
+
+
+def test_voxels_on_a_second_thread_give_the_same_maps(lidar):
+    import copy
+    import pickle
+
+    rng = np.random.default_rng(3)
+    boxes = field_boxes(rng, 2.0, -1.0, lidar.ROCK, n=5)
+    data = small_config().model_dump()
+    mappers = [
+        Mapper.from_config(MapperConfig.model_validate({**data, "threads": t}), GRID)
+        for t in (1, 2)
+    ]
+    assert [m.threads for m in mappers] == [1, 2]
+    scans = list(scan_sequence(lidar, boxes, n=4))
+    for pts, lab, hit, origin in scans[:2]:
+        s1, s2 = (m.update(pts, origin, labels=lab, hit=hit) for m in mappers)
+        assert s1.voxels == s2.voxels and s1.occupancy2d == s2.occupancy2d
+        assert "voxels" in s2.timings_s
+    # a threaded mapper copies and pickles (its thread is made again on use)
+    mappers += [copy.deepcopy(mappers[1]), pickle.loads(pickle.dumps(mappers[1]))]
+    for pts, lab, hit, origin in scans[2:]:
+        for m in mappers:
+            m.update(pts, origin, labels=lab, hit=hit)
+    ref = mappers[0]
+    for m in mappers[1:]:
+        np.testing.assert_array_equal(m.voxels.logodds, ref.voxels.logodds)
+        np.testing.assert_array_equal(
+            m.voxels.to_orad(np.zeros(4)), ref.voxels.to_orad(np.zeros(4))
+        )
+        np.testing.assert_array_equal(m.occupancy2d.logodds, ref.occupancy2d.logodds)
+        np.testing.assert_array_equal(m.costmap(), ref.costmap())
+        m.close()
+    with pytest.raises(ValueError, match="threads"):
+        MapperConfig(threads=3)

@@ -195,6 +195,20 @@ def test_discretize_casts_one_beam_per_end_voxel():
     assert st_.points_in == 3 and st_.hits == 1 and st_.occupied_updates == 1
 
 
+def test_discretize_keys_no_returns_at_max_range():
+    # two no-returns along one beam, placed past max range at different distances: both
+    # end at max range, so they are one beam, cast to that voxel's centre
+    origin = np.array([0.1, 0.1, 0.1])
+    far = np.array([[14.0, 0.1, 0.1], [19.0, 0.1, 0.1]])
+    a = voxels(discretize=True, max_range=4.0)
+    st_ = a.insert_scan(far, origin, hit=np.array([False, False]))
+    assert st_.no_returns == 1 and st_.occupied_updates == 0
+    b = voxels(discretize=False, max_range=4.0)
+    end = a.spec.index_to_world(a.spec.world_to_index(origin + [4.0, 0.0, 0.0])[0])
+    b.insert_scan(end[None], origin, hit=np.array([False]))
+    np.testing.assert_array_equal(a.state(), b.state())
+
+
 @given(
     arrays(
         np.float64,

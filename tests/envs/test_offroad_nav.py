@@ -29,6 +29,22 @@ def test_registered_ids_and_time_limit():
     assert truncated == [False, False, True]
 
 
+def test_default_mapper_skips_the_voxels_a_given_config_builds_them():
+    from mapping.config import MapperConfig
+
+    env = OffRoadNavEnv(**SMALL_KW)
+    env.reset(seed=2)
+    env.step(np.array([0.5, 0.0], np.float32))
+    mapper = env.maps.mapper
+    assert mapper.voxels is None and mapper.occupancy2d is not None
+    assert mapper.traversability is not None and env.maps.last_stats.voxels is None
+    env = OffRoadNavEnv(**SMALL_KW, mapper_config=MapperConfig())
+    env.reset(seed=2)
+    env.step(np.array([0.5, 0.0], np.float32))
+    assert env.maps.last_stats.voxels.occupied_updates > 0
+    assert env.maps.mapper.voxels.to_orad(np.zeros(4)).shape[0] > 0
+
+
 def test_observation_layout_and_reward_keys():
     env = OffRoadNavEnv(**SMALL_KW)
     obs, info = env.reset(seed=3)

@@ -20,11 +20,13 @@ DIGEST_SCRIPT = textwrap.dedent(
     import hashlib, json, sys
     import numpy as np
     from envs.offroad_nav import OffRoadNavEnv
+    from mapping.config import MapperConfig
     from sim.config import WorldConfig
 
     kw = json.loads(sys.argv[1])
     kw["world_config"] = WorldConfig.model_validate(kw["world_config"])
-    env = OffRoadNavEnv(**kw)
+    # every layer, the 3D voxels on their own thread
+    env = OffRoadNavEnv(**kw, mapper_config=MapperConfig(threads=2))
     h = {k: hashlib.sha256() for k in ("obs", "maps", "qpos", "rewards")}
     obs, _ = env.reset(seed=5)
     actions = np.random.default_rng(1).uniform(-1, 1, (25, 2)).astype(np.float32)

@@ -56,6 +56,44 @@ from mapping.grid import GridSpec
 from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _grade(fit, s_val, r_val, h_val, lab, occ_k, cost_lut, lethal_lut, passable_lut, crit, w):
+    """``(cost, lethal, unknown)`` of a cell from its geometry (plane fit found, slope,
+    roughness, step), majority label and occupancy state."""
+    has_lab = lab >= 0 and lab < cost_lut.shape[0]
+    passable = has_lab and passable_lut[lab]
+    occupied = occ_k == 1 and not passable
+    is_lethal = occupied or (has_lab and lethal_lut[lab])
+    wsum = 0.0
+    tsum = 0.0
+    if fit:
+        ts = 1.0 - s_val / crit[0]
+        tr = 1.0 - r_val / crit[1]
+        if ts <= 0.0 or tr <= 0.0:
+            is_lethal = True
+        wsum += w[0] + w[1]
+        tsum += w[0] * max(ts, 0.0) + w[1] * max(tr, 0.0)
+        if not passable:
+            th = 1.0 - h_val / crit[2]
+            if th <= 0.0:
+                is_lethal = True
+            wsum += w[2]
+            tsum += w[2] * max(th, 0.0)
+    if has_lab:
+        wsum += w[3]
+        tsum += w[3] * (1.0 - min(max(cost_lut[lab], 0.0), 1.0))
+    is_unknown = not (fit or has_lab or occupied)
+    if is_lethal or is_unknown or wsum <= 0.0:
+        c_val = 1.0
+    else:
+        c_val = 1.0 - tsum / wsum
+        if has_lab:
+            # the semantic cost is a floor: geometry never dilutes it
+            c_val = max(c_val, cost_lut[lab])
+        c_val = min(max(c_val, 0.0), 1.0)
+    return c_val, is_lethal, is_unknown
+
+
 @njit(cache=True, nogil=True)
 def _recompute_kernel(
     touched,
@@ -81,6 +119,7 @@ def _recompute_kernel(
     cost,
     lethal,
     unknown,
+    fitted,
     done,
     done_id,
     changed,
@@ -88,17 +127,16 @@ def _recompute_kernel(
     rd = max(rs, rh)
     n_changed = 0
     n_recomputed = 0
-    nlab = cost_lut.shape[0]
     # 1. mark the cells to recompute, and the span of marked cells on each row
     row_lo = np.full(nx, ny, np.int64)
     row_hi = np.full(nx, -1, np.int64)
-    for t in range(touched.shape[0]):
+    # an elevation change reaches every window holding the cell (geometry and cost
+    # recomputed); an occupancy or label change only the cell's cost (step 3)
+    for t in range(n_window):
         k0 = touched[t]
         i0 = k0 // ny
         j0 = k0 % ny
-        # an elevation change reaches every window holding the cell; an occupancy or
-        # label change only the cell itself
-        r = rd if t < n_window else 0
+        r = rd
         ja = max(j0 - r, 0)
         jb = min(j0 + r + 1, ny) - 1
         for i in range(max(i0 - r, 0), min(i0 + r + 1, nx)):
@@ -255,38 +293,14 @@ def _recompute_kernel(
                     h_val = max(zhi - zc, zc - zlo)
                 else:
                     h_val = zhi - zlo
-                lab = label[k]
-                has_lab = lab >= 0 and lab < nlab
-                passable = has_lab and passable_lut[lab]
-                occupied = occ[k] == 1 and not passable
-                is_lethal = occupied or (has_lab and lethal_lut[lab])
-                wsum = 0.0
-                tsum = 0.0
-                if fit:
-                    ts = 1.0 - s_val / crit[0]
-                    tr = 1.0 - r_val / crit[1]
-                    if ts <= 0.0 or tr <= 0.0:
-                        is_lethal = True
-                    wsum += weights[0] + weights[1]
-                    tsum += weights[0] * max(ts, 0.0) + weights[1] * max(tr, 0.0)
-                    if not passable:
-                        th = 1.0 - h_val / crit[2]
-                        if th <= 0.0:
-                            is_lethal = True
-                        wsum += weights[2]
-                        tsum += weights[2] * max(th, 0.0)
-                if has_lab:
-                    wsum += weights[3]
-                    tsum += weights[3] * (1.0 - min(max(cost_lut[lab], 0.0), 1.0))
-                is_unknown = not (fit or has_lab or occupied)
-                if is_lethal or is_unknown or wsum <= 0.0:
-                    c_val = 1.0
-                else:
-                    c_val = 1.0 - tsum / wsum
-                    if has_lab:
-                        # the semantic cost is a floor: geometry never dilutes it
-                        c_val = max(c_val, cost_lut[lab])
-                    c_val = min(max(c_val, 0.0), 1.0)
+                # stored in float32; graded from the stored values, as in step 3
+                s32 = np.float32(s_val)
+                r32 = np.float32(r_val)
+                h32 = np.float32(h_val)
+                c_val, is_lethal, is_unknown = _grade(
+                    fit, np.float64(s32), np.float64(r32), np.float64(h32), label[k], occ[k],
+                    cost_lut, lethal_lut, passable_lut, crit, weights,
+                )  # fmt: skip
                 # report a change only when it shows in the graded (Nav2) cost
                 if (
                     lethal[k] != is_lethal
@@ -295,12 +309,35 @@ def _recompute_kernel(
                 ):
                     changed[n_changed] = k
                     n_changed += 1
-                slope[k] = s_val
-                rough[k] = r_val
-                step[k] = h_val
+                fitted[k] = fit
+                slope[k] = s32
+                rough[k] = r32
+                step[k] = h32
                 cost[k] = c_val
                 lethal[k] = is_lethal
                 unknown[k] = is_unknown
+    # 3. cells whose occupancy or label changed, outside every recomputed window: their
+    # geometry stands, only the cost is graded again
+    for t in range(n_window, touched.shape[0]):
+        k = touched[t]
+        if done[k] == done_id:
+            continue
+        done[k] = done_id
+        n_recomputed += 1
+        c_val, is_lethal, is_unknown = _grade(
+            fitted[k], np.float64(slope[k]), np.float64(rough[k]), np.float64(step[k]),
+            label[k], occ[k], cost_lut, lethal_lut, passable_lut, crit, weights,
+        )  # fmt: skip
+        if (
+            lethal[k] != is_lethal
+            or unknown[k] != is_unknown
+            or round(cost[k] * 252.0) != round(c_val * 252.0)
+        ):
+            changed[n_changed] = k
+            n_changed += 1
+        cost[k] = c_val
+        lethal[k] = is_lethal
+        unknown[k] = is_unknown
     return n_changed, n_recomputed
 
 
@@ -378,6 +415,7 @@ class TraversabilityMap:
         self._cost = np.ones(n, dtype=np.float32)
         self._lethal = np.zeros(n, dtype=np.bool_)
         self._unknown = np.ones(n, dtype=np.bool_)
+        self._fitted = np.zeros(n, dtype=np.bool_)  # the plane fit succeeded
         self._done = np.zeros(n, dtype=np.uint32)
         self._changed = np.empty(n, dtype=np.int64)
         self._done_id = 0
@@ -464,6 +502,7 @@ class TraversabilityMap:
             self._cost,
             self._lethal,
             self._unknown,
+            self._fitted,
             self._done,
             np.uint32(self._done_id),
             changed,
@@ -520,6 +559,7 @@ class TraversabilityMap:
         self._cost[:] = 1
         self._lethal[:] = False
         self._unknown[:] = True
+        self._fitted[:] = False
 
     @property
     def nbytes(self) -> int:
@@ -534,6 +574,7 @@ class TraversabilityMap:
                     self._cost,
                     self._lethal,
                     self._unknown,
+                    self._fitted,
                     self._done,
                     self._changed,
                 )

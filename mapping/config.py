@@ -74,7 +74,11 @@ class VoxelConfig(_Section):
     shape: tuple[int, int, int] = (240, 240, 16)
     z_below: float = Field(3.0, ge=0.0, allow_inf_nan=False)
     discretize: bool = True
-    scroll_threshold: float = Field(1.0, ge=0.0, allow_inf_nan=False)
+    scroll_threshold: float = Field(4.0, ge=0.0, allow_inf_nan=False)
+    """Metres the robot may move off the window centre before the window scrolls. The
+    default window reaches 60 m from its centre and beams 50 m (``occupancy.max_range``),
+    so every beam stays inside while the ~14 MB window moves a quarter as often as at
+    1 m."""
     traversable: tuple[bool, ...] = DEFAULT_TRAVERSABLE
 
     @field_validator("shape")

@@ -466,6 +466,7 @@ class AStarPlanner:
         self.snap_radius = float(snap_radius)
         self._work: tuple | None = None
         self._jps_work: tuple | None = None
+        self._heap_work: tuple | None = None
         self._jps_heap_cap: int | None = None  # initial JPS open-list capacity (None: auto)
 
     @property
@@ -505,6 +506,16 @@ class AStarPlanner:
             self._work = (shape, np.empty(size, np.uint8), np.empty(size, np.float64))
             self._jps_work = None
         return self._work[1:]
+
+    def _heap_buffers(self, cap: int):
+        """Entry pool of the graded kernel's radix heap, kept across calls (any content)."""
+        if self._heap_work is None or self._heap_work[0].size < cap:
+            self._heap_work = (
+                np.empty(cap, np.int64),
+                np.empty(cap, np.int32),
+                np.empty(cap, np.int32),
+            )
+        return self._heap_work
 
     def _jps_buffers(self, heap_cap: int):
         """(parent, heap keys, heap cells, heap links) of the JPS kernel, reused."""
@@ -583,6 +594,7 @@ class AStarPlanner:
             # Lazy deletion pushes at most 8 entries per cell; start smaller, rerun if needed.
             n = nx * ny
             for cap in (2 * n + 16, 8 * n + 16):
+                hkey, hnode, hnext = self._heap_buffers(cap)
                 status, total, expansions, path = _astar_graded(
                     cost,
                     passable,
@@ -594,9 +606,9 @@ class AStarPlanner:
                     self.corner_cutting,
                     step,
                     g,
-                    np.empty(cap, np.int64),
-                    np.empty(cap, np.int32),
-                    np.empty(cap, np.int32),
+                    hkey,
+                    hnode,
+                    hnext,
                 )
                 if status >= 0:
                     break

@@ -124,6 +124,7 @@ class GroundTruthMaps(_Costmaps):
         return (
             self._logodds,
             self._known,
+            self._known,
             self._cost,
             self._lethal,
             self._unknown,
@@ -152,10 +153,11 @@ class OnlineMaps(_Costmaps):
         self.last_stats = None
         self._init_costmaps(config)
 
-    def update(self, world, scan) -> None:
-        """Fuse one scan (world frame) taken at the current robot pose."""
+    def update(self, world, scan, state=None) -> None:
+        """Fuse one scan (world frame) taken at the current robot pose (``state``: the
+        world's current :meth:`robot_state`, if the caller has it)."""
         points, hit = scan.beam_endpoints_world()
-        state = world.robot_state()
+        state = world.robot_state() if state is None else state
         self.last_stats = self.mapper.update(
             points, scan.origin_world, labels=scan.labels.ravel(), hit=hit, robot_pose=state.pose
         )
@@ -180,14 +182,16 @@ class OnlineMaps(_Costmaps):
     def observation_layers(self) -> tuple[np.ndarray, ...]:
         m = self.mapper
         t = m.traversability
+        count = m.elevation.count  # > 0: has data (no full-grid masks per step)
         return (
             m.occupancy2d.logodds,
-            self.known(),
+            m.occupancy2d.observed_flags,
+            count,
             t.cost,
             t.lethal,
             t.unknown,
             m.elevation.mean,
-            m.elevation.valid,
+            count,
         )
 
     def _occupied_known(self):

@@ -36,8 +36,9 @@ class MapLayers(Protocol):
 
     grid: GridSpec
 
-    # (occupancy log-odds, known, cost, lethal, cost unknown, elevation, elevation valid),
-    # each [nx, ny]: the arrays the egocentric crop samples (views, not copies).
+    # (occupancy log-odds, known_a, known_b, cost, lethal, cost unknown, elevation,
+    # elevation valid), each [nx, ny]: the arrays the egocentric crop samples (views, not
+    # copies). Masks read nonzero as true; a cell is known where known_a or known_b is.
     def observation_layers(self) -> tuple[np.ndarray, ...]: ...
 
     def occupancy(self) -> np.ndarray: ...  # [nx, ny] float probability, 0.5 unknown
@@ -115,7 +116,8 @@ def _ego_crop(
     y0,
     res,
     logodds,
-    known,
+    known_a,
+    known_b,
     cost,
     lethal,
     cost_unknown,
@@ -140,7 +142,7 @@ def _ego_crop(
             if inside:
                 i = int(fi)
                 j = int(fj)
-            if not inside or not known[i, j]:
+            if not inside or not (known_a[i, j] or known_b[i, j]):
                 out[0, r, k] = 128
                 out[1, r, k] = 128
                 out[2, r, k] = 128

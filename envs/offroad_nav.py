@@ -258,8 +258,8 @@ class OffRoadNavEnv(gym.Env):
             self.maps = OnlineMaps(self.world, self.map_resolution, self.mapper_config)
         self.path_world = None
         self._steps = 0
-        self._sense()
         state = self.world.robot_state()
+        self._sense(state)
         self._prev_distance = self._distance(state)
         info = self._info(state, dict.fromkeys(REWARD_KEYS, 0.0), success=False)
         return self._observe(state), info
@@ -284,8 +284,8 @@ class OffRoadNavEnv(gym.Env):
             obs = self._observe(state) if state is not None else self._blank_observation()
             return obs, 0.0, False, True, info
 
-        self._sense()
         state = self.world.robot_state()
+        self._sense(state)
         distance = self._distance(state)
         success = distance <= self.goal_tolerance
         off_map = not self.maps.grid.contains(state.position[:2])
@@ -324,12 +324,12 @@ class OffRoadNavEnv(gym.Env):
             f"no world with a reachable goal in {self.max_world_tries} tries: {reasons}"
         )
 
-    def _sense(self) -> None:
+    def _sense(self, state=None) -> None:
         if self.observation_mode == "ground_truth":
             self._last_scan = None
             return
         self._last_scan = self.world.scan()
-        self.maps.update(self.world, self._last_scan)
+        self.maps.update(self.world, self._last_scan, state)
 
     def _distance(self, state) -> float:
         return float(np.hypot(*(state.position[:2] - self.goal)))

@@ -209,6 +209,14 @@ class _LogOddsGrid:
         """Occupancy probability per cell, float32 (0.5 where unknown)."""
         return (1.0 / (1.0 + np.exp(-self._logodds))).astype(np.float32).reshape(self._spec.shape)
 
+    @property
+    def observed_flags(self) -> np.ndarray:
+        """uint8 per cell, nonzero where observed (read-only view; ``known()`` without
+        the copy)."""
+        v = self._stamp.reshape(self._spec.shape).view()
+        v.flags.writeable = False
+        return v
+
     def known(self) -> np.ndarray:
         """Bool mask of cells observed at least once."""
         return (self._stamp != 0).reshape(self._spec.shape)

@@ -56,44 +56,6 @@ from mapping.grid import GridSpec
 from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _grade(fit, s_val, r_val, h_val, lab, occ_k, cost_lut, lethal_lut, passable_lut, crit, w):
-    """``(cost, lethal, unknown)`` of a cell from its geometry (plane fit found, slope,
-    roughness, step), majority label and occupancy state."""
-    has_lab = lab >= 0 and lab < cost_lut.shape[0]
-    passable = has_lab and passable_lut[lab]
-    occupied = occ_k == 1 and not passable
-    is_lethal = occupied or (has_lab and lethal_lut[lab])
-    wsum = 0.0
-    tsum = 0.0
-    if fit:
-        ts = 1.0 - s_val / crit[0]
-        tr = 1.0 - r_val / crit[1]
-        if ts <= 0.0 or tr <= 0.0:
-            is_lethal = True
-        wsum += w[0] + w[1]
-        tsum += w[0] * max(ts, 0.0) + w[1] * max(tr, 0.0)
-        if not passable:
-            th = 1.0 - h_val / crit[2]
-            if th <= 0.0:
-                is_lethal = True
-            wsum += w[2]
-            tsum += w[2] * max(th, 0.0)
-    if has_lab:
-        wsum += w[3]
-        tsum += w[3] * (1.0 - min(max(cost_lut[lab], 0.0), 1.0))
-    is_unknown = not (fit or has_lab or occupied)
-    if is_lethal or is_unknown or wsum <= 0.0:
-        c_val = 1.0
-    else:
-        c_val = 1.0 - tsum / wsum
-        if has_lab:
-            # the semantic cost is a floor: geometry never dilutes it
-            c_val = max(c_val, cost_lut[lab])
-        c_val = min(max(c_val, 0.0), 1.0)
-    return c_val, is_lethal, is_unknown
-
-
 @njit(cache=True, nogil=True)
 def _recompute_kernel(
     touched,
@@ -123,10 +85,12 @@ def _recompute_kernel(
     done,
     done_id,
     changed,
+    grade,
 ):
     rd = max(rs, rh)
     n_changed = 0
-    n_recomputed = 0
+    nlab = cost_lut.shape[0]
+    n_grade = 0  # cells queued in ``grade`` (scratch) for step 4
     # 1. mark the cells to recompute, and the span of marked cells on each row
     row_lo = np.full(nx, ny, np.int64)
     row_hi = np.full(nx, -1, np.int64)
@@ -208,7 +172,6 @@ def _recompute_kernel(
                 c_hi[c] = hi_b
             for jc in range(ja, jb + 1):
                 k = i * ny + jc
-                n_recomputed += 1
                 ni = 0
                 ia = 0
                 ib = 0
@@ -293,41 +256,60 @@ def _recompute_kernel(
                     h_val = max(zhi - zc, zc - zlo)
                 else:
                     h_val = zhi - zlo
-                # stored in float32; graded from the stored values, as in step 3
-                s32 = np.float32(s_val)
-                r32 = np.float32(r_val)
-                h32 = np.float32(h_val)
-                c_val, is_lethal, is_unknown = _grade(
-                    fit, np.float64(s32), np.float64(r32), np.float64(h32), label[k], occ[k],
-                    cost_lut, lethal_lut, passable_lut, crit, weights,
-                )  # fmt: skip
-                # report a change only when it shows in the graded (Nav2) cost
-                if (
-                    lethal[k] != is_lethal
-                    or unknown[k] != is_unknown
-                    or round(cost[k] * 252.0) != round(c_val * 252.0)
-                ):
-                    changed[n_changed] = k
-                    n_changed += 1
                 fitted[k] = fit
-                slope[k] = s32
-                rough[k] = r32
-                step[k] = h32
-                cost[k] = c_val
-                lethal[k] = is_lethal
-                unknown[k] = is_unknown
+                slope[k] = s_val
+                rough[k] = r_val
+                step[k] = h_val
+                grade[n_grade] = k
+                n_grade += 1
     # 3. cells whose occupancy or label changed, outside every recomputed window: their
-    # geometry stands, only the cost is graded again
+    # geometry stands, only their cost is graded again
     for t in range(n_window, touched.shape[0]):
         k = touched[t]
-        if done[k] == done_id:
-            continue
-        done[k] = done_id
-        n_recomputed += 1
-        c_val, is_lethal, is_unknown = _grade(
-            fitted[k], np.float64(slope[k]), np.float64(rough[k]), np.float64(step[k]),
-            label[k], occ[k], cost_lut, lethal_lut, passable_lut, crit, weights,
-        )  # fmt: skip
+        if done[k] != done_id:
+            done[k] = done_id
+            grade[n_grade] = k
+            n_grade += 1
+    # 4. grade: cost, lethal and unknown from the (stored) geometry, label and occupancy
+    for q in range(n_grade):
+        k = grade[q]
+        fit = fitted[k]
+        s_val = np.float64(slope[k])
+        r_val = np.float64(rough[k])
+        h_val = np.float64(step[k])
+        lab = label[k]
+        has_lab = lab >= 0 and lab < nlab
+        passable = has_lab and passable_lut[lab]
+        occupied = occ[k] == 1 and not passable
+        is_lethal = occupied or (has_lab and lethal_lut[lab])
+        wsum = 0.0
+        tsum = 0.0
+        if fit:
+            ts = 1.0 - s_val / crit[0]
+            tr = 1.0 - r_val / crit[1]
+            if ts <= 0.0 or tr <= 0.0:
+                is_lethal = True
+            wsum += weights[0] + weights[1]
+            tsum += weights[0] * max(ts, 0.0) + weights[1] * max(tr, 0.0)
+            if not passable:
+                th = 1.0 - h_val / crit[2]
+                if th <= 0.0:
+                    is_lethal = True
+                wsum += weights[2]
+                tsum += weights[2] * max(th, 0.0)
+        if has_lab:
+            wsum += weights[3]
+            tsum += weights[3] * (1.0 - min(max(cost_lut[lab], 0.0), 1.0))
+        is_unknown = not (fit or has_lab or occupied)
+        if is_lethal or is_unknown or wsum <= 0.0:
+            c_val = 1.0
+        else:
+            c_val = 1.0 - tsum / wsum
+            if has_lab:
+                # the semantic cost is a floor: geometry never dilutes it
+                c_val = max(c_val, cost_lut[lab])
+            c_val = min(max(c_val, 0.0), 1.0)
+        # report a change only when it shows in the graded (Nav2) cost
         if (
             lethal[k] != is_lethal
             or unknown[k] != is_unknown
@@ -338,7 +320,7 @@ def _recompute_kernel(
         cost[k] = c_val
         lethal[k] = is_lethal
         unknown[k] = is_unknown
-    return n_changed, n_recomputed
+    return n_changed, n_grade
 
 
 class TraversabilityMap:
@@ -418,6 +400,7 @@ class TraversabilityMap:
         self._fitted = np.zeros(n, dtype=np.bool_)  # the plane fit succeeded
         self._done = np.zeros(n, dtype=np.uint32)
         self._changed = np.empty(n, dtype=np.int64)
+        self._grade = np.empty(n, dtype=np.int64)
         self._done_id = 0
         self.last_recomputed = 0
 
@@ -506,6 +489,7 @@ class TraversabilityMap:
             self._done,
             np.uint32(self._done_id),
             changed,
+            self._grade,
         )
         self.last_recomputed = int(n_rec)
         return changed[:n_changed].copy()
@@ -577,6 +561,7 @@ class TraversabilityMap:
                     self._fitted,
                     self._done,
                     self._changed,
+                    self._grade,
                 )
             )
         )

@@ -170,6 +170,11 @@ class ConvexParts:
     Args:
         meshes: ``[(vertices [V, 3], faces [F, 3]), ...]`` per part, world frame, outward
             winding; part ``k`` is the ``k``-th mesh.
+
+    Attributes:
+        normals, offsets: ``[F, 3]`` unit outward normals and ``[F]`` offsets of every
+            face plane (``n . p = d`` on the face).
+        start, end: ``[K]``: part ``k``'s planes are rows ``start[k]:end[k]``.
     """
 
     def __init__(self, meshes) -> None:
@@ -186,19 +191,6 @@ class ConvexParts:
         self.offsets = np.concatenate(offsets) if offsets else np.zeros(0)
         self.start = np.array(start, dtype=np.int64)
         self.end = np.array(end, dtype=np.int64)
-
-    def exit_distance(self, part: np.ndarray, points: np.ndarray, dirs: np.ndarray):
-        """Distance (metres) along ``dirs`` from ``points`` (on or in part ``part``) to the
-        part's far side."""
-        return _exit_distance(
-            np.asarray(part, dtype=np.int64),
-            np.ascontiguousarray(points, dtype=np.float64),
-            np.ascontiguousarray(dirs, dtype=np.float64),
-            self.normals,
-            self.offsets,
-            self.start,
-            self.end,
-        )
 
 
 def _planes(vertices, faces):
@@ -225,26 +217,6 @@ def _exit_t(k, px, py, pz, dx, dy, dz, normals, offsets, start, end):
                 best_num = num
                 best_nd = nd
     return max(best_num / best_nd, 0.0) if best_num < np.inf else 0.0
-
-
-@numba.njit(cache=True, nogil=True)
-def _exit_distance(part, points, dirs, normals, offsets, start, end):
-    out = np.zeros(part.shape[0])
-    for i in range(part.shape[0]):
-        out[i] = _exit_t(
-            part[i],
-            points[i, 0],
-            points[i, 1],
-            points[i, 2],
-            dirs[i, 0],
-            dirs[i, 1],
-            dirs[i, 2],
-            normals,
-            offsets,
-            start,
-            end,
-        )
-    return out
 
 
 class EmbreeCaster:

@@ -192,7 +192,7 @@ def observe(belief, truth, xx, yy, robot, rng, noise=0.03, radius=10.0):
     seen = seen.copy()
     seen[finite] = np.clip(seen[finite] + rng.normal(0.0, noise, int(finite.sum())), 0.0, 1.0)
     new[disc] = seen
-    return new, int(np.count_nonzero(new != belief))
+    return new, int(np.count_nonzero(new != belief)), np.argwhere(disc)
 
 
 def bench_dstar(repeat_updates: int) -> None:
@@ -200,14 +200,19 @@ def bench_dstar(repeat_updates: int) -> None:
     print(
         "Each update: the robot advances 0.5 m and a scan observes the 10 m disc around it "
         "(cells newly seen get their true cost; with re-measurement noise every graded cell "
-        "in the disc changes). Both planners then answer the same query on the same cost "
-        "array (path costs agree to 1e-9). Defaults of the driver: w = 3, unknown = 0.5.\n"
+        "in the disc changes). D* Lite gets the update either as the cells the scan saw "
+        "(`update_costs`, what a mapper reports) or as the whole new cost array "
+        "(`update_cost_array`, diffed cell by cell). All planners then answer the same query "
+        "on the same cost array (path costs agree to 1e-9). Defaults of the driver: w = 3, "
+        "unknown = 0.5.\n"
     )
     print(
-        "| map | w | unknown cells | noise | changed cells / update | A* ms | D* Lite ms "
-        "(diff + repair + plan) | speedup | A* expansions | D* Lite expansions |"
+        "| map | w | unknown cells | noise | changed cells / update | A* ms "
+        "| D* Lite ms, the scan's cells (repair + plan) | speedup "
+        "| D* Lite ms, whole array (diff + repair + plan) | speedup "
+        "| A* expansions | D* Lite expansions |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     cases = (
         # label, world, w, cost of unknown cells (None: map fully known), re-observation noise
         ("graded, unknown beyond scans, scan reveals new cells", "graded", 3.0, 0.5, 0.0),
@@ -223,31 +228,39 @@ def bench_dstar(repeat_updates: int) -> None:
         robot = np.array([25.0, 50.0])
         goal = (75.0, 50.0)
         belief = truth.copy() if unknown is None else np.full(truth.shape, unknown)
-        belief, _ = observe(belief, truth, xx, yy, robot, rng, noise)
+        belief, _, _ = observe(belief, truth, xx, yy, robot, rng, noise)
         astar = AStarPlanner(cost_weight=w)
+        # the same updates, given as the whole new array (diffed) or as the scan's cells
         dstar = DStarLite(spec, belief, goal, cost_weight=w)
+        dstar_cells = DStarLite(spec, belief, goal, cost_weight=w)
         dstar.plan(robot)
-        t_a, t_d, e_a, e_d, changed = [], [], [], [], []
+        dstar_cells.plan(robot)
+        t_a, t_d, t_c, e_a, e_d, changed = [], [], [], [], [], []
         for _ in range(repeat_updates):
             robot = robot + np.array([0.5, 0.0])
-            belief, k = observe(belief, truth, xx, yy, robot, rng, noise)
+            belief, k, seen = observe(belief, truth, xx, yy, robot, rng, noise)
             changed.append(k)
             t0 = time.perf_counter()
             dstar.update_cost_array(belief)
             rd = dstar.plan(robot)
             t_d.append(time.perf_counter() - t0)
             t0 = time.perf_counter()
+            dstar_cells.update_costs(seen, belief[seen[:, 0], seen[:, 1]])
+            rc = dstar_cells.plan(robot)
+            t_c.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
             ra = astar.plan(spec, belief, robot, goal)
             t_a.append(time.perf_counter() - t0)
             assert rd.found == ra.found and abs(rd.cost - ra.cost) <= 1e-9 * ra.cost
+            assert rc.found == ra.found and abs(rc.cost - ra.cost) <= 1e-9 * ra.cost
             e_a.append(ra.expansions)
             e_d.append(rd.expansions)
-        ta, td = 1e3 * np.median(t_a), 1e3 * np.median(t_d)
+        ta, td, tc = (1e3 * np.median(t) for t in (t_a, t_d, t_c))
         unk = "-" if unknown is None else f"cost {unknown:g}"
         print(
             f"| {label} | {w:g} | {unk} | {noise:g} | {int(np.median(changed))} | {ta:.2f} | "
-            f"{td:.2f} | "
-            f"{ta / td:.1f}x | {int(np.median(e_a))} | {int(np.median(e_d))} |"
+            f"{tc:.2f} | {ta / tc:.1f}x | {td:.2f} | {ta / td:.1f}x "
+            f"| {int(np.median(e_a))} | {int(np.median(e_d))} |"
         )
 
 
@@ -301,7 +314,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="1024^2 grids only")
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--updates", type=int, default=9, help="scan updates per D* Lite case")
+    ap.add_argument("--updates", type=int, default=20, help="scan updates per D* Lite case")
     args = ap.parse_args()
     bench_compile()
     # Warm the JIT before timing.

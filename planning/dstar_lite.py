@@ -578,7 +578,8 @@ class DStarLite:
             self._start = s
 
     def update_costs(self, cells: np.ndarray, new_costs: np.ndarray) -> int:
-        """Set the cost of ``cells`` ``[M, 2]`` to ``new_costs`` ``[M]``.
+        """Set the cost of ``cells`` ``[M, 2]`` to ``new_costs`` ``[M]`` (e.g. every cell
+        one scan observed; those whose cost stays the same are skipped).
 
         Returns:
             Number of cells whose rhs had to be recomputed in full.
@@ -595,7 +596,12 @@ class DStarLite:
         flat = self.spec.ravel(cells).astype(np.int64).reshape(-1)
         # Duplicates: the last value wins, as with fancy assignment.
         uniq, last = np.unique(flat[::-1], return_index=True)
-        return self._apply(uniq, vals[::-1][last])
+        vals = vals[::-1][last]
+        # Cells re-observed at the cost they already have change nothing.
+        moved = self._cost.reshape(-1)[uniq] != vals
+        if not moved.any():
+            return 0
+        return self._apply(uniq[moved], vals[moved])
 
     def update_cost_array(self, new_cost: np.ndarray) -> int:
         """Replace the whole cost array; only the cells that differ are processed.

@@ -104,6 +104,23 @@ def test_blocked_path_replans_around_new_wall():
     assert not none.found and "not reachable" in none.reason
 
 
+def test_reobserving_a_scan_region_at_its_costs_changes_nothing():
+    spec = GridSpec((0.0, 0.0), 1.0, (12, 12))
+    cost = np.random.default_rng(0).uniform(0.0, 1.0, (12, 12))
+    dstar = DStarLite(spec, cost, (11, 11), goal_is_cell=True)
+    first = dstar.plan_cell((0, 0))
+    seen = np.argwhere(np.ones((6, 6), bool)) + 3
+    assert dstar.update_costs(seen, cost[seen[:, 0], seen[:, 1]]) == 0
+    again = dstar.plan_cell((0, 0))
+    assert again.expansions == 0 and again.cost == first.cost
+    # one cell of the region changes: only that one is applied, the result is exact
+    cost2 = cost.copy()
+    cost2[6, 6] = np.inf
+    dstar.update_costs(seen, cost2[seen[:, 0], seen[:, 1]])
+    np.testing.assert_array_equal(dstar.cost, cost2)
+    check_against_astar(dstar, spec, cost2, (0, 0), False, False, dstar.cost_weight)
+
+
 def test_world_api_snapping_and_errors():
     spec = GridSpec((0.0, 0.0), 0.5, (8, 8))
     cost = np.zeros((8, 8))

@@ -287,7 +287,7 @@ def traverse_update_2d(
     return n_updated
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def traverse_band_2d(
     logodds,
     stamp,
@@ -382,7 +382,7 @@ def traverse_band_2d(
 BLOCK = 8
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def band_beam_2d(
     logodds,
     stamp,

@@ -156,13 +156,14 @@ class Robot:
         Skid steering slips, so the yaw rate is closed around the base gyro with a PI
         loop (``dt`` > 0 advances its integrator); ``dt=0`` applies the open-loop map.
         """
-        v = float(np.clip(v, -self.max_speed, self.max_speed))
-        omega = float(np.clip(omega, -self.max_yaw_rate, self.max_yaw_rate))
+        # scalar clips with min/max: this runs at 50 Hz inside every env step
+        v = min(max(float(v), -self.max_speed), self.max_speed)
+        omega = min(max(float(omega), -self.max_yaw_rate), self.max_yaw_rate)
         correction = 0.0
         if dt > 0:
             measured = float(data.qvel[self.root_qvel + 5])  # body-frame yaw rate
             error = omega - measured
-            self._yaw_integral = float(np.clip(self._yaw_integral + error * dt, -1.0, 1.0))
+            self._yaw_integral = min(max(self._yaw_integral + error * dt, -1.0), 1.0)
             correction = self.YAW_KP * error + self.YAW_KI * self._yaw_integral
         half = 0.5 * self.TRACK * self.SKID_FACTOR
         w = omega + correction

@@ -40,14 +40,22 @@ def default_env_world() -> WorldConfig:
 
 
 def default_env_mapper() -> MapperConfig:
-    """The env's default mapper: every 2D layer, without the 3D voxel layer.
+    """The env's default mapper: every 2D layer, without the 3D voxel layer, with
+    deferred traversability.
 
     The observation (occupancy, traversability, elevation, known mask) and the drivers
     read only the 2D layers; pass ``mapper_config=MapperConfig()`` to build the 3D
-    semantic voxels (``env.unwrapped.maps.mapper.voxels``) as well.
+    semantic voxels (``env.unwrapped.maps.mapper.voxels``) as well. Traversability is
+    computed when read: each step only around the robot, for the crop; the whole map
+    when a driver reads the costmap. The values read are the same.
     """
     config = MapperConfig()
-    return config.model_copy(update={"voxels": config.voxels.model_copy(update={"enabled": False})})
+    return config.model_copy(
+        update={
+            "voxels": config.voxels.model_copy(update={"enabled": False}),
+            "traversability": config.traversability.model_copy(update={"deferred": True}),
+        }
+    )
 
 
 def _release_memory() -> None:
@@ -288,7 +296,7 @@ class OffRoadNavEnv(gym.Env):
         self._sense(state)
         distance = self._distance(state)
         success = distance <= self.goal_tolerance
-        off_map = not self.maps.grid.contains(state.position[:2])
+        off_map = not self._on_map(state.position)
         w = self.weights
         rewards = {
             "reward_progress": w["progress"] * (self._prev_distance - distance),
@@ -330,6 +338,15 @@ class OffRoadNavEnv(gym.Env):
             return
         self._last_scan = self.world.scan()
         self.maps.update(self.world, self._last_scan, state)
+
+    def _on_map(self, position) -> bool:
+        """Whether world ``(x, y)`` lies on the map grid (``GridSpec.contains``, scalar)."""
+        g = self.maps.grid
+        for a in (0, 1):
+            u = (float(position[a]) - g.origin[a]) / g.resolution
+            if not (math.isfinite(u) and 0 <= math.floor(u) < g.shape[a]):
+                return False
+        return True
 
     def _distance(self, state) -> float:
         return float(np.hypot(*(state.position[:2] - self.goal)))

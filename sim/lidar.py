@@ -159,9 +159,26 @@ class LidarScan:
         """
         rmax = self.max_range if max_range is None else float(max_range)
         hit = self.hit.ravel()
-        r = np.where(hit, self.ranges.ravel(), rmax).astype(np.float32)
-        pts = self.origin_world.astype(np.float32) + self.directions_world * r[:, None]
+        pts = _endpoints(
+            self.origin_world.astype(np.float32),
+            self.directions_world,
+            self.ranges.ravel(),
+            hit,
+            np.float32(rmax),
+        )
         return pts, hit
+
+
+@numba.njit(cache=True, nogil=True)
+def _endpoints(origin, dirs, ranges, hit, rmax):
+    """``origin + dirs * r`` per beam in float32, ``r`` the range or ``rmax`` if no return."""
+    n = dirs.shape[0]
+    out = np.empty((n, 3), dtype=np.float32)
+    for i in range(n):
+        r = ranges[i] if hit[i] else rmax
+        for j in range(3):
+            out[i, j] = origin[j] + dirs[i, j] * r
+    return out
 
 
 class ConvexParts:

@@ -298,3 +298,39 @@ def test_voxels_on_a_second_thread_give_the_same_maps(lidar):
         m.close()
     with pytest.raises(ValueError, match="threads"):
         MapperConfig(threads=3)
+
+
+def test_deferred_traversability_reads_the_same_maps(lidar):
+    rng = np.random.default_rng(7)
+    boxes = field_boxes(rng, 2.0, -2.0, lidar.ROCK, n=6) + field_boxes(rng, 2.0, 1.5, lidar.BUSH)
+    exact = {"change_epsilon": 0.0}
+    eager = Mapper.from_config(small_config(elevation=exact), GRID)
+    lazy = Mapper.from_config(
+        small_config(elevation=exact, traversability={"deferred": True}), GRID
+    )
+    assert lazy.deferred_traversability and not eager.deferred_traversability
+    names = ("slope", "roughness", "step", "cost", "lethal", "unknown")
+    for k, (pts, lab, hit, origin) in enumerate(scan_sequence(lidar, boxes, n=5)):
+        pose = np.r_[origin[:2], 0.0, 0, 0, 0]
+        s_eager = eager.update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
+        s_lazy = lazy.update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
+        assert s_eager.traversability_recomputed > 0 and s_lazy.traversability_recomputed == 0
+        if k == 2:
+            # a window read makes that window current, and only it
+            i0, i1, j0, j1 = 60, 100, 50, 90
+            tr = lazy.traversability_window(i0, i1, j0, j1)
+            assert lazy._pend_count > 0
+            ref = eager.traversability
+            for name in names:
+                np.testing.assert_array_equal(
+                    getattr(tr, name)[i0:i1, j0:j1], getattr(ref, name)[i0:i1, j0:j1], name
+                )
+    for name in names:
+        np.testing.assert_array_equal(
+            getattr(lazy.traversability, name), getattr(eager.traversability, name), name
+        )
+    assert lazy._pend_count == 0
+    np.testing.assert_array_equal(lazy.costmap(), eager.costmap())
+    assert (lazy.costmap() != 255).sum() > 1000
+    lazy.reset()
+    assert lazy._pend_count == 0 and (lazy.costmap() == 255).all()

@@ -161,3 +161,18 @@ def test_embree_agrees_with_mujoco_reference_on_default_world(default_world):
     both = hit_fast & hit_ref
     assert np.abs(d_fast[both] - d_ref[both]).max() < 0.01
     assert (l_fast[both] == l_ref[both]).mean() >= 0.999
+
+
+def test_beam_endpoints_place_no_returns_at_max_range(default_world):
+    scan = default_world.scan()
+    pts, hit = scan.beam_endpoints_world()
+    assert pts.dtype == np.float32 and pts.shape == (scan.hit.size, 3)
+    np.testing.assert_array_equal(hit, scan.hit.ravel())
+    assert (~hit).any() and hit.any()
+    np.testing.assert_array_equal(pts[hit], scan.points_world)
+    r = np.linalg.norm(pts[~hit] - scan.origin_world, axis=1)
+    np.testing.assert_allclose(r, scan.max_range, rtol=1e-5)
+    short, _ = scan.beam_endpoints_world(max_range=20.0)
+    np.testing.assert_allclose(
+        np.linalg.norm(short[~hit] - scan.origin_world, axis=1), 20.0, rtol=1e-5
+    )

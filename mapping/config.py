@@ -116,6 +116,11 @@ class TraversabilityConfig(_Section):
     semantic_cost: tuple[float, ...] = DEFAULT_COST
     semantic_lethal: tuple[bool, ...] = DEFAULT_LETHAL
     semantic_passable: tuple[bool, ...] = DEFAULT_PASSABLE
+    deferred: bool = False
+    """Compute traversability (and the costmap) when read instead of at every scan: a
+    read of the whole map, or of a window (``Mapper.traversability_window``), first
+    computes the cells the scans since changed. Same values as eager; cells changed by
+    several scans in between are computed once."""
 
     @field_validator("weights")
     @classmethod

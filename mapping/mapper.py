@@ -100,6 +100,54 @@ def _select_returns(
     return elev[:ne], sem[:ns], sem_lab[:ns], counts
 
 
+@njit(cache=True, nogil=True)
+def _pend_add(cells, bit, mark):
+    """Flag ``cells`` pending (``mark |= bit``); returns how many were not pending."""
+    fresh = 0
+    for q in range(cells.shape[0]):
+        k = cells[q]
+        if mark[k] == 0:
+            fresh += 1
+        mark[k] |= bit
+    return fresh
+
+
+@njit(cache=True, nogil=True)
+def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd):
+    """Take the pending cells that reach cells ``[i0, i1) x [j0, j1)``: elevation changes
+    (bit 1) within ``rd`` cells of it, occupancy/label changes (bit 2) in it; their bits
+    are cleared. Returns ``(elevation cells, other cells, cells no longer pending)``."""
+    a0 = max(i0 - rd, 0)
+    a1 = min(i1 + rd, nx)
+    b0 = max(j0 - rd, 0)
+    b1 = min(j1 + rd, ny)
+    n = (a1 - a0) * (b1 - b0) if a1 > a0 and b1 > b0 else 0
+    elev = np.empty(n, np.int64)
+    other = np.empty(n, np.int64)
+    ne = 0
+    no = 0
+    cleared = 0
+    for i in range(a0, a1):
+        inner_i = i0 <= i < i1
+        for j in range(b0, b1):
+            k = i * ny + j
+            m = mark[k]
+            if m == 0:
+                continue
+            if m & 1:
+                elev[ne] = k
+                ne += 1
+                m &= ~np.uint8(1)
+            if m & 2 and inner_i and j0 <= j < j1:
+                other[no] = k
+                no += 1
+                m &= ~np.uint8(2)
+            mark[k] = m
+            if m == 0:
+                cleared += 1
+    return elev[:ne], other[:no], cleared
+
+
 @dataclass
 class MapperStats:
     """What one :meth:`Mapper.update` did.
@@ -110,8 +158,9 @@ class MapperStats:
         occupancy2d: 2D update statistics (None if off).
         ground: Returns classified ``ground``, ``obstacle``, ``overhead``.
         elevation_points: Returns fused into the elevation map.
-        traversability_recomputed: Cells recomputed.
-        costmap_changed: Cells whose traversability output changed.
+        traversability_recomputed: Cells recomputed (0 with deferred traversability: they
+            are computed when read).
+        costmap_changed: Cells whose traversability output changed (0 when deferred).
         timings_s: Wall time per stage, seconds.
     """
 
@@ -144,6 +193,9 @@ class Mapper:
         max_range, min_range: Range limits, metres.
         threads: 1, or 2 to update the voxel layer on a second thread, concurrently
             with the 2D layers (same results either way).
+        deferred_traversability: Compute traversability and the costmap when read (see
+            :attr:`traversability`, :meth:`traversability_window`, :meth:`costmap`)
+            instead of at every scan; the values read are the same.
     """
 
     def __init__(
@@ -163,6 +215,7 @@ class Mapper:
         max_range: float,
         min_range: float,
         threads: int = 1,
+        deferred_traversability: bool = False,
     ):
         if threads not in (1, 2):
             raise ValueError(f"threads must be 1 or 2, got {threads!r}")
@@ -176,7 +229,7 @@ class Mapper:
         self.occupancy2d = occupancy2d
         self.voxels = voxels
         self.elevation = elevation
-        self.traversability = traversability
+        self._trav = traversability
         self._costmap = costmap
         self.semantics2d = semantics2d
         self.num_labels = int(num_labels)
@@ -190,6 +243,56 @@ class Mapper:
         self._no_labels = np.zeros(0, np.int64)
         self.threads = int(threads)
         self._pool: ThreadPoolExecutor | None = None
+        self.deferred_traversability = bool(deferred_traversability) and traversability is not None
+        # deferred traversability: cells whose inputs changed since they were computed
+        # (mark bit 1: elevation, bit 2: occupancy or label), and costmap cells to regrade
+        self._pend_mark = np.zeros(grid2d.size if self.deferred_traversability else 0, np.uint8)
+        self._pend_count = 0  # cells with a pending bit
+        self._costmap_pending: list[np.ndarray] = []
+
+    @property
+    def traversability(self) -> TraversabilityMap | None:
+        """The traversability layer (None if disabled); with deferred traversability,
+        every pending change is computed first."""
+        if self.deferred_traversability:
+            self.flush()
+        return self._trav
+
+    def traversability_window(self, i0: int, i1: int, j0: int, j1: int) -> TraversabilityMap:
+        """The traversability layer, current on cells ``[i0, i1) x [j0, j1)`` of
+        :attr:`grid2d` (with deferred traversability, cells outside may lag behind)."""
+        if self._trav is None:
+            raise RuntimeError("the traversability layer is disabled in this Mapper")
+        if self.deferred_traversability:
+            self.flush((i0, i1, j0, j1))
+        return self._trav
+
+    def flush(self, window: tuple[int, int, int, int] | None = None) -> None:
+        """Compute the pending traversability changes (all, or those that reach the cell
+        window ``(i0, i1, j0, j1)``); a no-op unless traversability is deferred."""
+        if not self.deferred_traversability or self._pend_count == 0:
+            return
+        nx, ny = self.grid2d.shape
+        i0, i1, j0, j1 = (0, nx, 0, ny) if window is None else (int(v) for v in window)
+        tr = self._trav
+        rd = max(tr.slope_radius_cells, tr.step_radius_cells)
+        elev, other, cleared = _pend_take(self._pend_mark, nx, ny, i0, i1, j0, j1, rd)
+        self._pend_count -= cleared
+        if elev.size == 0 and other.size == 0:
+            return
+        changed = self._compute_traversability(elev, other)
+        if self._costmap is not None and changed.size:
+            self._costmap_pending.append(changed)
+
+    def _compute_traversability(self, cells: np.ndarray, other: np.ndarray | None):
+        return self._trav.update(
+            cells,
+            self.elevation.mean,
+            self.elevation.count,
+            None if self.occupancy2d is None else self._occ_prev.reshape(self.grid2d.shape),
+            None if self.semantics2d is None else self.semantics2d.label,
+            touched_cells=other,
+        )
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -303,6 +406,7 @@ class Mapper:
             max_range=occ.max_range,
             min_range=occ.min_range,
             threads=cfg.threads,
+            deferred_traversability=tr.deferred,
         )
 
     # ------------------------------------------------------------------ update
@@ -432,23 +536,25 @@ class Mapper:
             touched_cells.append(self.semantics2d.insert(sem_pts, sem_lab))
             timings["semantics2d"] = time.perf_counter() - t
 
-        if self.traversability is not None:
+        if self._trav is not None:
             t = time.perf_counter()
             cells = np.concatenate(touched) if touched else np.zeros(0, np.int64)
-            changed = self.traversability.update(
-                cells,
-                self.elevation.mean,
-                self.elevation.count,
-                None if self.occupancy2d is None else self._occ_prev.reshape(self.grid2d.shape),
-                None if self.semantics2d is None else self.semantics2d.label,
-                touched_cells=np.concatenate(touched_cells) if touched_cells else None,
-            )
-            stats.traversability_recomputed = self.traversability.last_recomputed
+            other = np.concatenate(touched_cells) if touched_cells else None
+            if self.deferred_traversability:
+                # noted for the next read; see flush()
+                mark = self._pend_mark
+                self._pend_count += _pend_add(cells.astype(np.int64), np.uint8(1), mark)
+                if other is not None:
+                    self._pend_count += _pend_add(other.astype(np.int64), np.uint8(2), mark)
+                timings["traversability"] = time.perf_counter() - t
+                return
+            changed = self._compute_traversability(cells, other)
+            stats.traversability_recomputed = self._trav.last_recomputed
             stats.costmap_changed = int(changed.size)
             timings["traversability"] = time.perf_counter() - t
             if self._costmap is not None:
                 t = time.perf_counter()
-                tr = self.traversability
+                tr = self._trav
                 self._costmap.update(changed, tr.cost, tr.lethal, tr.unknown)
                 timings["costmap"] = time.perf_counter() - t
 
@@ -457,11 +563,19 @@ class Mapper:
         """``[nx, ny]`` uint8 Nav2 costmap on :attr:`grid2d` (read-only view)."""
         if self._costmap is None:
             raise RuntimeError("the costmap layer is disabled in this Mapper's configuration")
+        self.flush()
+        if self._costmap_pending:
+            changed = np.unique(np.concatenate(self._costmap_pending))
+            self._costmap_pending = []
+            tr = self._trav
+            self._costmap.update(changed, tr.cost, tr.lethal, tr.unknown)
         return self._costmap.costmap
 
     @property
     def costmap_layer(self) -> Costmap2D | None:
-        """The :class:`Costmap2D` object (None if disabled)."""
+        """The :class:`Costmap2D` object (None if disabled), current."""
+        if self._costmap is not None:
+            self.costmap()
         return self._costmap
 
     def reset(self) -> None:
@@ -470,13 +584,16 @@ class Mapper:
             self.occupancy2d,
             self.voxels,
             self.elevation,
-            self.traversability,
+            self._trav,
             self._costmap,
             self.semantics2d,
         ):
             if layer is not None:
                 layer.reset()
         self._occ_prev[:] = -1
+        self._pend_mark[:] = 0
+        self._pend_count = 0
+        self._costmap_pending = []
 
     def nbytes(self) -> dict[str, int]:
         """Bytes held by each layer."""
@@ -485,7 +602,7 @@ class Mapper:
             ("occupancy2d", self.occupancy2d),
             ("voxels", self.voxels),
             ("elevation", self.elevation),
-            ("traversability", self.traversability),
+            ("traversability", self._trav),
             ("semantics2d", self.semantics2d),
             ("costmap", self._costmap),
         ):

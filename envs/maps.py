@@ -120,7 +120,7 @@ class GroundTruthMaps(_Costmaps):
     def _traversability_costmap(self) -> np.ndarray:
         return self._costmap
 
-    def observation_layers(self, center_xy=None, half_extent=None) -> tuple[np.ndarray, ...]:
+    def observation_layers(self, pose2d=None, half_size=None) -> tuple[np.ndarray, ...]:
         return (
             self._logodds,
             self._known,
@@ -179,21 +179,12 @@ class OnlineMaps(_Costmaps):
     def _traversability_costmap(self) -> np.ndarray:
         return self.mapper.costmap()
 
-    def observation_layers(self, center_xy=None, half_extent=None) -> tuple[np.ndarray, ...]:
+    def observation_layers(self, pose2d=None, half_size=None) -> tuple[np.ndarray, ...]:
         m = self.mapper
-        if center_xy is None:
+        if pose2d is None:
             t = m.traversability
-        else:  # only the window the crop samples has to be current
-            g = self.grid
-            lo = np.floor((np.asarray(center_xy) - half_extent - g.origin) / g.resolution)
-            hi = np.floor((np.asarray(center_xy) + half_extent - g.origin) / g.resolution) + 1
-            nx, ny = g.shape
-            t = m.traversability_window(
-                int(np.clip(lo[0], 0, nx)),
-                int(np.clip(hi[0], 0, nx)),
-                int(np.clip(lo[1], 0, ny)),
-                int(np.clip(hi[1], 0, ny)),
-            )
+        else:  # only the cells under the crop have to be current
+            t = m.traversability_near(pose2d[:2], float(pose2d[2]), half_size)
         count = m.elevation.count  # > 0: has data (no full-grid masks per step)
         return (
             m.occupancy2d.logodds,

@@ -19,7 +19,6 @@ The robot sits at the centre of the crop. Channels, all in [0, 255]:
 
 from __future__ import annotations
 
-import math
 from typing import Protocol
 
 import numba
@@ -40,9 +39,9 @@ class MapLayers(Protocol):
     # (occupancy log-odds, known_a, known_b, cost, lethal, cost unknown, elevation,
     # elevation valid), each [nx, ny]: the arrays the egocentric crop samples (views, not
     # copies). Masks read nonzero as true; a cell is known where known_a or known_b is.
-    # The layers must be current within ``half_extent`` (metres) of ``center_xy`` (world
-    # x, y), or everywhere when these are None.
-    def observation_layers(self, center_xy=None, half_extent=None) -> tuple[np.ndarray, ...]: ...
+    # The layers must be current under the square of half-size ``half_size`` (metres) at
+    # ``pose2d`` (world x, y, yaw), or everywhere when these are None.
+    def observation_layers(self, pose2d=None, half_size=None) -> tuple[np.ndarray, ...]: ...
 
     def occupancy(self) -> np.ndarray: ...  # [nx, ny] float probability, 0.5 unknown
     def traversability(
@@ -79,11 +78,11 @@ class EgoGridObservation:
     def space(self) -> spaces.Box:
         return spaces.Box(0, 255, (len(GRID_CHANNELS), self.size, self.size), np.uint8)
 
-    def half_extent(self, yaw: float) -> float:
-        """Half-size (metres) of the axis-aligned square that holds every crop cell
-        centre at heading ``yaw`` (radians)."""
-        reach = (0.5 * self.size - 0.5) * self.resolution
-        return reach * (abs(math.cos(yaw)) + abs(math.sin(yaw)))
+    @property
+    def reach(self) -> float:
+        """Distance (metres, along the robot's axes) from the robot to the farthest crop
+        cell centre."""
+        return (0.5 * self.size - 0.5) * self.resolution
 
     def cells_world(self, pose2d: np.ndarray) -> np.ndarray:
         """World ``(x, y)`` of every crop cell centre, ``[H, W, 2]`` metres."""
@@ -106,7 +105,7 @@ class EgoGridObservation:
             g.origin[0],
             g.origin[1],
             g.resolution,
-            *layers.observation_layers(pose2d[:2], self.half_extent(float(pose2d[2]))),
+            *layers.observation_layers(pose2d, self.reach),
             float(z_robot),
             self.elevation_range,
             out,

@@ -113,10 +113,16 @@ def _pend_add(cells, bit, mark):
 
 
 @njit(cache=True, nogil=True)
-def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd):
+def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd, box):
     """Take the pending cells that reach cells ``[i0, i1) x [j0, j1)``: elevation changes
     (bit 1) within ``rd`` cells of it, occupancy/label changes (bit 2) in it; their bits
-    are cleared. Returns ``(elevation cells, other cells, cells no longer pending)``."""
+    are cleared. Returns ``(elevation cells, other cells, cells no longer pending)``.
+
+    ``box`` (empty: unused) narrows the window to an oriented square, ``(x0, y0, res,
+    cx, cy, cos, sin, reach_elevation, reach_other)``: a cell qualifies only if its
+    centre (grid origin ``x0, y0``, cell size ``res``) lies within the reach (metres,
+    per axis of the square's frame) of the square's centre ``cx, cy``.
+    """
     a0 = max(i0 - rd, 0)
     a1 = min(i1 + rd, nx)
     b0 = max(j0 - rd, 0)
@@ -127,6 +133,7 @@ def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd):
     ne = 0
     no = 0
     cleared = 0
+    oriented = box.shape[0] > 0
     for i in range(a0, a1):
         inner_i = i0 <= i < i1
         for j in range(b0, b1):
@@ -134,11 +141,20 @@ def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd):
             m = mark[k]
             if m == 0:
                 continue
-            if m & 1:
+            near_e = True
+            near_o = inner_i and j0 <= j < j1
+            if oriented:
+                dx = box[0] + (i + 0.5) * box[2] - box[3]
+                dy = box[1] + (j + 0.5) * box[2] - box[4]
+                f = abs(box[5] * dx + box[6] * dy)
+                lt = abs(box[5] * dy - box[6] * dx)
+                near_e = f <= box[7] and lt <= box[7]
+                near_o = near_o and f <= box[8] and lt <= box[8]
+            if m & 1 and near_e:
                 elev[ne] = k
                 ne += 1
                 m &= ~np.uint8(1)
-            if m & 2 and inner_i and j0 <= j < j1:
+            if m & 2 and near_o:
                 other[no] = k
                 no += 1
                 m &= ~np.uint8(2)
@@ -267,16 +283,48 @@ class Mapper:
             self.flush((i0, i1, j0, j1))
         return self._trav
 
-    def flush(self, window: tuple[int, int, int, int] | None = None) -> None:
+    def traversability_near(self, center_xy, yaw: float, half_size: float) -> TraversabilityMap:
+        """The traversability layer, current on the cells under a square of half-size
+        ``half_size`` (metres) centred at world ``center_xy`` and turned by ``yaw``
+        (radians); with deferred traversability, cells farther away may lag behind."""
+        if self._trav is None:
+            raise RuntimeError("the traversability layer is disabled in this Mapper")
+        if not self.deferred_traversability:
+            return self._trav
+        g = self.grid2d
+        c, s = math.cos(yaw), math.sin(yaw)
+        # the square's bounding box, and how far a qualifying cell centre may lie: a cell
+        # under the square is within half a cell diagonal of it; one whose elevation
+        # reaches such a cell, within (rd + 1/2) cell diagonals
+        rd = max(self._trav.slope_radius_cells, self._trav.step_radius_cells)
+        diag = g.resolution * math.sqrt(2.0)
+        reach_o = half_size + 0.5 * diag
+        reach_e = half_size + (rd + 0.5) * diag
+        half_box = reach_o * (abs(c) + abs(s))
+        window = []
+        for a in (0, 1):
+            lo = math.floor((float(center_xy[a]) - half_box - g.origin[a]) / g.resolution)
+            hi = math.floor((float(center_xy[a]) + half_box - g.origin[a]) / g.resolution) + 1
+            window += [min(max(lo, 0), g.shape[a]), min(max(hi, 0), g.shape[a])]
+        box = np.array(
+            [g.origin[0], g.origin[1], g.resolution, *center_xy[:2], c, s, reach_e, reach_o],
+            dtype=np.float64,
+        )
+        self.flush((window[0], window[1], window[2], window[3]), box)
+        return self._trav
+
+    def flush(self, window: tuple[int, int, int, int] | None = None, box=None) -> None:
         """Compute the pending traversability changes (all, or those that reach the cell
-        window ``(i0, i1, j0, j1)``); a no-op unless traversability is deferred."""
+        window ``(i0, i1, j0, j1)``, narrowed by an oriented ``box`` as in
+        :meth:`traversability_near`); a no-op unless traversability is deferred."""
         if not self.deferred_traversability or self._pend_count == 0:
             return
         nx, ny = self.grid2d.shape
         i0, i1, j0, j1 = (0, nx, 0, ny) if window is None else (int(v) for v in window)
         tr = self._trav
         rd = max(tr.slope_radius_cells, tr.step_radius_cells)
-        elev, other, cleared = _pend_take(self._pend_mark, nx, ny, i0, i1, j0, j1, rd)
+        box = np.zeros(0) if box is None else box
+        elev, other, cleared = _pend_take(self._pend_mark, nx, ny, i0, i1, j0, j1, rd, box)
         self._pend_count -= cleared
         if elev.size == 0 and other.size == 0:
             return

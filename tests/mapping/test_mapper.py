@@ -325,6 +325,23 @@ def test_deferred_traversability_reads_the_same_maps(lidar):
                 np.testing.assert_array_equal(
                     getattr(tr, name)[i0:i1, j0:j1], getattr(ref, name)[i0:i1, j0:j1], name
                 )
+        if k == 3:
+            # an oriented square: every cell under it is current
+            center, yaw, half = np.array([4.0, 0.5]), 0.6, 3.0
+            tr = lazy.traversability_near(center, yaw, half)
+            assert lazy._pend_count > 0
+            u = np.linspace(-half, half, 61)
+            f, lt = np.meshgrid(u, u, indexing="ij")
+            xy = center + np.stack(
+                [np.cos(yaw) * f - np.sin(yaw) * lt, np.sin(yaw) * f + np.cos(yaw) * lt], -1
+            ).reshape(-1, 2)
+            idx, ok = GRID.world_to_index(xy)
+            cells = tuple(idx[ok].T)
+            ref = eager.traversability
+            for name in names:
+                np.testing.assert_array_equal(
+                    getattr(tr, name)[cells], getattr(ref, name)[cells], name
+                )
     for name in names:
         np.testing.assert_array_equal(
             getattr(lazy.traversability, name), getattr(eager.traversability, name), name

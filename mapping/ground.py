@@ -47,17 +47,29 @@ def _cone(zk, xk, yk, zq, xq, yq, tan_slope, inv_tan):
     return zk
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _relay(zk, zq, d_rise):
+    """``zk`` lowered to ``zq + d_rise`` if that is lower (two empty cells' centres)."""
+    v = zq + d_rise
+    return v if v < zk else zk
+
+
 @njit(cache=True, nogil=True)
-def _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope):
+def _chamfer(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, cell):
     """Two raster passes over ``[x0, x1] x [y0, y1]``: lower each cell to the cones from
-    its four already-visited neighbours (those before it in C order, then those after)."""
+    its four already-visited neighbours (those before it in C order, then those after).
+
+    Between two ``empty`` cells (no candidate: their points are the cell centres) the
+    distance is the centre spacing, ``cell`` or ``cell * sqrt(2)``, with no square root.
+    """
     inv_tan = 1.0 / tan_slope if tan_slope > 0.0 else np.inf
+    rise = np.array([tan_slope * cell, tan_slope * cell * np.sqrt(2.0)])
     for s in (1, -1):
-        _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s)
+        _chamfer_pass(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, inv_tan, s, rise)
 
 
 @njit(cache=True, nogil=True)
-def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s):
+def _chamfer_pass(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, inv_tan, s, rise):
     """One raster pass of :func:`_chamfer` (``s = 1`` forward, ``-1`` backward)."""
     forward = s > 0
     for a in range(x1 - x0 + 1):
@@ -68,16 +80,27 @@ def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, inv_tan, s):
             zk = zeff[k]
             xk = px[k]
             yk = py[k]
+            ek = empty[k]
             if b > 0:
                 q = k - s
-                zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
+                if ek and empty[q]:
+                    zk = _relay(zk, zeff[q], rise[0])
+                else:
+                    zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
             if a > 0:
                 q = k - s * ny
-                zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
-                if iy - 1 >= y0:
-                    zk = _cone(zk, xk, yk, zeff[q - 1], px[q - 1], py[q - 1], tan_slope, inv_tan)
-                if iy + 1 <= y1:
-                    zk = _cone(zk, xk, yk, zeff[q + 1], px[q + 1], py[q + 1], tan_slope, inv_tan)
+                if ek and empty[q]:
+                    zk = _relay(zk, zeff[q], rise[0])
+                else:
+                    zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
+                for q2 in (q - 1, q + 1):
+                    jy = iy - 1 if q2 == q - 1 else iy + 1
+                    if jy < y0 or jy > y1:
+                        continue
+                    if ek and empty[q2]:
+                        zk = _relay(zk, zeff[q2], rise[1])
+                    else:
+                        zk = _cone(zk, xk, yk, zeff[q2], px[q2], py[q2], tan_slope, inv_tan)
             zeff[k] = zk
 
 
@@ -116,6 +139,7 @@ def _segment_kernel(
             y1 = max(y1, iy)
     zeff = zmin.copy()
     inv_tan = 1.0 / tan_slope if tan_slope > 0.0 else np.inf
+    empty = np.zeros(nx * ny, np.bool_)
     # empty cells relay the cones from their centres
     for ix in range(x0, x1 + 1):
         for iy in range(y0, y1 + 1):
@@ -123,9 +147,10 @@ def _segment_kernel(
             if zmin[k] == np.inf:
                 px[k] = lower[0] + (ix + 0.5) * cell
                 py[k] = lower[1] + (iy + 0.5) * cell
+                empty[k] = True
     # two-pass chamfer propagation of the candidate cones over the candidates' box
     if x1 >= x0:
-        _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope)
+        _chamfer(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, cell)
     for i in range(n):
         k0 = ck[i]
         if k0 < 0:

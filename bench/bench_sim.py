@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 from sim.config import LidarConfig, PhysicsConfig, WorldConfig  # noqa: E402
 from sim.lidar import make_pattern  # noqa: E402
 from sim.objects import LIDAR_GEOMGROUP  # noqa: E402
+from sim.presets import ramp_world  # noqa: E402
 from sim.world import World  # noqa: E402
 
 
@@ -120,48 +121,6 @@ def physics_rows(repeat: int) -> list[tuple[str, float, float]]:
     return rows
 
 
-def ramp_config(grade_deg: float, dt: float, rise: float = 2.5) -> WorldConfig:
-    """Flat 60 m world, no objects, a ``grade_deg`` ramp rising ``rise`` m whose foot is 4 m
-    ahead of the robot (top at ``x = 4 + rise / tan(grade)``)."""
-    import math
-
-    from sim.config import (
-        BushFieldConfig,
-        HillsConfig,
-        MissionConfig,
-        ObjectsConfig,
-        RampConfig,
-        RockFieldConfig,
-        TerrainConfig,
-        TreeFieldConfig,
-    )
-
-    length = rise / math.tan(math.radians(grade_deg))
-    ramp = RampConfig(
-        center=(4.0 + length + 3.0, 0.0),
-        yaw=0.0,
-        length=length,
-        width=8.0,
-        grade_deg=grade_deg,
-        top_length=6.0,
-    )
-    flat = dict.fromkeys(
-        ("random_ramps", "random_ditches", "random_steps", "random_rough", "random_mud"), 0
-    )
-    return WorldConfig(
-        terrain=TerrainConfig(
-            size=60.0, hills=HillsConfig(amplitude=0.0), ramps=[ramp], random_water=0, **flat
-        ),
-        objects=ObjectsConfig(
-            rocks=RockFieldConfig(count=0),
-            bushes=BushFieldConfig(count=0),
-            trees=TreeFieldConfig(count=0),
-        ),
-        mission=MissionConfig(start=(0.0, 0.0, 0.0), goal=(25.0, 25.0)),
-        physics=PhysicsConfig(timestep=dt),
-    )
-
-
 def behaviour_rows() -> list[tuple[float, float, float, float]]:
     """Per timestep: distance covered in 4 s at 0.5 m/s, yaw turned in 2 s at 0.5 rad/s,
     and how far (x, metres) the robot gets in 20 s at 1 m/s on a 15 deg ramp whose top
@@ -184,7 +143,7 @@ def behaviour_rows() -> list[tuple[float, float, float, float]]:
         for _ in range(20):
             world.step(0.5, 0.5, 0.1)
         dyaw = (world.robot_state().rpy[2] - yaw0 + math.pi) % (2 * math.pi) - math.pi
-        ramp = World(ramp_config(15.0, dt))
+        ramp = World(ramp_world(15.0, timestep=dt))
         for _ in range(200):
             ramp.step(1.0, 0.0, 0.1)
         rows.append((dt, dist, dyaw, float(ramp.robot_state().position[0])))

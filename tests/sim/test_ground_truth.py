@@ -3,10 +3,9 @@ import pytest
 
 from mapping.grid import GridSpec
 from sim.ground_truth import orad_index
+from sim.presets import flat_world
 from sim.semantics import SemanticClass
 from sim.world import World
-
-from .conftest import flat_world
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,9 @@ import pytest
 
 from sim.config import LidarConfig, WorldConfig
 from sim.lidar import make_pattern
+from sim.presets import flat_world
 from sim.semantics import SemanticClass
 from sim.world import World
-
-from .conftest import flat_world
 
 NOISELESS = dict(range_noise=0.0, dropout=0.0, bush_porosity=0.0)
 

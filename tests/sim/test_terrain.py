@@ -12,9 +12,8 @@ from sim.config import (
     TerrainConfig,
     WorldConfig,
 )
+from sim.presets import NO_RANDOM_FEATURES
 from sim.terrain import Terrain
-
-from .conftest import NO_RANDOM_FEATURES
 
 
 def _terrain(**kw) -> Terrain:

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from sim.config import LidarConfig
+from sim.presets import flat_world, ramp_world
 from sim.semantics import SemanticClass
 from sim.world import World
-
-from .conftest import flat_world, ramp_world
 
 
 def _drive(world, v, omega, seconds):

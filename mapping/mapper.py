@@ -15,6 +15,10 @@ Per scan (:meth:`Mapper.update`):
    the cell itself for occupancy and label changes);
 8. costmap: regrade and re-inflate the changed cells.
 
+With deferred traversability (``traversability.deferred``) steps 7 and 8 only flag the
+cells; they are computed when read (the whole map, or the cells a window or an oriented
+square reaches), from the inputs current then: the same values as eager updates give.
+
 All 2D layers share one world-fixed :class:`GridSpec` given by the user.
 """
 
@@ -264,7 +268,8 @@ class Mapper:
         # (mark bit 1: elevation, bit 2: occupancy or label), and costmap cells to regrade
         self._pend_mark = np.zeros(grid2d.size if self.deferred_traversability else 0, np.uint8)
         self._pend_count = 0  # cells with a pending bit
-        self._costmap_pending: list[np.ndarray] = []
+        self._costmap_stale = np.zeros(grid2d.size if self.deferred_traversability else 0, bool)
+        self._costmap_dirty = False
 
     @property
     def traversability(self) -> TraversabilityMap | None:
@@ -330,7 +335,8 @@ class Mapper:
             return
         changed = self._compute_traversability(elev, other)
         if self._costmap is not None and changed.size:
-            self._costmap_pending.append(changed)
+            self._costmap_stale[changed] = True  # regraded when the costmap is read
+            self._costmap_dirty = True
 
     def _compute_traversability(self, cells: np.ndarray, other: np.ndarray | None):
         return self._trav.update(
@@ -612,9 +618,10 @@ class Mapper:
         if self._costmap is None:
             raise RuntimeError("the costmap layer is disabled in this Mapper's configuration")
         self.flush()
-        if self._costmap_pending:
-            changed = np.unique(np.concatenate(self._costmap_pending))
-            self._costmap_pending = []
+        if self._costmap_dirty:
+            changed = np.flatnonzero(self._costmap_stale)
+            self._costmap_stale[changed] = False
+            self._costmap_dirty = False
             tr = self._trav
             self._costmap.update(changed, tr.cost, tr.lethal, tr.unknown)
         return self._costmap.costmap
@@ -641,7 +648,8 @@ class Mapper:
         self._occ_prev[:] = -1
         self._pend_mark[:] = 0
         self._pend_count = 0
-        self._costmap_pending = []
+        self._costmap_stale[:] = False
+        self._costmap_dirty = False
 
     def nbytes(self) -> dict[str, int]:
         """Bytes held by each layer."""
@@ -656,4 +664,6 @@ class Mapper:
         ):
             if layer is not None:
                 out[name] = int(layer.nbytes)
+        if "traversability" in out:  # with its pending flags (deferred)
+            out["traversability"] += self._pend_mark.nbytes + self._costmap_stale.nbytes
         return out

@@ -47,7 +47,8 @@ def default_env_mapper() -> MapperConfig:
     read only the 2D layers; pass ``mapper_config=MapperConfig()`` to build the 3D
     semantic voxels (``env.unwrapped.maps.mapper.voxels``) as well. Traversability is
     computed when read: each step only around the robot, for the crop; the whole map
-    when a driver reads the costmap. The values read are the same.
+    when a driver reads the costmap. The values read are an eager update's (see
+    ``TraversabilityConfig.deferred``).
     """
     config = MapperConfig()
     return config.model_copy(

@@ -119,7 +119,8 @@ class TraversabilityConfig(_Section):
     deferred: bool = False
     """Compute traversability (and the costmap) when read instead of at every scan: a
     read of the whole map, or of a window (``Mapper.traversability_window``), first
-    computes the cells the scans since changed. Same values as eager; cells changed by
+    computes the cells the scans since changed. The values are an eager update's
+    (bit-identical with ``elevation.change_epsilon = 0``); cells changed by
     several scans in between are computed once."""
 
     @field_validator("weights")

@@ -17,7 +17,9 @@ Per scan (:meth:`Mapper.update`):
 
 With deferred traversability (``traversability.deferred``) steps 7 and 8 only flag the
 cells; they are computed when read (the whole map, or the cells a window or an oriented
-square reaches), from the inputs current then: the same values as eager updates give.
+square reaches), from the inputs current then: the values eager updates give
+(bit-identical when the elevation's ``change_epsilon`` is 0; with it, eager cells may
+lag up to that much height behind, deferred ones are computed from the latest).
 
 All 2D layers share one world-fixed :class:`GridSpec` given by the user.
 """
@@ -215,7 +217,7 @@ class Mapper:
             with the 2D layers (same results either way).
         deferred_traversability: Compute traversability and the costmap when read (see
             :attr:`traversability`, :meth:`traversability_window`, :meth:`costmap`)
-            instead of at every scan; the values read are the same.
+            instead of at every scan (see the module docstring).
     """
 
     def __init__(

@@ -147,3 +147,30 @@ def test_fixed_scenario_through_reset_options():
     _, info = env.reset(seed=0, options={"world_config": cfg})
     np.testing.assert_allclose(info["goal"], [8.0, 3.0])
     np.testing.assert_allclose(info["pose"][:2], [-5.0, -5.0], atol=0.05)
+
+
+def test_deferred_traversability_gives_the_eager_observations():
+    from envs.offroad_nav import default_env_mapper
+
+    cfg = default_env_mapper()
+    assert cfg.traversability.deferred
+    # bit-identical only without the elevation's change threshold (with it, eager cells
+    # keep values up to 2 mm of height behind; deferred ones are computed when read)
+    cfg = cfg.model_copy(
+        update={"elevation": cfg.elevation.model_copy(update={"change_epsilon": 0.0})}
+    )
+    eager_cfg = cfg.model_copy(
+        update={"traversability": cfg.traversability.model_copy(update={"deferred": False})}
+    )
+    lazy = OffRoadNavEnv(**SMALL_KW, mapper_config=cfg)
+    eager = OffRoadNavEnv(**SMALL_KW, mapper_config=eager_cfg)
+    obs_l, _ = lazy.reset(seed=4)
+    obs_e, _ = eager.reset(seed=4)
+    actions = np.random.default_rng(2).uniform(-1, 1, (25, 2)).astype(np.float32)
+    actions[:, 0] = np.abs(actions[:, 0])  # mostly forward, turning: the crop rotates
+    for a in actions:
+        np.testing.assert_array_equal(obs_l["grid"], obs_e["grid"])
+        obs_l, *_ = lazy.step(a)
+        obs_e, *_ = eager.step(a)
+    assert lazy.maps.mapper._pend_count > 0  # cells away from the crop were not computed
+    np.testing.assert_array_equal(lazy.costmap()[1], eager.costmap()[1])

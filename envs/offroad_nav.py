@@ -297,7 +297,7 @@ class OffRoadNavEnv(gym.Env):
         self._sense(state)
         distance = self._distance(state)
         success = distance <= self.goal_tolerance
-        off_map = not self._on_map(state.position)
+        off_map = not self.maps.grid.contains_point(state.position)
         w = self.weights
         rewards = {
             "reward_progress": w["progress"] * (self._prev_distance - distance),
@@ -339,15 +339,6 @@ class OffRoadNavEnv(gym.Env):
             return
         self._last_scan = self.world.scan()
         self.maps.update(self.world, self._last_scan, state)
-
-    def _on_map(self, position) -> bool:
-        """Whether world ``(x, y)`` lies on the map grid (``GridSpec.contains``, scalar)."""
-        g = self.maps.grid
-        for a in (0, 1):
-            u = (float(position[a]) - g.origin[a]) / g.resolution
-            if not (math.isfinite(u) and 0 <= math.floor(u) < g.shape[a]):
-                return False
-        return True
 
     def _distance(self, state) -> float:
         return float(np.hypot(*(state.position[:2] - self.goal)))

@@ -175,6 +175,15 @@ class GridSpec:
         """Bool mask: which world points (metres) fall inside the grid."""
         return self.world_to_index(points_world)[1]
 
+    def contains_point(self, point_world) -> bool:
+        """:meth:`contains` for one point (metres; extra trailing coordinates ignored),
+        without array overhead: for per-step checks."""
+        for a in range(self.ndim):
+            u = (float(point_world[a]) - self.origin[a]) / self.resolution
+            if not (math.isfinite(u) and 0 <= math.floor(u) < self.shape[a]):
+                return False
+        return True
+
     def index_to_world(self, index: np.ndarray) -> np.ndarray:
         """World coordinates (metres) of cell centres.
 

@@ -599,9 +599,9 @@ class Mapper:
             if self.deferred_traversability:
                 # noted for the next read; see flush()
                 mark = self._pend_mark
-                self._pend_count += _pend_add(cells.astype(np.int64), np.uint8(1), mark)
+                self._pend_count += _pend_add(np.asarray(cells, np.int64), np.uint8(1), mark)
                 if other is not None:
-                    self._pend_count += _pend_add(other.astype(np.int64), np.uint8(2), mark)
+                    self._pend_count += _pend_add(np.asarray(other, np.int64), np.uint8(2), mark)
                 timings["traversability"] = time.perf_counter() - t
                 return
             changed = self._compute_traversability(cells, other)

@@ -632,8 +632,7 @@ class Lidar:
             raise ValueError(f"porosity must be [{NUM_CLASSES}] probabilities, got {porosity!r}")
         self.min_range = float(min_range)
         self.rng = rng if rng is not None else np.random.default_rng(0)
-        self.convex = convex
-        self._convex = convex if convex is not None else ConvexParts([])
+        self.convex = convex if convex is not None else ConvexParts([])
         self._dirs_sensor = pattern.directions_sensor().astype(np.float32)
 
     @staticmethod
@@ -665,7 +664,7 @@ class Lidar:
         # draw per porous hit) and goes on from the part's far side; a beam that finds
         # itself inside (a back-face hit) always goes on. Only re-cast beams can meet
         # another one.
-        convex = self._convex
+        convex = self.convex
         active = _porous_hits(labels, self.porosity)
         for _ in range(MAX_PASSES):
             if len(active) == 0:

@@ -116,3 +116,20 @@ def test_bad_specs_raise_value_error():
         GridSpec((0.0, 0.0), 1.0, (2, 0))
     with pytest.raises(ValueError, match="origin"):
         GridSpec((0.0, np.nan), 1.0, (2, 2))
+
+
+@given(grids(), st.data())
+@settings(max_examples=200, deadline=None)
+def test_contains_point_agrees_with_contains(grid, data):
+    # near and on the edges, outside, and non-finite
+    coords = [
+        data.draw(
+            st.one_of(
+                st.floats(lo - 2 * grid.resolution, hi + 2 * grid.resolution),
+                st.sampled_from([lo, hi, np.nextafter(hi, -np.inf), np.nan, np.inf]),
+            )
+        )
+        for lo, hi in zip(grid.lower, grid.upper, strict=True)
+    ]
+    point = np.array(coords + [0.0])  # an extra trailing coordinate is ignored
+    assert grid.contains_point(point) == bool(grid.contains(point[None, : grid.ndim])[0])

@@ -22,75 +22,137 @@ from mapping.grid import GridSpec
 from planning.astar import SQRT2, AStarPlanner
 from planning.costs import validate_cost
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
+from planning.radix_heap import _ctlz, _cttz, bits_float, float_bits
 from planning.result import PlanResult
 
 _DX = (-1, -1, -1, 0, 0, 1, 1, 1)
 _DY = (-1, 0, 1, -1, 1, -1, 0, 1)
 
 
-# ---------------------------------------------------------------- lazy 4-ary heap
+# ---------------------------------------------------------------- lazy radix queue
 # Entries (k1, k2, node) are pushed whenever a cell becomes or stays inconsistent and are
 # never removed in place: a popped entry is stale if the cell is consistent or its
 # min(g, rhs) is no longer the entry's k2 (every such change pushed a fresh entry).
-@njit(cache=True)
-def _key_less(a1, a2, b1, b2):
-    return a1 < b1 or (a1 == b1 and a2 < b2)
+#
+# Within one ComputeShortestPath the popped k1 never decreases (consistent heuristic), so
+# the queue is a radix heap on k1's bit pattern (:mod:`planning.radix_heap`). Entries with
+# equal k1 (bucket 0) pop in any order: expanding a cell out of k2 order can only use a
+# neighbour's g that a tied, not yet processed cell will still correct, and the correction
+# re-queues the cell at the same k1, which is processed before the search stops (it stops
+# only above the start's k1). Pushes between searches (cost changes, a moved start) may lie
+# below the last popped key; they set ``dirty``, and the next search first refiles every
+# entry against the new minimum.
+#
+# Pool arrays: ``qkey`` int64 (k1 bits), ``qk2`` float64, ``qnode`` int32 and ``qnxt``
+# int32 (bucket links and free list); ``qhead`` int64[65] bucket heads (-1 empty); ``qm``
+# int64[7] = (bucket mask, free head, top, last popped key bits, entries, dirty,
+# compactions so far).
+_Q_MASK, _Q_FREE, _Q_TOP, _Q_LAST, _Q_COUNT, _Q_DIRTY, _Q_COMPACTIONS = range(7)
 
 
 @njit(cache=True)
-def _push(k1, k2, hn, meta, a1, a2, n):
-    i = meta[0]
-    meta[0] = i + 1
-    while i > 0:
-        p = (i - 1) >> 2
-        if _key_less(a1, a2, k1[p], k2[p]):
-            k1[i] = k1[p]
-            k2[i] = k2[p]
-            hn[i] = hn[p]
-            i = p
-        else:
-            break
-    k1[i] = a1
-    k2[i] = a2
-    hn[i] = n
+def _q_new(cap):
+    head = np.full(65, -1, np.int64)
+    qm = np.zeros(7, np.int64)
+    qm[_Q_FREE] = -1
+    return (
+        np.empty(cap, np.int64),
+        np.empty(cap),
+        np.empty(cap, np.int32),
+        np.empty(cap, np.int32),
+        head,
+        qm,
+    )
 
 
 @njit(cache=True)
-def _sift_down(k1, k2, hn, i, size):
-    a1 = k1[i]
-    a2 = k2[i]
-    n = hn[i]
-    while True:
-        c = 4 * i + 1
-        if c >= size:
-            break
-        e = min(c + 4, size)
-        for q in range(c + 1, e):
-            if _key_less(k1[q], k2[q], k1[c], k2[c]):
-                c = q
-        if _key_less(k1[c], k2[c], a1, a2):
-            k1[i] = k1[c]
-            k2[i] = k2[c]
-            hn[i] = hn[c]
-            i = c
-        else:
-            break
-    k1[i] = a1
-    k2[i] = a2
-    hn[i] = n
+def _q_file(qkey, qnxt, qhead, qm, e, last):
+    """Link entry ``e`` into its bucket relative to ``last`` (below ``last``: bucket 0)."""
+    kb = qkey[e]
+    if kb > last:
+        b = 64 - _ctlz(kb ^ last)
+        qm[_Q_MASK] |= np.int64(1) << (b - 1)
+    else:
+        b = 0
+    qnxt[e] = qhead[b]
+    qhead[b] = e
 
 
 @njit(cache=True)
-def _pop(k1, k2, hn, meta):
-    top = hn[0]
-    size = meta[0] - 1
-    meta[0] = size
-    if size > 0:
-        k1[0] = k1[size]
-        k2[0] = k2[size]
-        hn[0] = hn[size]
-        _sift_down(k1, k2, hn, 0, size)
-    return top
+def _q_push(qkey, qk2, qnode, qnxt, qhead, qm, a1, a2, n):
+    """Queue cell ``n`` with key ``(a1, a2)``; the caller keeps ``top < cap``."""
+    e = qm[_Q_FREE]
+    if e >= 0:
+        qm[_Q_FREE] = qnxt[e]
+    else:
+        e = qm[_Q_TOP]
+        qm[_Q_TOP] = e + 1
+    kb = float_bits(a1)
+    qkey[e] = kb
+    qk2[e] = a2
+    qnode[e] = n
+    last = qm[_Q_LAST]
+    if kb < last:
+        qm[_Q_DIRTY] = 1
+    _q_file(qkey, qnxt, qhead, qm, e, last)
+    qm[_Q_COUNT] += 1
+
+
+@njit(cache=True)
+def _q_pop(qkey, qnxt, qhead, qm):
+    """Unlink an entry with the smallest k1 (queue not empty) and return its index; its
+    key, k2 and node stay readable until the next push."""
+    if qhead[0] < 0:
+        mask = qm[_Q_MASK]
+        i = _cttz(mask) + 1
+        e = qhead[i]
+        mn = qkey[e]
+        e = qnxt[e]
+        while e >= 0:
+            if qkey[e] < mn:
+                mn = qkey[e]
+            e = qnxt[e]
+        qm[_Q_LAST] = mn
+        e = qhead[i]
+        qhead[i] = -1
+        qm[_Q_MASK] = mask & ~(np.int64(1) << (i - 1))
+        while e >= 0:
+            x = qnxt[e]
+            _q_file(qkey, qnxt, qhead, qm, e, mn)
+            e = x
+    e = qhead[0]
+    qhead[0] = qnxt[e]
+    qnxt[e] = qm[_Q_FREE]
+    qm[_Q_FREE] = e
+    qm[_Q_COUNT] -= 1
+    return e
+
+
+@njit(cache=True)
+def _q_rebuild(qkey, qnxt, qhead, qm):
+    """Refile every entry against the smallest key (after pushes below the last pop)."""
+    chain = -1
+    mn = np.int64(0x7FFFFFFFFFFFFFFF)
+    for b in range(65):
+        e = qhead[b]
+        qhead[b] = -1
+        while e >= 0:
+            x = qnxt[e]
+            if qkey[e] < mn:
+                mn = qkey[e]
+            qnxt[e] = chain
+            chain = e
+            e = x
+    qm[_Q_MASK] = 0
+    qm[_Q_DIRTY] = 0
+    if chain < 0:
+        return
+    qm[_Q_LAST] = mn
+    e = chain
+    while e >= 0:
+        x = qnxt[e]
+        _q_file(qkey, qnxt, qhead, qm, e, mn)
+        e = x
 
 
 @njit(cache=True)
@@ -103,25 +165,45 @@ def _h(ux, uy, stx, sty, diag_step, h_scale):
 
 
 @njit(cache=True)
-def _compact(k1, k2, hn, meta, g, rhs, mark, w, stx, sty, km, diag_step, h_scale):
-    """Keep one entry, with its current key, per inconsistent cell; then heapify."""
-    size = meta[0]
+def _compact(qkey, qk2, qnode, qnxt, qhead, qm, g, rhs, mark, w, stx, sty, km, diag_step, h_scale):
+    """Keep one entry, with its current key, per inconsistent cell (pool full of stale
+    entries); ``mark`` must be clear and is left clear."""
+    keep = np.empty(qm[_Q_COUNT], np.int64)
     n = 0
-    for i in range(size):
-        u = hn[i]
-        if g[u] != rhs[u] and mark[u] == 0:
-            mark[u] = 1
-            m = min(g[u], rhs[u])
-            ux = u // w
-            k1[n] = m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km
-            k2[n] = m
-            hn[n] = u
-            n += 1
+    for b in range(65):
+        e = qhead[b]
+        qhead[b] = -1
+        while e >= 0:
+            u = qnode[e]
+            if g[u] != rhs[u] and mark[u] == 0:
+                mark[u] = 1
+                keep[n] = u
+                n += 1
+            e = qnxt[e]
+    qm[_Q_MASK] = 0
+    qm[_Q_FREE] = -1
+    qm[_Q_TOP] = 0
+    qm[_Q_COUNT] = 0
+    qm[_Q_LAST] = 0
+    qm[_Q_DIRTY] = 0
+    qm[_Q_COMPACTIONS] += 1
     for i in range(n):
-        mark[hn[i]] = 0
-    meta[0] = n
-    for i in range((n - 2) // 4, -1, -1):
-        _sift_down(k1, k2, hn, i, n)
+        u = keep[i]
+        mark[u] = 0
+        m = min(g[u], rhs[u])
+        ux = u // w
+        _q_push(
+            qkey,
+            qk2,
+            qnode,
+            qnxt,
+            qhead,
+            qm,
+            m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km,
+            m,
+            u,
+        )
+    _q_rebuild(qkey, qnxt, qhead, qm)
 
 
 # ---------------------------------------------------------------- D* Lite core
@@ -150,13 +232,25 @@ def _moves(w):
 
 
 @njit(cache=True)
-def _update_vertex(u, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale):
+def _update_vertex(
+    u, w, g, rhs, qkey, qk2, qnode, qnxt, qhead, qm, stx, sty, km, diag_step, h_scale
+):
     gu = g[u]
     ru = rhs[u]
     if gu != ru:
         m = min(gu, ru)
         ux = u // w
-        _push(k1, k2, hn, meta, m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km, m, u)
+        _q_push(
+            qkey,
+            qk2,
+            qnode,
+            qnxt,
+            qhead,
+            qm,
+            m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km,
+            m,
+            u,
+        )
 
 
 @njit(cache=True)
@@ -183,27 +277,50 @@ def _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc):
 
 @njit(cache=True)
 def _compute_shortest_path(
-    ce, border, w, g, rhs, k1, k2, hn, meta, mark, start, goal, km, diag_step, cc, h_scale
+    ce,
+    border,
+    w,
+    g,
+    rhs,
+    qkey,
+    qk2,
+    qnode,
+    qnxt,
+    qhead,
+    qm,
+    mark,
+    start,
+    goal,
+    km,
+    diag_step,
+    cc,
+    h_scale,
 ):
     off, offx, offy, diag = _moves(w)
     stx = start // w
     sty = start - stx * w
     expansions = 0
-    cap = hn.size
-    while meta[0] > 0:
-        if meta[0] + 9 > cap:
-            _compact(k1, k2, hn, meta, g, rhs, mark, w, stx, sty, km, diag_step, h_scale)
+    cap = qkey.size
+    if qm[_Q_DIRTY]:
+        _q_rebuild(qkey, qnxt, qhead, qm)
+    while qm[_Q_COUNT] > 0:
+        if qm[_Q_TOP] + 9 > cap:
+            _compact(
+                qkey, qk2, qnode, qnxt, qhead, qm, g, rhs, mark, w, stx, sty, km, diag_step, h_scale
+            )
+        e = _q_pop(qkey, qnxt, qhead, qm)
+        u = qnode[e]
+        t1 = bits_float(qkey[e])
+        t2 = qk2[e]
         s_min = min(g[start], rhs[start])
         ks1 = s_min + km  # h(start, start) == 0
-        t1 = k1[0]
-        t2 = k2[0]
         # Process keys up to and including ties with the start's key (within rounding),
         # and until the start itself is consistent: then every cell a greedy descent from
         # the start can step on has its final g.
         tol = 1e-9 * max(1.0, abs(ks1))
         if not (t1 <= ks1 + tol or rhs[start] != g[start]):
+            _q_push(qkey, qk2, qnode, qnxt, qhead, qm, t1, t2, u)  # not this search's: put it back
             break
-        u = _pop(k1, k2, hn, meta)
         gu0 = g[u]
         ru0 = rhs[u]
         if gu0 == ru0:
@@ -215,7 +332,7 @@ def _compute_shortest_path(
         uy = u - ux * w
         n1 = m + _h(ux, uy, stx, sty, diag_step, h_scale) + km
         if n1 > t1 + tol:
-            _push(k1, k2, hn, meta, n1, m, u)  # km or the start moved: re-key
+            _q_push(qkey, qk2, qnode, qnxt, qhead, qm, n1, m, u)  # km or the start moved: re-key
             continue
         expansions += 1
         cu = ce[u]
@@ -235,13 +352,31 @@ def _compute_shortest_path(
                 nr = c + ru0
                 if nr < rhs[s]:
                     rhs[s] = nr
-                    _update_vertex(s, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
+                    _update_vertex(
+                        s,
+                        w,
+                        g,
+                        rhs,
+                        qkey,
+                        qk2,
+                        qnode,
+                        qnxt,
+                        qhead,
+                        qm,
+                        stx,
+                        sty,
+                        km,
+                        diag_step,
+                        h_scale,
+                    )
         else:
             g_old = gu0
             g[u] = np.inf
             if u != goal:
                 rhs[u] = _best_successor(u, ce, g, off, offx, offy, diag, diag_step, cc)[0]
-            _update_vertex(u, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
+            _update_vertex(
+                u, w, g, rhs, qkey, qk2, qnode, qnxt, qhead, qm, stx, sty, km, diag_step, h_scale
+            )
             if not cu < np.inf:
                 continue
             for k in range(8):
@@ -256,7 +391,23 @@ def _compute_shortest_path(
                 # rhs(s) went through u; recomputing when merely close is safe.
                 if rhs[s] >= (c + g_old) * (1.0 - 1e-12):
                     rhs[s] = _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc)[0]
-                    _update_vertex(s, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
+                    _update_vertex(
+                        s,
+                        w,
+                        g,
+                        rhs,
+                        qkey,
+                        qk2,
+                        qnode,
+                        qnxt,
+                        qhead,
+                        qm,
+                        stx,
+                        sty,
+                        km,
+                        diag_step,
+                        h_scale,
+                    )
     return expansions
 
 
@@ -293,6 +444,46 @@ def _scan_array(old, new, floor, out):
 
 
 @njit(cache=True)
+def _select_cells(cells, vals, cost, floor, mark, w, out_idx, out_val):
+    """The cells ``[M, 2]`` whose new value differs from ``cost`` (flat ``[nx, ny]``; of
+    duplicates the last wins) into ``out_idx`` / ``out_val``, checking each row.
+
+    Returns ``(count, error, row)``: error 1 = cell outside the grid, 2 = NaN value, 3 =
+    value below ``floor``, at input row ``row`` (then count is 0). ``mark`` (padded grid)
+    must be clear and is left clear.
+    """
+    m = cells.shape[0]
+    ny = w - 2
+    nx = cost.size // ny
+    for i in range(m):
+        ix = cells[i, 0]
+        iy = cells[i, 1]
+        if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            return 0, 1, i
+        v = vals[i]
+        if v != v:
+            return 0, 2, i
+        if v < floor:
+            return 0, 3, i
+    n = 0
+    for i in range(m - 1, -1, -1):
+        ix = cells[i, 0]
+        iy = cells[i, 1]
+        p = (ix + 1) * w + iy + 1
+        if mark[p]:
+            continue  # a later row of the same cell wins
+        mark[p] = 1
+        c = ix * ny + iy
+        if cost[c] != vals[i]:
+            out_idx[n] = c
+            out_val[n] = vals[i]
+            n += 1
+    for i in range(m):
+        mark[(cells[i, 0] + 1) * w + cells[i, 1] + 1] = 0
+    return n, 0, -1
+
+
+@njit(cache=True)
 def _apply_changes(
     cost,
     ce,
@@ -303,10 +494,12 @@ def _apply_changes(
     mark,
     g,
     rhs,
-    k1,
-    k2,
-    hn,
-    meta,
+    qkey,
+    qk2,
+    qnode,
+    qnxt,
+    qhead,
+    qm,
     start,
     goal,
     km,
@@ -396,13 +589,15 @@ def _apply_changes(
                     full[nf] = s
                     nf += 1
                 mark[s] = 1
-    if meta[0] + nf > hn.size:
+    if qm[_Q_TOP] + nf > qkey.size:
         # Marks are in use here; _compact needs them clear, so clear and re-mark after.
         for i in range(nf):
             t = full[i]
             full[i] = t if mark[t] == 1 else -t - 1  # remember the kind in the sign
             mark[t] = 0
-        _compact(k1, k2, hn, meta, g, rhs, mark, w, stx, sty, km, diag_step, h_scale)
+        _compact(
+            qkey, qk2, qnode, qnxt, qhead, qm, g, rhs, mark, w, stx, sty, km, diag_step, h_scale
+        )
         for i in range(nf):
             t = full[i]
             if t >= 0:
@@ -418,7 +613,9 @@ def _apply_changes(
             rhs[s] = _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc)[0]
             n_full += 1
         mark[s] = 0
-        _update_vertex(s, w, g, rhs, k1, k2, hn, meta, stx, sty, km, diag_step, h_scale)
+        _update_vertex(
+            s, w, g, rhs, qkey, qk2, qnode, qnxt, qhead, qm, stx, sty, km, diag_step, h_scale
+        )
     return n_full
 
 
@@ -527,13 +724,11 @@ class DStarLite:
         self._border = border.reshape(-1)
         self._g = np.full(n, np.inf)
         self._rhs = np.full(n, np.inf)
-        # Lazy heap: compacted in place when full, so 2 entries per cell always suffice.
-        self._k1 = np.empty(2 * n + 16)
-        self._k2 = np.empty(2 * n + 16)
-        self._hn = np.empty(2 * n + 16, np.int64)
-        self._meta = np.zeros(1, np.int64)
+        # Lazy queue: compacted in place when full, so 2 entries per cell always suffice.
+        self._queue = _q_new(2 * n + 16)
         self._mark = np.zeros(n, np.uint8)
         self._diff_buf = np.empty(nx * ny, np.int64)
+        self._diff_val = np.empty(nx * ny)
         self._km = 0.0
         self._last: int | None = None
         self._start = self._goal
@@ -568,7 +763,7 @@ class DStarLite:
             self._start = s
             self._last = s
             h = _h(s // w, s % w, self._goal // w, self._goal % w, self.diag_step, self._h_scale)
-            _push(self._k1, self._k2, self._hn, self._meta, h, 0.0, self._goal)
+            _q_push(*self._queue, h, 0.0, self._goal)
             self._needs_rekey = False
             return
         if s != self._start:
@@ -585,23 +780,41 @@ class DStarLite:
             Number of cells whose rhs had to be recomputed in full.
         """
         cells = np.asarray(cells)
-        vals = np.asarray(new_costs, dtype=np.float64).reshape(-1)
         if cells.ndim != 2 or cells.shape[1] != 2:
             raise ValueError(f"cells must be [M, 2] (ix, iy), got shape {cells.shape}")
+        if cells.size and not np.issubdtype(cells.dtype, np.integer):
+            raise ValueError(f"cells must hold integer indices, got dtype {cells.dtype}")
+        cells = np.ascontiguousarray(cells, dtype=np.int64)
+        vals = np.ascontiguousarray(new_costs, dtype=np.float64).reshape(-1)
         if vals.shape[0] != cells.shape[0]:
             raise ValueError(f"new_costs has {vals.shape[0]} values for {cells.shape[0]} cells")
-        if np.isnan(vals).any():
-            raise ValueError("new_costs contains NaN")
-        self._check_floor(vals, "new_costs")
-        flat = self.spec.ravel(cells).astype(np.int64).reshape(-1)
-        # Duplicates: the last value wins, as with fancy assignment.
-        uniq, last = np.unique(flat[::-1], return_index=True)
-        vals = vals[::-1][last]
-        # Cells re-observed at the cost they already have change nothing.
-        moved = self._cost.reshape(-1)[uniq] != vals
-        if not moved.any():
+        # Duplicates: the last value wins, as with fancy assignment. Cells re-observed at
+        # the cost they already have change nothing.
+        count, error, row = _select_cells(
+            cells,
+            vals,
+            self._cost.reshape(-1),
+            self.cost_floor,
+            self._mark,
+            self._w,
+            self._diff_buf,
+            self._diff_val,
+        )
+        if error == 1:
+            raise IndexError(
+                f"cells row {row}: index {cells[row].tolist()} is outside grid shape "
+                f"{self.spec.shape}"
+            )
+        if error == 2:
+            raise ValueError(f"new_costs contains NaN, first at cells row {row}")
+        if error == 3:
+            raise ValueError(
+                f"new_costs has value {float(vals[row])!r} below cost_floor "
+                f"{self.cost_floor!r} at cells row {row}"
+            )
+        if count == 0:
             return 0
-        return self._apply(uniq[moved], vals[moved])
+        return self._apply(self._diff_buf[:count], self._diff_val[:count])
 
     def update_cost_array(self, new_cost: np.ndarray) -> int:
         """Replace the whole cost array; only the cells that differ are processed.
@@ -645,10 +858,7 @@ class DStarLite:
                 self._mark,
                 self._g,
                 self._rhs,
-                self._k1,
-                self._k2,
-                self._hn,
-                self._meta,
+                *self._queue,
                 self._start,
                 self._goal,
                 self._km,
@@ -687,10 +897,7 @@ class DStarLite:
             self._w,
             self._g,
             self._rhs,
-            self._k1,
-            self._k2,
-            self._hn,
-            self._meta,
+            *self._queue,
             self._mark,
             self._start,
             self._goal,

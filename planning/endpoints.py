@@ -17,16 +17,21 @@ def world_to_cell(spec: GridSpec, point_world, name: str) -> tuple[int, int]:
         ValueError: if the point is not at least two finite numbers.
         OutsideMapError: if the point is outside the map (the message names ``name``).
     """
-    p = np.asarray(point_world, dtype=float).ravel()
-    if p.size < 2 or not np.all(np.isfinite(p[:2])):
+    p = point_world.ravel() if isinstance(point_world, np.ndarray) else point_world
+    try:
+        x, y = float(p[0]), float(p[1])
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(f"{name} must be finite (x, y) metres, got {point_world!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"{name} must be finite (x, y) metres, got {point_world!r}")
-    idx, ok = spec.world_to_index(p[:2])
-    if not bool(ok):
+    if not spec.contains_point((x, y)):
         raise OutsideMapError(
-            f"{name} ({p[0]:.3f}, {p[1]:.3f}) is outside the map "
+            f"{name} ({x:.3f}, {y:.3f}) is outside the map "
             f"[{spec.lower.tolist()}, {spec.upper.tolist()})"
         )
-    return int(idx[0]), int(idx[1])
+    # The same arithmetic as GridSpec.world_to_index, on scalars.
+    res = spec.resolution
+    return math.floor((x - spec.origin[0]) / res), math.floor((y - spec.origin[1]) / res)
 
 
 def check_cell(spec_shape: tuple[int, ...], cell, name: str) -> tuple[int, int]:
@@ -93,7 +98,8 @@ def resolve_endpoint(
 
 
 def cells_to_world(spec: GridSpec, cells: np.ndarray) -> np.ndarray:
-    """``[K, 2]`` cell centres (metres) of ``[K, 2]`` cells."""
+    """``[K, 2]`` cell centres (metres) of ``[K, 2]`` integer cells inside the map (a
+    planner's path; unchecked, unlike :meth:`GridSpec.index_to_world`)."""
     if len(cells) == 0:
         return np.zeros((0, 2), dtype=np.float64)
-    return spec.index_to_world(cells)
+    return spec.lower + (cells + 0.5) * spec.resolution

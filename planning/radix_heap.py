@@ -56,6 +56,17 @@ def float_bits(typingctx, x):
     return sig, codegen
 
 
+@intrinsic
+def bits_float(typingctx, x):
+    """The float64 whose IEEE-754 bit pattern is the int64 ``x`` (inverse of ``float_bits``)."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return sig, codegen
+
+
 @njit(error_model="numpy", cache=True)
 def rh_push(key, node, nxt, head, mask, free, top, last, k, v):
     """File node ``v`` under key ``k >= last``; returns ``(mask, free, top)``.

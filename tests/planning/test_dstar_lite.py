@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from mapping.grid import GridSpec
 from planning.astar import AStarPlanner, path_cost
-from planning.dstar_lite import DStarLite
+from planning.dstar_lite import _Q_COMPACTIONS, _Q_TOP, DStarLite, _q_new
 
 
 def check_against_astar(dstar, spec, cost, start, corner_cutting, unit_diagonal, w):
@@ -140,14 +140,17 @@ def test_world_api_snapping_and_errors():
 
 
 def test_long_update_sequence_exercises_queue_compaction():
-    # Many rounds on a small grid overflow the lazy queue (2 entries per cell) repeatedly.
+    # Many rounds on a small grid overflow the lazy queue's entry pool repeatedly.
     rng = np.random.default_rng(42)
     spec = GridSpec((0.0, 0.0), 0.5, (6, 7))
     cost = rng.random((6, 7))
     goal = (5, 6)
     dstar = DStarLite(spec, cost, goal, goal_is_cell=True, cost_weight=2.0)
-    capacity = dstar._hn.size
-    max_queued = 0
+    # A smaller entry pool than the default 2 per cell (one per cell suffices after a
+    # compaction, plus one expansion's pushes), so that stale entries fill it.
+    capacity = dstar._g.size + 16
+    dstar._queue = _q_new(capacity)
+    qm = dstar._queue[-1]
     for _ in range(300):
         k = int(rng.integers(1, 15))
         cells = np.stack([rng.integers(0, 6, k), rng.integers(0, 7, k)], axis=1)
@@ -160,6 +163,66 @@ def test_long_update_sequence_exercises_queue_compaction():
         start = (int(rng.integers(6)), int(rng.integers(7)))
         if not np.isfinite(cost[start]):
             continue
-        max_queued = max(max_queued, int(dstar._meta[0]))
         check_against_astar(dstar, spec, cost, start, False, False, 2.0)
-    assert max_queued <= capacity
+        assert qm[_Q_TOP] <= capacity  # the pool's high-water mark
+    assert qm[_Q_COMPACTIONS] > 0
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_incremental_equals_from_scratch_with_many_ties(seed):
+    # Integer costs (and w = 0: every move the same) give many equal keys, which the queue
+    # pops in no particular order; local bursts of changes near a start that moves a few
+    # cells at a time, as a driving robot's scans make them.
+    rng = np.random.default_rng(1000 + seed)
+    nx, ny = (int(v) for v in rng.integers(8, 40, 2))
+    spec = GridSpec((0.0, 0.0), 0.5, (nx, ny))
+    cost = rng.integers(0, 3, (nx, ny)).astype(float)
+    cost[rng.random((nx, ny)) < 0.2] = np.inf
+    goal = (int(rng.integers(nx)), int(rng.integers(ny)))
+    start = (int(rng.integers(nx)), int(rng.integers(ny)))
+    cost[goal] = cost[start] = 0.0
+    cc, ud = bool(seed % 2), bool(seed % 3 == 0)
+    w = 0.0 if seed % 4 == 0 else 1.0
+    dstar = DStarLite(
+        spec, cost, goal, goal_is_cell=True, cost_weight=w, corner_cutting=cc, unit_diagonal=ud
+    )
+    for _ in range(15):
+        k = int(rng.integers(1, 30))
+        cx, cy = int(rng.integers(nx)), int(rng.integers(ny))
+        cells = np.stack(
+            [
+                np.clip(cx + rng.integers(-4, 5, k), 0, nx - 1),
+                np.clip(cy + rng.integers(-4, 5, k), 0, ny - 1),
+            ],
+            axis=1,
+        )
+        vals = rng.integers(0, 3, k).astype(float)
+        vals[rng.random(k) < 0.3] = np.inf
+        dstar.update_costs(cells, vals)
+        cost[cells[:, 0], cells[:, 1]] = vals
+        start = tuple(
+            int(np.clip(start[a] + rng.integers(-2, 3), 0, spec.shape[a] - 1)) for a in (0, 1)
+        )
+        for cell, value in ((goal, 0.0), (start, 0.0)):
+            if not np.isfinite(cost[cell]):
+                dstar.update_costs(np.array([cell]), np.array([value]))
+                cost[cell] = value
+        check_against_astar(dstar, spec, cost, start, cc, ud, w)
+
+
+def test_update_costs_errors_name_the_row():
+    spec = GridSpec((0.0, 0.0), 0.5, (4, 4))
+    dstar = DStarLite(spec, np.zeros((4, 4)), (3, 3), goal_is_cell=True)
+    cells = np.array([[0, 0], [1, 4], [2, 2]])
+    with pytest.raises(IndexError, match=r"cells row 1: index \[1, 4\] is outside"):
+        dstar.update_costs(cells, np.zeros(3))
+    with pytest.raises(IndexError, match=r"cells row 0: index \[-1, 0\]"):
+        dstar.update_costs(np.array([[-1, 0]]), np.zeros(1))
+    with pytest.raises(ValueError, match="cells row 2"):
+        dstar.update_costs(np.array([[0, 0], [1, 1], [2, 2]]), np.array([0.0, 1.0, np.nan]))
+    with pytest.raises(ValueError, match="integer indices"):
+        dstar.update_costs(np.array([[0.5, 1.0]]), np.zeros(1))
+    np.testing.assert_array_equal(dstar.cost, np.zeros((4, 4)))  # rejected: nothing written
+    # Of duplicate cells the last value wins.
+    dstar.update_costs(np.array([[1, 1], [1, 1]]), np.array([5.0, 2.0]))
+    assert dstar.cost[1, 1] == 2.0 and np.count_nonzero(dstar.cost) == 1

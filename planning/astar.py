@@ -43,7 +43,7 @@ from mapping.grid import GridSpec
 from planning.costs import validate_cost_min
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
 from planning.jps import jps_kernel
-from planning.radix_heap import float_bits, rh_pop, rh_push
+from planning.radix_heap import float_bits, rh_pop_open, rh_push
 from planning.result import PlanResult
 
 SQRT2 = math.sqrt(2.0)
@@ -246,16 +246,18 @@ def _astar_graded(
     top = 0
     last = np.int64(0)
     mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, last, start)
-    size = 1
     straight_len = resolution
     diag_len = resolution * diag_step
     dm1 = diag_step - 1.0
     inv_w = 1.0 / w  # floor(u / w) without an integer division; exact for u < 2**40
     expansions = 0
     found = False
-    while size > 0:
-        u, mask, free, last = rh_pop(hkey, hnode, hnext, head, mask, free, last)
-        size -= 1
+    while True:
+        u, mask, free, last = rh_pop_open(
+            hkey, hnode, hnext, head, mask, free, last, cells, _CLOSED
+        )
+        if u < 0:
+            break
         cu = cells[u]
         if cu & _CLOSED:
             continue  # stale entry
@@ -291,7 +293,6 @@ def _astar_graded(
             h = ax + dm1 * ay if ax > ay else ay + dm1 * ax
             key = max(float_bits(ng + h_scale * h), last)
             mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, key, v)
-            size += 1
     if not found:
         return 0, np.inf, expansions, np.empty(0, np.int64)
     return 1, g[goal], expansions, _path_from_moves(cells, w, ny, goal)

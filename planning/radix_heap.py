@@ -122,3 +122,47 @@ def rh_pop(key, node, nxt, head, mask, free, last):
     nxt[e] = free
     free = e
     return v, mask, free, last
+
+
+@njit(error_model="numpy", cache=True)
+def rh_pop_open(key, node, nxt, head, mask, free, last, flags, closed):
+    """:func:`rh_pop` for a search that closes nodes: entries whose node has the
+    ``closed`` bit set in ``flags`` (superseded by a cheaper entry already popped) are
+    freed while their bucket is refiled instead of being carried down to bucket 0.
+
+    Returns ``(node, mask, free, last)``, node -1 when no open entry is left. Entries in
+    bucket 0 may still be closed: the caller keeps its own check.
+    """
+    while head[0] < 0:
+        if mask == 0:
+            return -1, mask, free, last
+        i = _cttz(mask) + 1
+        e = head[i]
+        head[i] = -1
+        mask &= ~(np.int64(1) << (i - 1))
+        mn = np.int64(0x7FFFFFFFFFFFFFFF)
+        x = e
+        while x >= 0:
+            if key[x] < mn and not flags[node[x]] & closed:
+                mn = key[x]
+            x = nxt[x]
+        if mn != np.int64(0x7FFFFFFFFFFFFFFF):
+            last = mn
+        while e >= 0:
+            x = nxt[e]
+            if flags[node[e]] & closed:
+                nxt[e] = free
+                free = e
+            else:
+                b = 64 - _ctlz(key[e] ^ last)
+                nxt[e] = head[b]
+                head[b] = e
+                if b > 0:
+                    mask |= np.int64(1) << (b - 1)
+            e = x
+    e = head[0]
+    head[0] = nxt[e]
+    v = node[e]
+    nxt[e] = free
+    free = e
+    return v, mask, free, last

@@ -32,44 +32,24 @@ OVERHEAD = 2
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _cone(zk, xk, yk, zq, xq, yq, tan_slope, inv_tan):
-    """``zk`` lowered to the cone from ``(xq, yq, zq)`` if that is lower (squared-distance
-    test first: one square root per improvement)."""
-    if zq < zk:
-        dx = xk - xq
-        dy = yk - yq
-        d2 = dx * dx + dy * dy
-        lim = (zk - zq) * inv_tan
-        if d2 < lim * lim:
-            v = zq + tan_slope * np.sqrt(d2)
-            if v < zk:
-                return v
-    return zk
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _relay(zk, zq, d_rise):
-    """``zk`` lowered to ``zq + d_rise`` if that is lower (two empty cells' centres)."""
-    v = zq + d_rise
-    return v if v < zk else zk
+def _cone(zk, xk, yk, zq, xq, yq, tan_slope):
+    """``zk`` lowered to the cone from ``(xq, yq, zq)`` at ``(xk, yk)`` if that is lower
+    (branch-free: a square root costs less than a mispredicted test)."""
+    dx = xk - xq
+    dy = yk - yq
+    return min(zk, zq + tan_slope * np.sqrt(dx * dx + dy * dy))
 
 
 @njit(cache=True, nogil=True)
-def _chamfer(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, cell):
+def _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope):
     """Two raster passes over ``[x0, x1] x [y0, y1]``: lower each cell to the cones from
-    its four already-visited neighbours (those before it in C order, then those after).
-
-    Between two ``empty`` cells (no candidate: their points are the cell centres) the
-    distance is the centre spacing, ``cell`` or ``cell * sqrt(2)``, with no square root.
-    """
-    inv_tan = 1.0 / tan_slope if tan_slope > 0.0 else np.inf
-    rise = np.array([tan_slope * cell, tan_slope * cell * np.sqrt(2.0)])
+    its four already-visited neighbours (those before it in C order, then those after)."""
     for s in (1, -1):
-        _chamfer_pass(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, inv_tan, s, rise)
+        _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, s)
 
 
 @njit(cache=True, nogil=True)
-def _chamfer_pass(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, inv_tan, s, rise):
+def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, s):
     """One raster pass of :func:`_chamfer` (``s = 1`` forward, ``-1`` backward)."""
     forward = s > 0
     for a in range(x1 - x0 + 1):
@@ -80,27 +60,16 @@ def _chamfer_pass(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, inv_tan, s
             zk = zeff[k]
             xk = px[k]
             yk = py[k]
-            ek = empty[k]
             if b > 0:
                 q = k - s
-                if ek and empty[q]:
-                    zk = _relay(zk, zeff[q], rise[0])
-                else:
-                    zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
+                zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope)
             if a > 0:
                 q = k - s * ny
-                if ek and empty[q]:
-                    zk = _relay(zk, zeff[q], rise[0])
-                else:
-                    zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope, inv_tan)
-                for q2 in (q - 1, q + 1):
-                    jy = iy - 1 if q2 == q - 1 else iy + 1
-                    if jy < y0 or jy > y1:
-                        continue
-                    if ek and empty[q2]:
-                        zk = _relay(zk, zeff[q2], rise[1])
-                    else:
-                        zk = _cone(zk, xk, yk, zeff[q2], px[q2], py[q2], tan_slope, inv_tan)
+                zk = _cone(zk, xk, yk, zeff[q], px[q], py[q], tan_slope)
+                if iy > y0:
+                    zk = _cone(zk, xk, yk, zeff[q - 1], px[q - 1], py[q - 1], tan_slope)
+                if iy < y1:
+                    zk = _cone(zk, xk, yk, zeff[q + 1], px[q + 1], py[q + 1], tan_slope)
             zeff[k] = zk
 
 
@@ -138,19 +107,17 @@ def _segment_kernel(
             y0 = min(y0, iy)
             y1 = max(y1, iy)
     zeff = zmin.copy()
-    inv_tan = 1.0 / tan_slope if tan_slope > 0.0 else np.inf
-    empty = np.zeros(nx * ny, np.bool_)
-    # empty cells relay the cones from their centres
-    for ix in range(x0, x1 + 1):
-        for iy in range(y0, y1 + 1):
+    # empty cells relay the cones from their centres (one cell beyond the candidates'
+    # box too: the 3x3 search below reads them)
+    for ix in range(max(x0 - 1, 0), min(x1 + 2, nx)):
+        for iy in range(max(y0 - 1, 0), min(y1 + 2, ny)):
             k = ix * ny + iy
             if zmin[k] == np.inf:
                 px[k] = lower[0] + (ix + 0.5) * cell
                 py[k] = lower[1] + (iy + 0.5) * cell
-                empty[k] = True
     # two-pass chamfer propagation of the candidate cones over the candidates' box
     if x1 >= x0:
-        _chamfer(zeff, px, py, empty, ny, x0, x1, y0, y1, tan_slope, cell)
+        _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope)
     for i in range(n):
         k0 = ck[i]
         if k0 < 0:
@@ -159,27 +126,14 @@ def _segment_kernel(
             continue
         cx = k0 // ny
         cy = k0 - cx * ny
-        # own cell first, then the neighbours whose cone can be lower (compared on
-        # squared distances: one square root per improvement)
-        ddx = points[i, 0] - px[k0]
-        ddy = points[i, 1] - py[k0]
-        ground = zeff[k0] + tan_slope * np.sqrt(ddx * ddx + ddy * ddy)
-        lowest = zmin[k0]
+        # the lowest cone of the 3x3 cells (empty ones are inf), branch-free
+        ground = np.inf
+        lowest = np.inf
         for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
             for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
                 k = jx * ny + jy
-                if zmin[k] < lowest:
-                    lowest = zmin[k]
-                zk = zeff[k]
-                if zk < ground and k != k0:
-                    ddx = points[i, 0] - px[k]
-                    ddy = points[i, 1] - py[k]
-                    d2 = ddx * ddx + ddy * ddy
-                    lim = (ground - zk) * inv_tan
-                    if d2 < lim * lim:
-                        g = zk + tan_slope * np.sqrt(d2)
-                        if g < ground:
-                            ground = g
+                lowest = min(lowest, zmin[k])
+                ground = _cone(ground, points[i, 0], points[i, 1], zeff[k], px[k], py[k], tan_slope)
         h = points[i, 2] - ground
         if h < 0.0:
             h = 0.0

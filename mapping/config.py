@@ -97,7 +97,10 @@ class ElevationConfig(_Section):
     sigma_per_metre: float = Field(0.002, ge=0.0, allow_inf_nan=False)
     mahalanobis_threshold: float = Field(2.5, gt=0.0, allow_inf_nan=False)
     multi_height_noise: float = Field(1e-5, ge=0.0, allow_inf_nan=False)
-    change_epsilon: float = Field(0.002, ge=0.0, allow_inf_nan=False)
+    change_epsilon: float = Field(0.005, ge=0.0, allow_inf_nan=False)
+    """A cell's traversability is recomputed once its mean has moved more than this
+    since it was last recomputed, metres: half the sensor's range-independent noise
+    (``sigma0``), a tenth of ``roughness_critical``."""
     surface_labels: tuple[bool, ...] = DEFAULT_SURFACE
     exclude_overhead: bool = True
 

@@ -53,10 +53,10 @@ def _fuse_kernel(
     stamp,
     scan_id,
     epsilon,
+    reported,
 ):
     n = points.shape[0]
     touched = np.empty(n, np.int64)
-    before = np.empty(n)
     n_touched = 0
     n_fused = 0
     inv = 1.0 / resolution
@@ -77,7 +77,6 @@ def _fuse_kernel(
         if stamp[k] != scan_id:
             stamp[k] = scan_id
             touched[n_touched] = k
-            before[n_touched] = mean[k] if count[k] > 0 else np.nan
             n_touched += 1
         n_fused += 1
         c = count[k]
@@ -107,8 +106,9 @@ def _fuse_kernel(
     n_changed = 0
     for t in range(n_touched):
         k = touched[t]
-        b = before[t]
-        if np.isnan(b) or abs(mean[k] - b) > epsilon:
+        # against the mean last reported (NaN: never), so that small moves cannot add up
+        if not abs(mean[k] - reported[k]) <= epsilon:
+            reported[k] = mean[k]
             touched[n_changed] = k
             n_changed += 1
     return touched[:n_changed].copy(), n_fused
@@ -124,7 +124,9 @@ class ElevationMap:
         mahalanobis_threshold: Gate for fusing a return into a cell, in std deviations.
         multi_height_noise: Variance added when a lower return is gated out, m^2.
         change_epsilon: A cell counts as changed by a scan (and so triggers a
-            traversability recompute) when its mean moves by more than this, metres.
+            traversability recompute) when its mean has moved by more than this since
+            it last counted as changed (or when it first gains data), metres; moves
+            below it cannot add up unseen.
     """
 
     def __init__(
@@ -134,7 +136,7 @@ class ElevationMap:
         sigma_per_metre: float = 0.002,
         mahalanobis_threshold: float = 2.5,
         multi_height_noise: float = 1e-5,
-        change_epsilon: float = 0.002,
+        change_epsilon: float = 0.005,
     ):
         if grid.ndim != 2:
             raise ValueError(f"grid must be 2D, got shape {grid.shape}")
@@ -161,6 +163,7 @@ class ElevationMap:
         self._max = np.zeros(n, dtype=np.float64)
         self._count = np.zeros(n, dtype=np.uint32)
         self._stamp = np.zeros(n, dtype=np.uint32)
+        self._reported = np.full(n, np.nan)  # the mean when the cell was last reported
         self._scan_id = 0
 
     def insert(self, points_world: np.ndarray, origin_world: np.ndarray) -> np.ndarray:
@@ -173,7 +176,7 @@ class ElevationMap:
 
         Returns:
             Flat indices (C order on ``grid``) of the cells that gained data or whose mean
-            moved by more than ``change_epsilon``, int64.
+            moved by more than ``change_epsilon`` since they were last returned, int64.
         """
         pts = np.ascontiguousarray(points_world, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
@@ -203,6 +206,7 @@ class ElevationMap:
             self._stamp,
             np.uint32(self._scan_id),
             self.change_epsilon,
+            self._reported,
         )
         return touched
 
@@ -251,6 +255,7 @@ class ElevationMap:
         """Forget everything."""
         for a in (self._mean, self._var, self._min, self._max, self._count):
             a[:] = 0
+        self._reported[:] = np.nan
 
     @property
     def nbytes(self) -> int:
@@ -258,6 +263,14 @@ class ElevationMap:
         return int(
             sum(
                 a.nbytes
-                for a in (self._mean, self._var, self._min, self._max, self._count, self._stamp)
+                for a in (
+                    self._mean,
+                    self._var,
+                    self._min,
+                    self._max,
+                    self._count,
+                    self._stamp,
+                    self._reported,
+                )
             )
         )

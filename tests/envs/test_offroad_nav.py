@@ -155,7 +155,7 @@ def test_deferred_traversability_gives_the_eager_observations():
     cfg = default_env_mapper()
     assert cfg.traversability.deferred
     # bit-identical only without the elevation's change threshold (with it, eager cells
-    # keep values up to 2 mm of height behind; deferred ones are computed when read)
+    # keep values up to 5 mm of height behind; deferred ones are computed when read)
     cfg = cfg.model_copy(
         update={"elevation": cfg.elevation.model_copy(update={"change_epsilon": 0.0})}
     )

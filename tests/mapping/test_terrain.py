@@ -121,6 +121,18 @@ def test_insert_reports_changed_cells_only():
     assert len(elev.insert(np.array([[-1.0, -1.0, 0.0]]), origin)) == 1
 
 
+def test_small_moves_that_add_up_are_reported():
+    # A tiny sensor noise: each higher return replaces the mean (it is gated out above).
+    elev = ElevationMap(GRID, sigma0=1e-4, sigma_per_metre=0.0, change_epsilon=0.01)
+    origin = np.zeros(3)
+    reported = []
+    for z in (0.0, 0.004, 0.008, 0.012, 0.016):
+        reported.append(len(elev.insert(np.array([[1.0, 1.0, z]]), origin)))
+        assert elev.mean.max() == z  # the setup: each return replaces the mean
+    # 4 mm per scan, but 12 mm since the cell was last reported: reported again
+    assert reported == [1, 0, 0, 1, 0]
+
+
 def test_semantic_lethal_and_passable():
     pts = surface_points(lambda x, y: np.where(np.abs(x) < 0.5, 0.6, 0.0))  # a 0.6 m wall
     elev = ElevationMap(GRID)

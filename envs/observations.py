@@ -19,6 +19,7 @@ The robot sits at the centre of the crop. Channels, all in [0, 255]:
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 import numba
@@ -193,10 +194,10 @@ class GoalObservation:
         )
 
     def observe(self, pose2d: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        dx, dy = goal[0] - pose2d[0], goal[1] - pose2d[1]
-        bearing = np.arctan2(dy, dx) - pose2d[2]
-        dist = min(float(np.hypot(dx, dy)), self.max_distance)
-        return np.array([dist, np.sin(bearing), np.cos(bearing)], dtype=np.float32)
+        dx, dy = float(goal[0] - pose2d[0]), float(goal[1] - pose2d[1])
+        bearing = math.atan2(dy, dx) - float(pose2d[2])
+        dist = min(math.hypot(dx, dy), self.max_distance)
+        return np.array([dist, math.sin(bearing), math.cos(bearing)], dtype=np.float32)
 
 
 class StateObservation:

@@ -277,11 +277,12 @@ class OffRoadNavEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0)
+        a0, a1 = a.tolist()
+        if not (math.isfinite(a0) and math.isfinite(a1)):
+            raise ValueError(f"action must be finite, got {[a0, a1]}")
         robot = self.world.robot
-        v, omega = float(a[0]) * robot.max_speed, float(a[1]) * robot.max_yaw_rate
+        v = min(max(a0, -1.0), 1.0) * robot.max_speed
+        omega = min(max(a1, -1.0), 1.0) * robot.max_yaw_rate
         stability = self.world.step(v, omega, self.control_dt)
         self._steps += 1
         if not stability.ok:
@@ -341,7 +342,8 @@ class OffRoadNavEnv(gym.Env):
         self.maps.update(self.world, self._last_scan, state)
 
     def _distance(self, state) -> float:
-        return float(np.hypot(*(state.position[:2] - self.goal)))
+        p, g = state.position, self.goal
+        return math.hypot(float(p[0] - g[0]), float(p[1] - g[1]))
 
     def _observe(self, state) -> dict[str, np.ndarray]:
         pose2d = state.pose2d

@@ -56,6 +56,11 @@ def _fuse_kernel(
     reported,
 ):
     n = points.shape[0]
+    for i in range(n):  # nothing is fused from a scan with a non-finite row
+        if not (
+            np.isfinite(points[i, 0]) and np.isfinite(points[i, 1]) and np.isfinite(points[i, 2])
+        ):
+            return np.empty(0, np.int64), 0, i
     touched = np.empty(n, np.int64)
     n_touched = 0
     n_fused = 0
@@ -111,7 +116,7 @@ def _fuse_kernel(
             reported[k] = mean[k]
             touched[n_changed] = k
             n_changed += 1
-    return touched[:n_changed].copy(), n_fused
+    return touched[:n_changed].copy(), n_fused, -1
 
 
 class ElevationMap:
@@ -181,13 +186,9 @@ class ElevationMap:
         pts = np.ascontiguousarray(points_world, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
-        with np.errstate(over="ignore", invalid="ignore"):
-            suspect = pts.size and not np.isfinite(pts.sum())
-        if suspect and not np.isfinite(pts).all():
-            raise ValueError("points_world must be finite (validate the scan first)")
         self._scan_id += 1
         nx, ny = self.grid.shape
-        touched, _ = _fuse_kernel(
+        touched, _, bad = _fuse_kernel(
             pts,
             np.asarray(origin_world, dtype=np.float64),
             self.grid.lower,
@@ -208,6 +209,11 @@ class ElevationMap:
             self.change_epsilon,
             self._reported,
         )
+        if bad >= 0:
+            raise ValueError(
+                f"points_world must be finite (validate the scan first), got "
+                f"{pts[bad].tolist()} at row {bad}"
+            )
         return touched
 
     def _view(self, a: np.ndarray) -> np.ndarray:

@@ -256,6 +256,8 @@ class Mapper:
         self.semantics2d = semantics2d
         self.num_labels = int(num_labels)
         self.drop_labels = as_lut(drop_labels, "drop_labels", bool, self.num_labels)
+        self.drop_labels.flags.writeable = False
+        self._drops_any = bool(self.drop_labels.any())
         self.surface_labels = as_lut(surface_labels, "surface_labels", bool, self.num_labels)
         self.exclude_overhead = bool(exclude_overhead)
         self.ground_params = dict(ground_params)
@@ -506,7 +508,7 @@ class Mapper:
         stats = MapperStats(
             scan=UpdateStats(points_in=scan.points_in, nonfinite_dropped=scan.nonfinite_dropped)
         )
-        if scan.labels is not None and self.drop_labels.any():
+        if scan.labels is not None and self._drops_any:
             drop = self.drop_labels[scan.labels]
             if drop.any():
                 stats.scan.label_dropped = int(np.count_nonzero(drop))

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 
 
 @dataclass
@@ -74,6 +76,35 @@ class Scan:
         )
 
 
+@njit(cache=True, nogil=True)
+def _check_rows(points, labels):
+    """One pass: the number of rows with a non-finite coordinate, and the label range
+    (``(0, -1)`` when there are no labels)."""
+    bad = 0
+    for i in range(points.shape[0]):
+        if not (
+            np.isfinite(points[i, 0]) and np.isfinite(points[i, 1]) and np.isfinite(points[i, 2])
+        ):
+            bad += 1
+    lo = 0
+    hi = -1
+    if labels.shape[0]:
+        lo = labels[0]
+        hi = labels[0]
+        for i in range(1, labels.shape[0]):
+            v = labels[i]
+            lo = min(lo, v)
+            hi = max(hi, v)
+    return bad, lo, hi
+
+
+_NO_LABELS = np.zeros(0, np.int64)
+
+
+def _is_real(a: np.ndarray) -> bool:
+    return a.dtype.kind in "fiu"
+
+
 def validate_scan(
     points_world: np.ndarray,
     origin_world: np.ndarray,
@@ -94,38 +125,33 @@ def validate_scan(
         ValueError: naming the argument whose shape, dtype or values are wrong.
     """
     pts = np.asarray(points_world)
-    if pts.dtype == bool or not (
-        np.issubdtype(pts.dtype, np.floating) or np.issubdtype(pts.dtype, np.integer)
-    ):
+    if not _is_real(pts):
         raise ValueError(f"points_world must be a real numeric array, got dtype {pts.dtype}")
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
-    pts = np.asarray(pts, dtype=np.float64)
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
     org = np.asarray(origin_world)
-    if org.dtype == bool or not (
-        np.issubdtype(org.dtype, np.floating) or np.issubdtype(org.dtype, np.integer)
-    ):
+    if not _is_real(org):
         raise ValueError(f"origin_world must be a real numeric array, got dtype {org.dtype}")
     if org.shape != (3,):
         raise ValueError(f"origin_world must have shape [3], got {org.shape}")
     org = np.asarray(org, dtype=np.float64)
-    if not np.all(np.isfinite(org)):
+    if not all(math.isfinite(v) for v in org.tolist()):
         raise ValueError(f"origin_world must be finite, got {org.tolist()}")
     n = pts.shape[0]
     lab = None
     if labels is not None:
         lab_in = np.asarray(labels)
-        if not np.issubdtype(lab_in.dtype, np.integer) or lab_in.dtype == bool:
+        if lab_in.dtype.kind not in "iu":
             raise ValueError(f"labels must be an integer array, got dtype {lab_in.dtype}")
         if lab_in.shape != (n,):
             raise ValueError(
                 f"labels must have shape [{n}] to match points_world, got {lab_in.shape}"
             )
         lab = lab_in.astype(np.int64)
-        if n and (lab.min() < 0 or (num_labels is not None and lab.max() >= num_labels)):
-            raise ValueError(
-                f"labels must lie in [0, {num_labels}), got range [{lab.min()}, {lab.max()}]"
-            )
+    n_bad, lo, hi = _check_rows(pts, _NO_LABELS if lab is None else lab)
+    if lab is not None and n and (lo < 0 or (num_labels is not None and hi >= num_labels)):
+        raise ValueError(f"labels must lie in [0, {num_labels}), got range [{lo}, {hi}]")
     if hit is None:
         hit_a = np.ones(n, dtype=bool)
     else:
@@ -135,13 +161,8 @@ def validate_scan(
         if hit_in.shape != (n,):
             raise ValueError(f"hit must have shape [{n}] to match points_world, got {hit_in.shape}")
         hit_a = hit_in
-    with np.errstate(over="ignore", invalid="ignore"):
-        all_finite = bool(np.isfinite(pts.sum()))
-    n_bad = 0
-    if not all_finite:
-        finite = np.isfinite(pts).all(axis=1)
-        n_bad = int(n - np.count_nonzero(finite))
     if n_bad:
+        finite = np.isfinite(pts).all(axis=1)
         pts = pts[finite]
         hit_a = hit_a[finite]
         if lab is not None:
@@ -152,7 +173,7 @@ def validate_scan(
         lab,
         np.ascontiguousarray(hit_a),
         n,
-        n_bad,
+        int(n_bad),
     )
 
 

@@ -41,8 +41,13 @@ def accumulate_labels(counts, flat_index, labels):
 
 @njit(cache=True, nogil=True)
 def _insert_2d_kernel(points, labels, lower, resolution, nx, ny, counts, label, stamp, scan_id):
+    """Count the labels; returns ``(changed cells, -1)``, or ``(empty, row)`` for the first
+    row whose label is outside ``[0, num_labels)`` (then nothing is counted)."""
     n = points.shape[0]
     nc = counts.shape[1]
+    for i in range(n):
+        if labels[i] < 0 or labels[i] >= nc:
+            return np.empty(0, np.int64), i
     cells = np.empty(n, np.int64)
     n_cells = 0
     inv = 1.0 / resolution
@@ -72,7 +77,7 @@ def _insert_2d_kernel(points, labels, lower, resolution, nx, ny, counts, label, 
             label[k] = best
             cells[n_changed] = k
             n_changed += 1
-    return cells[:n_changed].copy()
+    return cells[:n_changed].copy(), -1
 
 
 def majority_label(counts: np.ndarray) -> np.ndarray:
@@ -207,10 +212,8 @@ class SemanticGrid2D:
             raise ValueError(
                 f"points_world [N, 3] and labels [N] required, got {pts.shape}, {lab.shape}"
             )
-        if lab.size and (lab.min() < 0 or lab.max() >= self.num_labels):
-            raise ValueError(f"labels must lie in [0, {self.num_labels})")
         self._scan_id += 1
-        return _insert_2d_kernel(
+        changed, bad = _insert_2d_kernel(
             pts,
             lab,
             self.grid.lower,
@@ -222,6 +225,11 @@ class SemanticGrid2D:
             self._stamp,
             np.uint32(self._scan_id),
         )
+        if bad >= 0:
+            raise ValueError(
+                f"labels must lie in [0, {self.num_labels}), got {int(lab[bad])} at row {bad}"
+            )
+        return changed
 
     @property
     def label(self) -> np.ndarray:

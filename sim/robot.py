@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from assets import asset_path
 from sim.config import RobotConfig
@@ -60,6 +61,45 @@ def quat_to_rpy(q: np.ndarray) -> np.ndarray:
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
+
+
+@njit(cache=True)
+def _state_kernel(qpos, qvel, q0, v0, geom1, geom2, is_robot, obstacle):
+    """Free-joint state: ``(position [3], quat [4], rpy [3], base-frame linear velocity
+    [3], base-frame angular velocity [3], touching)`` (see :meth:`Robot.state`)."""
+    pos = qpos[q0 : q0 + 3].copy()
+    quat = qpos[q0 + 3 : q0 + 7].copy()
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    rpy = np.empty(3)
+    rpy[0] = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    rpy[1] = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    rpy[2] = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    # rotation matrix world <- base (mju_quat2Mat), then R^T v: free-joint qvel holds the
+    # linear velocity in the world frame and the angular one in the base frame
+    ww, xx, yy, zz = w * w, x * x, y * y, z * z
+    r00 = ww + xx - yy - zz
+    r01 = 2 * (x * y - w * z)
+    r02 = 2 * (x * z + w * y)
+    r10 = 2 * (x * y + w * z)
+    r11 = ww - xx + yy - zz
+    r12 = 2 * (y * z - w * x)
+    r20 = 2 * (x * z - w * y)
+    r21 = 2 * (y * z + w * x)
+    r22 = ww - xx - yy + zz
+    vx, vy, vz = qvel[v0], qvel[v0 + 1], qvel[v0 + 2]
+    lin = np.empty(3)
+    lin[0] = r00 * vx + r10 * vy + r20 * vz
+    lin[1] = r01 * vx + r11 * vy + r21 * vz
+    lin[2] = r02 * vx + r12 * vy + r22 * vz
+    ang = qvel[v0 + 3 : v0 + 6].copy()
+    touching = False
+    for c in range(geom1.shape[0]):
+        a = geom1[c]
+        b = geom2[c]
+        if (is_robot[a] and obstacle[b]) or (is_robot[b] and obstacle[a]):
+            touching = True
+            break
+    return pos, quat, rpy, lin, ang, touching
 
 
 def yaw_quat(yaw: float) -> np.ndarray:
@@ -178,24 +218,17 @@ class Robot:
     # ------------------------------------------------------------------ state
     def state(self, data: mujoco.MjData, obstacle_geoms: np.ndarray) -> RobotState:
         """Read the robot state; ``obstacle_geoms`` is a bool mask of non-traversable geoms."""
-        q = data.qpos[self.root_qpos : self.root_qpos + 7]
-        quat = q[3:7].copy()
-        rpy = quat_to_rpy(quat)
-        # Free-joint qvel: linear velocity in world frame, angular in the body frame.
-        qv = data.qvel[self.root_qvel : self.root_qvel + 6]
-        rot = np.empty(9)
-        mujoco.mju_quat2Mat(rot, quat)
-        rot = rot.reshape(3, 3)
-        lin_body = rot.T @ qv[:3]
-        touching = False
-        if data.ncon:
-            g1 = data.contact.geom1[: data.ncon]
-            g2 = data.contact.geom2[: data.ncon]
-            touching = bool(
-                np.any(
-                    (self.is_robot_geom[g1] & obstacle_geoms[g2])
-                    | (self.is_robot_geom[g2] & obstacle_geoms[g1])
-                )
-            )
+        n = data.ncon
+        contact = data.contact
+        pos, quat, rpy, lin_body, ang_body, touching = _state_kernel(
+            data.qpos,
+            data.qvel,
+            self.root_qpos,
+            self.root_qvel,
+            contact.geom1[:n],
+            contact.geom2[:n],
+            self.is_robot_geom,
+            obstacle_geoms,
+        )
         rolled = abs(rpy[0]) > self.rollover_limit or abs(rpy[1]) > self.rollover_limit
-        return RobotState(q[:3].copy(), quat, rpy, lin_body, qv[3:6].copy(), bool(rolled), touching)
+        return RobotState(pos, quat, rpy, lin_body, ang_body, bool(rolled), bool(touching))

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from sim.config import WorldConfig
 from sim.ground_truth import GroundTruth
@@ -36,6 +37,37 @@ class Stability:
 
     ok: bool
     reason: str = ""
+
+
+_STABLE_OK, _STABLE_NONFINITE, _STABLE_SPEED, _STABLE_FORCE = range(4)
+_STABLE = Stability(True)
+
+
+@njit(cache=True)
+def _stability(qpos, qvel, root_dof, efc_force, max_speed, max_force):
+    """``(code, value)``: ``_STABLE_OK``; or the first failed check and its value (the
+    base's largest speed component, or the largest constraint force)."""
+    for v in qpos:
+        if not np.isfinite(v):
+            return _STABLE_NONFINITE, 0.0
+    for v in qvel:
+        if not np.isfinite(v):
+            return _STABLE_NONFINITE, 0.0
+    speed = 0.0
+    for i in range(root_dof, root_dof + 6):
+        speed = max(speed, abs(qvel[i]))
+    if speed > max_speed:
+        return _STABLE_SPEED, speed
+    force = 0.0
+    for v in efc_force:
+        a = abs(v)
+        if not a <= force:
+            force = a if a == a else np.nan
+            if force != force:
+                break
+    if not force <= max_force:  # NaN too
+        return _STABLE_FORCE, force
+    return _STABLE_OK, force
 
 
 class World:
@@ -202,22 +234,27 @@ class World:
         """Detect a blown-up simulation: NaN/inf state, MuJoCo warnings, runaway speed or
         huge constraint forces."""
         d = self.data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            return Stability(False, "non-finite qpos/qvel")
-        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
-        if bad:
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+                return Stability(False, "non-finite qpos/qvel")
             return Stability(False, "MuJoCo warning: bad qacc")
-        q = self.robot.root_qvel
-        speed = float(np.max(np.abs(d.qvel[q : q + 6])))
-        if speed > MAX_SPEED_UNSTABLE:
-            return Stability(False, f"base speed {speed:.1f} exceeds {MAX_SPEED_UNSTABLE}")
-        if d.nefc:
-            force = float(np.max(np.abs(d.efc_force[: d.nefc])))
-            if not np.isfinite(force) or force > MAX_CONSTRAINT_FORCE:
-                return Stability(
-                    False, f"constraint force {force:.3g} N exceeds {MAX_CONSTRAINT_FORCE:.0e} N"
-                )
-        return Stability(True)
+        code, value = _stability(
+            d.qpos,
+            d.qvel,
+            self.robot.root_qvel,
+            d.efc_force[: d.nefc],
+            MAX_SPEED_UNSTABLE,
+            MAX_CONSTRAINT_FORCE,
+        )
+        if code == _STABLE_OK:
+            return _STABLE
+        if code == _STABLE_NONFINITE:
+            return Stability(False, "non-finite qpos/qvel")
+        if code == _STABLE_SPEED:
+            return Stability(False, f"base speed {value:.1f} exceeds {MAX_SPEED_UNSTABLE}")
+        return Stability(
+            False, f"constraint force {value:.3g} N exceeds {MAX_CONSTRAINT_FORCE:.0e} N"
+        )
 
     def robot_state(self) -> RobotState:
         """The robot's pose, velocities, roll-over and obstacle-contact flags."""

@@ -133,6 +133,21 @@ def test_small_moves_that_add_up_are_reported():
     assert reported == [1, 0, 0, 1, 0]
 
 
+def test_bad_rows_are_rejected_before_anything_is_written():
+    from mapping.semantic import SemanticGrid2D
+
+    elev = ElevationMap(GRID)
+    pts = np.array([[1.0, 1.0, 0.1], [2.0, 2.0, np.nan]])
+    with pytest.raises(ValueError, match=r"finite .* at row 1"):
+        elev.insert(pts, np.zeros(3))
+    assert elev.count.sum() == 0  # the finite row was not fused either
+    sem = SemanticGrid2D(GRID, num_labels=4)
+    with pytest.raises(ValueError, match=r"\[0, 4\), got 7 at row 1"):
+        sem.insert(np.array([[1.0, 1.0, 0.0], [2.0, 2.0, 0.0]]), np.array([1, 7]))
+    assert sem.counts.sum() == 0
+    assert len(sem.insert(np.array([[1.0, 1.0, 0.0]]), np.array([2]))) == 1
+
+
 def test_semantic_lethal_and_passable():
     pts = surface_points(lambda x, y: np.where(np.abs(x) < 0.5, 0.6, 0.0))  # a 0.6 m wall
     elev = ElevationMap(GRID)

@@ -99,6 +99,25 @@ def test_huge_contact_force_is_reported():
     assert "exceeds" in stability.reason
 
 
+def test_stability_check_names_each_failure():
+    world = World(flat_world())
+    world.step(0.0, 0.0, 0.05)
+    assert world.check_stability().ok
+    d, v = world.data, world.robot.root_qvel
+    d.qvel[v + 1] = -60.0
+    assert world.check_stability().reason == "base speed 60.0 exceeds 50.0"
+    d.qvel[v + 1] = 0.0
+    assert d.nefc > 0  # resting on its wheels
+    d.efc_force[d.nefc - 1] = -2e5
+    assert world.check_stability().reason == "constraint force 2e+05 N exceeds 1e+05 N"
+    d.efc_force[0] = np.nan
+    assert world.check_stability().reason == "constraint force nan N exceeds 1e+05 N"
+    d.efc_force[: d.nefc] = 0.0
+    assert world.check_stability().ok
+    d.qpos[0] = np.inf
+    assert world.check_stability().reason == "non-finite qpos/qvel"
+
+
 def test_instability_is_reported_and_reset_recovers():
     world = World(flat_world())
     world.data.qvel[world.robot.root_qvel] = 1e6

@@ -204,16 +204,17 @@ class StateObservation:
     """Proprioception: ``(forward speed [m/s], yaw rate [rad/s], roll [rad], pitch [rad])``."""
 
     LIMITS = np.array([5.0, 10.0, np.pi, np.pi / 2], dtype=np.float32)
+    _limits = tuple(float(v) for v in LIMITS)  # the same, as floats
 
     def space(self) -> spaces.Box:
         return spaces.Box(-self.LIMITS, self.LIMITS, dtype=np.float32)
 
     def observe(self, state) -> np.ndarray:
-        raw = np.array(
-            [state.linear_velocity[0], state.angular_velocity[2], state.rpy[0], state.rpy[1]],
+        raw = (state.linear_velocity[0], state.angular_velocity[2], state.rpy[0], state.rpy[1])
+        return np.array(
+            [min(max(float(v), -lim), lim) for v, lim in zip(raw, self._limits, strict=True)],
             dtype=np.float32,
         )
-        return np.clip(raw, -self.LIMITS, self.LIMITS)
 
 
 class LidarRangeObservation:

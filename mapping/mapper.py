@@ -501,7 +501,7 @@ class Mapper:
             pose = np.concatenate([scan.origin_world, np.zeros(3)])
         else:
             pose = np.asarray(robot_pose, dtype=np.float64)
-            if pose.shape != (6,) or not np.all(np.isfinite(pose)):
+            if pose.shape != (6,) or not all(math.isfinite(v) for v in pose.tolist()):
                 raise ValueError(
                     f"robot_pose must be a finite (x, y, z, roll, pitch, yaw), got {robot_pose!r}"
                 )

@@ -138,6 +138,8 @@ class World:
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.robot.bind(self.model)
+        # a view of the data's warning counter, read after every step
+        self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
 
         # Geom -> semantic class lookup, built once from the handles.
         labels = np.zeros(self.model.ngeom, dtype=np.uint8)
@@ -234,7 +236,7 @@ class World:
         """Detect a blown-up simulation: NaN/inf state, MuJoCo warnings, runaway speed or
         huge constraint forces."""
         d = self.data
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+        if self._bad_qacc.number:
             if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
                 return Stability(False, "non-finite qpos/qvel")
             return Stability(False, "MuJoCo warning: bad qacc")

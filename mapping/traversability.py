@@ -230,21 +230,22 @@ def _recompute_kernel(
                     )
                     scale = n * (sxx + syy) * (sxx + syy) + 1e-300
                     if abs(det) > 1e-9 * scale:
+                        inv_det = 1.0 / det
                         a0 = (
                             sz * (sxx * syy - sxy * sxy)
                             - sx * (sxz * syy - sxy * syz)
                             + sy * (sxz * sxy - sxx * syz)
-                        ) / det
+                        ) * inv_det
                         bx = (
                             n * (sxz * syy - sxy * syz)
                             - sz * (sx * syy - sxy * sy)
                             + sy * (sx * syz - sxz * sy)
-                        ) / det
+                        ) * inv_det
                         cy = (
                             n * (sxx * syz - sxz * sxy)
                             - sx * (sx * syz - sxz * sy)
                             + sz * (sx * sxy - sxx * sy)
-                        ) / det
+                        ) * inv_det
                         fit = True
                         s_val = math.atan(math.sqrt(bx * bx + cy * cy))
                         sse = szz - (a0 * sz + bx * sxz + cy * syz)

@@ -1,6 +1,8 @@
 """Env throughput: OffRoadNav-v0 steps/s per observation mode, with a per-stage breakdown.
 
-Run: ``python bench/bench_envs.py [--steps N]`` (one process, one core; prints Markdown).
+Run: ``python bench/bench_envs.py [--steps N] [--repeat R]`` (one process, one core;
+prints Markdown). The modes run interleaved, ``R`` rounds, each round after a
+physics-alone anchor measurement, so that the machine's speed at the time is in the table.
 The default env world is used (100 m, 230 objects, VLP-16 with 450 columns); actions are
 a fixed random sequence, episodes reset on termination (reset time is reported apart).
 """
@@ -66,22 +68,60 @@ def measure(mode: str, steps: int, seed: int = 0) -> dict:
     }
 
 
+def physics_anchor(seed: int = 0, steps: int = 4000) -> float:
+    """Physics alone: ``mj_step`` steps/s on the default env world at its timestep (the
+    issue's reference, 38 k steps/s at dt 0.005 there), the robot driving a slow arc."""
+    import gymnasium as gym
+    import mujoco
+
+    import envs
+
+    env = gym.make(envs.ENV_ID, observation_mode="ground_truth")
+    env.reset(seed=seed)
+    world = env.unwrapped.world
+    model, data = world.model, world.data
+    world.robot.apply(data, 0.5, 0.2)
+    mujoco.mj_step(model, data, nstep=200)
+    t = time.perf_counter()
+    mujoco.mj_step(model, data, nstep=steps)
+    rate = steps / (time.perf_counter() - t)
+    env.close()
+    return rate
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="rounds; modes run interleaved in each round"
+    )
     args = parser.parse_args()
     targets = {"ground_truth": 1000, "online": 200, "lidar": 200}
+    modes = ("ground_truth", "online", "lidar")
+    runs: dict[str, list[dict]] = {m: [] for m in modes}
+    anchors = []
+    for _ in range(args.repeat):
+        anchors.append(physics_anchor())
+        for mode in modes:
+            runs[mode].append(measure(mode, args.steps))
     print(
-        "| mode | steps/s | target | per step [ms] | physics | scan | mapping | observation |"
-        " reset [s] |"
+        f"Physics alone (the anchor) in this run: {np.median(anchors) / 1e3:.1f} k steps/s "
+        f"median ({min(anchors) / 1e3:.1f}-{max(anchors) / 1e3:.1f} k over {args.repeat} "
+        "rounds).\n"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for mode in ("ground_truth", "online", "lidar"):
-        r = measure(mode, args.steps)
+    print(
+        "| mode | steps/s median | steps/s range | target | per step [ms] | physics | scan "
+        "| mapping | observation | reset [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for mode in modes:
+        rates = [r["steps"] / r["wall"] for r in runs[mode]]
+        r = runs[mode][int(np.argsort(rates)[len(rates) // 2])]  # the median run's stages
         per = r["wall"] / r["steps"] * 1e3
         st = {k: v / r["steps"] * 1e3 for k, v in r["stage"].items()}
         print(
-            f"| {mode} | {r['steps'] / r['wall']:.0f} | {targets[mode]} | {per:.2f} | "
+            f"| {mode} | {np.median(rates):.0f} | {min(rates):.0f}-{max(rates):.0f} "
+            f"| {targets[mode]} | {per:.2f} | "
             f"{st['physics']:.2f} | {st['scan']:.2f} | {st['mapping']:.2f} | "
             f"{st['observation']:.2f} | {r['reset_s']:.2f} |"
         )

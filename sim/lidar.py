@@ -517,10 +517,11 @@ def _returns(ranges, drop_draws, dropout):
 
 @numba.njit(cache=True, nogil=True)
 def _finalize(
-    ranges, labels, hit_idx, noise, dirs_sensor, dirs_world, origin, min_range, max_range,
-    surface_x0, surface_y0, surface_res, surface_labels,
+    ranges, labels, hit_idx, noise, noise_scale, dirs_sensor, dirs_world, origin, min_range,
+    max_range, surface_x0, surface_y0, surface_res, surface_labels,
 ):  # fmt: skip
-    """Noisy ranges, the hit mask, labels and the points of one scan.
+    """Noisy ranges (``noise * noise_scale``, float32), the hit mask, labels and the points
+    of one scan.
 
     A return keeps its noisy range if it lies in ``[min_range, max_range]``. TERRAIN hits
     take the label painted at their world point (``surface_labels``; an empty raster
@@ -539,7 +540,7 @@ def _finalize(
     count = 0
     for k in range(m):
         i = hit_idx[k]
-        r = np.float32(ranges[i] + noise[k])
+        r = np.float32(ranges[i] + noise[k] * noise_scale)
         if r < min_range or r > max_range:
             continue
         out[i] = r
@@ -695,7 +696,6 @@ class Lidar:
         drop = self.rng.random(n) if self.dropout > 0 else ranges[:0]
         hit_idx = _returns(ranges, drop, self.dropout)
         noise = self.rng.standard_normal(len(hit_idx), dtype=np.float32)
-        noise *= np.float32(self.range_noise)
         surface = self.caster.surface_label_fn
         table = surface if isinstance(surface, SurfaceLabelMap) else _NO_SURFACE
         ranges, hit, labels, points_sensor, points_world, point_labels = _finalize(
@@ -703,6 +703,7 @@ class Lidar:
             labels,
             hit_idx,
             noise,
+            np.float32(self.range_noise),
             self._dirs_sensor,
             dirs_world,
             origins[0],

@@ -181,6 +181,9 @@ class Robot:
         self.root_qpos = model.jnt_qposadr[model.joint(p + "root").id]
         self.root_qvel = model.jnt_dofadr[model.joint(p + "root").id]
         self.actuator_ids = np.array([model.actuator(p + w).id for w in WHEELS])
+        self._wheel_sides = [
+            (int(i), bool(side > 0)) for i, side in zip(self.actuator_ids, LEFT, strict=True)
+        ]
         self.lidar_site = model.site(p + "lidar").id
         self.geom_ids = np.flatnonzero(
             np.isin(model.geom_bodyid, [model.body(p + b).id for b in ("base", *WHEELS)])
@@ -209,7 +212,9 @@ class Robot:
         w = omega + correction
         left = (v - w * half) / self.WHEEL_RADIUS
         right = (v + w * half) / self.WHEEL_RADIUS
-        data.ctrl[self.actuator_ids] = np.where(LEFT > 0, left, right)
+        ctrl = data.ctrl
+        for i, is_left in self._wheel_sides:
+            ctrl[i] = left if is_left else right
 
     def reset_controller(self) -> None:
         """Clear the yaw-rate loop's integrator."""

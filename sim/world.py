@@ -224,11 +224,12 @@ class World:
         dt = self.model.opt.timestep
         nstep = max(1, round(duration / dt))
         per_control = max(1, round(self.robot.CONTROL_DT / dt))
+        model, data, apply = self.model, self.data, self.robot.apply
         done = 0
         while done < nstep:
             n = min(per_control, nstep - done)
-            self.robot.apply(self.data, v, omega, n * dt)
-            mujoco.mj_step(self.model, self.data, nstep=n)
+            apply(data, v, omega, n * dt)
+            mujoco.mj_step(model, data, nstep=n)
             done += n
         return self.check_stability()
 

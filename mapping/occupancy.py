@@ -179,8 +179,13 @@ class _LogOddsGrid:
         return self._scan_id
 
     def _model_args(self):
+        """``(l_hit, l_miss, l_min, l_max)`` as float32 (cached per model: it is frozen)."""
         m = self.model
-        return np.float32(m.l_hit), np.float32(m.l_miss), np.float32(m.l_min), np.float32(m.l_max)
+        cached = getattr(self, "_model_cache", None)
+        if cached is None or cached[0] is not m:
+            args = tuple(np.float32(v) for v in (m.l_hit, m.l_miss, m.l_min, m.l_max))
+            cached = self._model_cache = (m, args)
+        return cached[1]
 
     @staticmethod
     def _stats(scan: Scan, raw: np.ndarray) -> UpdateStats:

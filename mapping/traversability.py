@@ -87,6 +87,9 @@ def _recompute_kernel(
     changed,
     grade,
 ):
+    for t in range(touched.shape[0]):  # nothing is written for a bad index
+        if touched[t] < 0 or touched[t] >= nx * ny:
+            return 0, 0, t
     rd = max(rs, rh)
     n_changed = 0
     nlab = cost_lut.shape[0]
@@ -321,7 +324,7 @@ def _recompute_kernel(
         cost[k] = c_val
         lethal[k] = is_lethal
         unknown[k] = is_unknown
-    return n_changed, n_grade
+    return n_changed, n_grade, -1
 
 
 class TraversabilityMap:
@@ -445,8 +448,6 @@ class TraversabilityMap:
             touched = np.concatenate(
                 [touched, np.ascontiguousarray(touched_cells, dtype=np.int64).ravel()]
             )
-        if touched.size and (touched.min() < 0 or touched.max() >= self.grid.size):
-            raise ValueError(f"touched indices must lie in [0, {self.grid.size})")
         occ = (
             np.zeros(self.grid.size, np.int8)
             if occupancy_state is None
@@ -462,7 +463,7 @@ class TraversabilityMap:
             self._done[:] = 0
             self._done_id = 1
         changed = self._changed
-        n_changed, n_rec = _recompute_kernel(
+        n_changed, n_rec, bad = _recompute_kernel(
             touched,
             n_window,
             shape[0],
@@ -492,6 +493,10 @@ class TraversabilityMap:
             changed,
             self._grade,
         )
+        if bad >= 0:
+            raise ValueError(
+                f"touched indices must lie in [0, {self.grid.size}), got {int(touched[bad])}"
+            )
         self.last_recomputed = int(n_rec)
         return changed[:n_changed].copy()
 

@@ -148,6 +148,19 @@ def test_bad_rows_are_rejected_before_anything_is_written():
     assert len(sem.insert(np.array([[1.0, 1.0, 0.0]]), np.array([2]))) == 1
 
 
+def test_traversability_rejects_a_bad_index_before_writing():
+    elev = ElevationMap(GRID)
+    elev.insert(surface_points(lambda x, y: 0.1 * x), np.array([0.0, 0.0, 3.0]))
+    trav = TraversabilityMap(GRID)
+    before = trav.cost.copy()
+    with pytest.raises(ValueError, match=r"touched indices must lie in \[0, 1600\), got -1"):
+        trav.update(np.array([5, -1]), elev.mean, elev.count)
+    with pytest.raises(ValueError, match="got 1600"):
+        trav.update(np.array([5]), elev.mean, elev.count, touched_cells=np.array([1600]))
+    np.testing.assert_array_equal(trav.cost, before)
+    assert len(trav.update(np.array([5]), elev.mean, elev.count)) > 0
+
+
 def test_semantic_lethal_and_passable():
     pts = surface_points(lambda x, y: np.where(np.abs(x) < 0.5, 0.6, 0.0))  # a 0.6 m wall
     elev = ElevationMap(GRID)

@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from planning.radix_heap import float_bits, rh_pop, rh_push
+from planning.radix_heap import float_bits, rh_pop_open, rh_push
 
 SQRT2 = math.sqrt(2.0)
 _CLOSED = 2
@@ -132,15 +132,17 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hkey, hnode, h
     cells[start] = (cells[start] & 1) | _REACHED | _START_DIR
     parent[start] = -1
     mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, last, start)
-    size = 1
     expansions = 0
     reached = 1
     found = False
     ddx = np.empty(8, np.int64)
     ddy = np.empty(8, np.int64)
-    while size > 0:
-        u, mask, free, last = rh_pop(hkey, hnode, hnext, head, mask, free, last)
-        size -= 1
+    while True:
+        u, mask, free, last = rh_pop_open(
+            hkey, hnode, hnext, head, mask, free, last, cells, _CLOSED
+        )
+        if u < 0:
+            break
         cu = cells[u]
         if cu & _CLOSED:
             continue  # stale entry
@@ -215,7 +217,6 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hkey, hnode, h
                     mask, free, top = rh_push(
                         hkey, hnode, hnext, head, mask, free, top, last, k, jp
                     )
-                    size += 1
                 continue
             # Diagonal ray with its two straight rays from every cell.
             dxw = dx * w
@@ -253,7 +254,6 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hkey, hnode, h
                     # The goal or a forced diagonal point: an open point itself.
                     k = _f_key(n, gd, w, inv_w, gx, gy, last)
                     mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, k, n)
-                    size += 1
                     break
                 jp, new = _scan(
                     cells, n + dxw, dxw, dx, goal, corner_cutting, g, parent, u, gd, xcode
@@ -264,7 +264,6 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hkey, hnode, h
                     mask, free, top = rh_push(
                         hkey, hnode, hnext, head, mask, free, top, last, k, jp
                     )
-                    size += 1
                 jp, new = _scan(
                     cells, n + dy, dy, dy * w, goal, corner_cutting, g, parent, u, gd, ycode
                 )
@@ -274,7 +273,6 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hkey, hnode, h
                     mask, free, top = rh_push(
                         hkey, hnode, hnext, head, mask, free, top, last, k, jp
                     )
-                    size += 1
     if not found:
         return 0, expansions, reached, np.empty(0, np.int64)
     return 1, expansions, reached, _expand_path(parent, w, ny, goal)

@@ -266,17 +266,4 @@ class ElevationMap:
     @property
     def nbytes(self) -> int:
         """Bytes held by the map arrays."""
-        return int(
-            sum(
-                a.nbytes
-                for a in (
-                    self._mean,
-                    self._var,
-                    self._min,
-                    self._max,
-                    self._count,
-                    self._stamp,
-                    self._reported,
-                )
-            )
-        )
+        return int(sum(a.nbytes for a in vars(self).values() if isinstance(a, np.ndarray)))

@@ -43,7 +43,7 @@ from mapping.grid import GridSpec
 from planning.costs import validate_cost_min
 from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
 from planning.jps import jps_kernel
-from planning.radix_heap import float_bits, rh_pop_open, rh_push
+from planning.radix_heap import float_bits, rh_pop, rh_push
 from planning.result import PlanResult
 
 SQRT2 = math.sqrt(2.0)
@@ -253,9 +253,7 @@ def _astar_graded(
     expansions = 0
     found = False
     while True:
-        u, mask, free, last = rh_pop_open(
-            hkey, hnode, hnext, head, mask, free, last, cells, _CLOSED
-        )
+        u, mask, free, last = rh_pop(hkey, hnode, hnext, head, mask, free, last, cells, _CLOSED)
         if u < 0:
             break
         cu = cells[u]

@@ -43,10 +43,10 @@ _DY = (-1, 0, 1, -1, 1, -1, 0, 1)
 # below the last popped key; they set ``dirty``, and the next search first refiles every
 # entry against the new minimum.
 #
-# Pool arrays: ``qkey`` int64 (k1 bits), ``qk2`` float64, ``qnode`` int32 and ``qnxt``
-# int32 (bucket links and free list); ``qhead`` int64[65] bucket heads (-1 empty); ``qm``
-# int64[7] = (bucket mask, free head, top, last popped key bits, entries, dirty,
-# compactions so far).
+# The queue ``q`` is a tuple of pool arrays: ``qkey`` int64 (k1 bits), ``qk2`` float64,
+# ``qnode`` int32 and ``qnxt`` int32 (bucket links and free list); ``qhead`` int64[65]
+# bucket heads (-1 empty); ``qm`` int64[7] = (bucket mask, free head, top, last popped
+# key bits, entries, dirty, compactions so far).
 _Q_MASK, _Q_FREE, _Q_TOP, _Q_LAST, _Q_COUNT, _Q_DIRTY, _Q_COMPACTIONS = range(7)
 
 
@@ -79,8 +79,9 @@ def _q_file(qkey, qnxt, qhead, qm, e, last):
 
 
 @njit(cache=True)
-def _q_push(qkey, qk2, qnode, qnxt, qhead, qm, a1, a2, n):
+def _q_push(q, a1, a2, n):
     """Queue cell ``n`` with key ``(a1, a2)``; the caller keeps ``top < cap``."""
+    qkey, qk2, qnode, qnxt, qhead, qm = q
     e = qm[_Q_FREE]
     if e >= 0:
         qm[_Q_FREE] = qnxt[e]
@@ -99,9 +100,10 @@ def _q_push(qkey, qk2, qnode, qnxt, qhead, qm, a1, a2, n):
 
 
 @njit(cache=True)
-def _q_pop(qkey, qnxt, qhead, qm):
+def _q_pop(q):
     """Unlink an entry with the smallest k1 (queue not empty) and return its index; its
     key, k2 and node stay readable until the next push."""
+    qkey, qk2, qnode, qnxt, qhead, qm = q
     if qhead[0] < 0:
         mask = qm[_Q_MASK]
         i = _cttz(mask) + 1
@@ -129,8 +131,9 @@ def _q_pop(qkey, qnxt, qhead, qm):
 
 
 @njit(cache=True)
-def _q_rebuild(qkey, qnxt, qhead, qm):
+def _q_rebuild(q):
     """Refile every entry against the smallest key (after pushes below the last pop)."""
+    qkey, qk2, qnode, qnxt, qhead, qm = q
     chain = -1
     mn = np.int64(0x7FFFFFFFFFFFFFFF)
     for b in range(65):
@@ -165,9 +168,10 @@ def _h(ux, uy, stx, sty, diag_step, h_scale):
 
 
 @njit(cache=True)
-def _compact(qkey, qk2, qnode, qnxt, qhead, qm, g, rhs, mark, w, stx, sty, km, diag_step, h_scale):
+def _compact(q, g, rhs, mark, w, stx, sty, km, diag_step, h_scale):
     """Keep one entry, with its current key, per inconsistent cell (pool full of stale
     entries); ``mark`` must be clear and is left clear."""
+    qkey, qk2, qnode, qnxt, qhead, qm = q
     keep = np.empty(qm[_Q_COUNT], np.int64)
     n = 0
     for b in range(65):
@@ -193,17 +197,12 @@ def _compact(qkey, qk2, qnode, qnxt, qhead, qm, g, rhs, mark, w, stx, sty, km, d
         m = min(g[u], rhs[u])
         ux = u // w
         _q_push(
-            qkey,
-            qk2,
-            qnode,
-            qnxt,
-            qhead,
-            qm,
+            q,
             m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km,
             m,
             u,
         )
-    _q_rebuild(qkey, qnxt, qhead, qm)
+    _q_rebuild(q)
 
 
 # ---------------------------------------------------------------- D* Lite core
@@ -232,21 +231,14 @@ def _moves(w):
 
 
 @njit(cache=True)
-def _update_vertex(
-    u, w, g, rhs, qkey, qk2, qnode, qnxt, qhead, qm, stx, sty, km, diag_step, h_scale
-):
+def _update_vertex(u, w, g, rhs, q, stx, sty, km, diag_step, h_scale):
     gu = g[u]
     ru = rhs[u]
     if gu != ru:
         m = min(gu, ru)
         ux = u // w
         _q_push(
-            qkey,
-            qk2,
-            qnode,
-            qnxt,
-            qhead,
-            qm,
+            q,
             m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km,
             m,
             u,
@@ -282,12 +274,7 @@ def _compute_shortest_path(
     w,
     g,
     rhs,
-    qkey,
-    qk2,
-    qnode,
-    qnxt,
-    qhead,
-    qm,
+    q,
     mark,
     start,
     goal,
@@ -296,19 +283,18 @@ def _compute_shortest_path(
     cc,
     h_scale,
 ):
+    qkey, qk2, qnode, qnxt, qhead, qm = q
     off, offx, offy, diag = _moves(w)
     stx = start // w
     sty = start - stx * w
     expansions = 0
     cap = qkey.size
     if qm[_Q_DIRTY]:
-        _q_rebuild(qkey, qnxt, qhead, qm)
+        _q_rebuild(q)
     while qm[_Q_COUNT] > 0:
         if qm[_Q_TOP] + 9 > cap:
-            _compact(
-                qkey, qk2, qnode, qnxt, qhead, qm, g, rhs, mark, w, stx, sty, km, diag_step, h_scale
-            )
-        e = _q_pop(qkey, qnxt, qhead, qm)
+            _compact(q, g, rhs, mark, w, stx, sty, km, diag_step, h_scale)
+        e = _q_pop(q)
         u = qnode[e]
         t1 = bits_float(qkey[e])
         t2 = qk2[e]
@@ -319,7 +305,7 @@ def _compute_shortest_path(
         # the start can step on has its final g.
         tol = 1e-9 * max(1.0, abs(ks1))
         if not (t1 <= ks1 + tol or rhs[start] != g[start]):
-            _q_push(qkey, qk2, qnode, qnxt, qhead, qm, t1, t2, u)  # not this search's: put it back
+            _q_push(q, t1, t2, u)  # not this search's: put it back
             break
         gu0 = g[u]
         ru0 = rhs[u]
@@ -332,7 +318,7 @@ def _compute_shortest_path(
         uy = u - ux * w
         n1 = m + _h(ux, uy, stx, sty, diag_step, h_scale) + km
         if n1 > t1 + tol:
-            _q_push(qkey, qk2, qnode, qnxt, qhead, qm, n1, m, u)  # km or the start moved: re-key
+            _q_push(q, n1, m, u)  # km or the start moved: re-key
             continue
         expansions += 1
         cu = ce[u]
@@ -352,31 +338,13 @@ def _compute_shortest_path(
                 nr = c + ru0
                 if nr < rhs[s]:
                     rhs[s] = nr
-                    _update_vertex(
-                        s,
-                        w,
-                        g,
-                        rhs,
-                        qkey,
-                        qk2,
-                        qnode,
-                        qnxt,
-                        qhead,
-                        qm,
-                        stx,
-                        sty,
-                        km,
-                        diag_step,
-                        h_scale,
-                    )
+                    _update_vertex(s, w, g, rhs, q, stx, sty, km, diag_step, h_scale)
         else:
             g_old = gu0
             g[u] = np.inf
             if u != goal:
                 rhs[u] = _best_successor(u, ce, g, off, offx, offy, diag, diag_step, cc)[0]
-            _update_vertex(
-                u, w, g, rhs, qkey, qk2, qnode, qnxt, qhead, qm, stx, sty, km, diag_step, h_scale
-            )
+            _update_vertex(u, w, g, rhs, q, stx, sty, km, diag_step, h_scale)
             if not cu < np.inf:
                 continue
             for k in range(8):
@@ -391,23 +359,7 @@ def _compute_shortest_path(
                 # rhs(s) went through u; recomputing when merely close is safe.
                 if rhs[s] >= (c + g_old) * (1.0 - 1e-12):
                     rhs[s] = _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc)[0]
-                    _update_vertex(
-                        s,
-                        w,
-                        g,
-                        rhs,
-                        qkey,
-                        qk2,
-                        qnode,
-                        qnxt,
-                        qhead,
-                        qm,
-                        stx,
-                        sty,
-                        km,
-                        diag_step,
-                        h_scale,
-                    )
+                    _update_vertex(s, w, g, rhs, q, stx, sty, km, diag_step, h_scale)
     return expansions
 
 
@@ -494,12 +446,7 @@ def _apply_changes(
     mark,
     g,
     rhs,
-    qkey,
-    qk2,
-    qnode,
-    qnxt,
-    qhead,
-    qm,
+    q,
     start,
     goal,
     km,
@@ -589,15 +536,13 @@ def _apply_changes(
                     full[nf] = s
                     nf += 1
                 mark[s] = 1
-    if qm[_Q_TOP] + nf > qkey.size:
+    if q[5][_Q_TOP] + nf > q[0].size:
         # Marks are in use here; _compact needs them clear, so clear and re-mark after.
         for i in range(nf):
             t = full[i]
             full[i] = t if mark[t] == 1 else -t - 1  # remember the kind in the sign
             mark[t] = 0
-        _compact(
-            qkey, qk2, qnode, qnxt, qhead, qm, g, rhs, mark, w, stx, sty, km, diag_step, h_scale
-        )
+        _compact(q, g, rhs, mark, w, stx, sty, km, diag_step, h_scale)
         for i in range(nf):
             t = full[i]
             if t >= 0:
@@ -613,9 +558,7 @@ def _apply_changes(
             rhs[s] = _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc)[0]
             n_full += 1
         mark[s] = 0
-        _update_vertex(
-            s, w, g, rhs, qkey, qk2, qnode, qnxt, qhead, qm, stx, sty, km, diag_step, h_scale
-        )
+        _update_vertex(s, w, g, rhs, q, stx, sty, km, diag_step, h_scale)
     return n_full
 
 
@@ -763,7 +706,7 @@ class DStarLite:
             self._start = s
             self._last = s
             h = _h(s // w, s % w, self._goal // w, self._goal % w, self.diag_step, self._h_scale)
-            _q_push(*self._queue, h, 0.0, self._goal)
+            _q_push(self._queue, h, 0.0, self._goal)
             self._needs_rekey = False
             return
         if s != self._start:
@@ -858,7 +801,7 @@ class DStarLite:
                 self._mark,
                 self._g,
                 self._rhs,
-                *self._queue,
+                self._queue,
                 self._start,
                 self._goal,
                 self._km,
@@ -897,7 +840,7 @@ class DStarLite:
             self._w,
             self._g,
             self._rhs,
-            *self._queue,
+            self._queue,
             self._mark,
             self._start,
             self._goal,

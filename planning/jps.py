@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from planning.radix_heap import float_bits, rh_pop_open, rh_push
+from planning.radix_heap import float_bits, rh_pop, rh_push
 
 SQRT2 = math.sqrt(2.0)
 _CLOSED = 2
@@ -138,9 +138,7 @@ def jps_kernel(cells, ny, start, goal, corner_cutting, g, parent, hkey, hnode, h
     ddx = np.empty(8, np.int64)
     ddy = np.empty(8, np.int64)
     while True:
-        u, mask, free, last = rh_pop_open(
-            hkey, hnode, hnext, head, mask, free, last, cells, _CLOSED
-        )
+        u, mask, free, last = rh_pop(hkey, hnode, hnext, head, mask, free, last, cells, _CLOSED)
         if u < 0:
             break
         cu = cells[u]

@@ -12,7 +12,8 @@ value, so the key is ``f``'s bits, exact (no quantisation).
 Storage is a pool of entries (``key`` int64, ``node`` int32, ``nxt`` int32 links) with a free
 list and one singly linked list per bucket (``head``, 65 entries, -1 when empty); the scalar
 state ``(mask, free, top, last)`` is passed in and returned, ``mask`` bit ``b - 1`` set when
-bucket ``b >= 1`` is non-empty. Entries equal to ``last`` pop last in, first out.
+bucket ``b >= 1`` is non-empty. Entries equal to ``last`` pop last in, first out. A pop
+frees the entries of nodes the search has closed as it meets them while refiling.
 """
 
 from __future__ import annotations
@@ -90,45 +91,12 @@ def rh_push(key, node, nxt, head, mask, free, top, last, k, v):
 
 
 @njit(error_model="numpy", cache=True)
-def rh_pop(key, node, nxt, head, mask, free, last):
-    """Remove an entry with the smallest key (the heap must not be empty).
+def rh_pop(key, node, nxt, head, mask, free, last, flags, closed):
+    """Remove an entry with the smallest key whose node is still open.
 
-    Returns ``(node, mask, free, last)``; ``last`` is the popped key.
-    """
-    if head[0] < 0:
-        i = _cttz(mask) + 1
-        e = head[i]
-        mn = key[e]
-        e = nxt[e]
-        while e >= 0:
-            if key[e] < mn:
-                mn = key[e]
-            e = nxt[e]
-        last = mn
-        e = head[i]
-        head[i] = -1
-        mask &= ~(np.int64(1) << (i - 1))
-        while e >= 0:
-            x = nxt[e]
-            b = 64 - _ctlz(key[e] ^ last)
-            nxt[e] = head[b]
-            head[b] = e
-            if b > 0:
-                mask |= np.int64(1) << (b - 1)
-            e = x
-    e = head[0]
-    head[0] = nxt[e]
-    v = node[e]
-    nxt[e] = free
-    free = e
-    return v, mask, free, last
-
-
-@njit(error_model="numpy", cache=True)
-def rh_pop_open(key, node, nxt, head, mask, free, last, flags, closed):
-    """:func:`rh_pop` for a search that closes nodes: entries whose node has the
-    ``closed`` bit set in ``flags`` (superseded by a cheaper entry already popped) are
-    freed while their bucket is refiled instead of being carried down to bucket 0.
+    For a search that closes nodes: entries whose node has the ``closed`` bit set in
+    ``flags`` (superseded by a cheaper entry already popped) are freed while their bucket
+    is refiled instead of being carried down to bucket 0.
 
     Returns ``(node, mask, free, last)``, node -1 when no open entry is left. Entries in
     bucket 0 may still be closed: the caller keeps its own check.

@@ -288,7 +288,7 @@ def _astar_graded(
             cells[v] = (cv & 3) | mcodes[k]
             ax = abs(hx0 + mdx[k])
             ay = abs(hy0 + mdy[k])
-            h = ax + dm1 * ay if ax > ay else ay + dm1 * ax
+            h = max(ax, ay) + dm1 * min(ax, ay)  # octile, branch-free
             key = max(float_bits(ng + h_scale * h), last)
             mask, free, top = rh_push(hkey, hnode, hnext, head, mask, free, top, last, key, v)
     if not found:

@@ -92,7 +92,7 @@ def _f_key(v, gv, w, inv_w, gx, gy, last):
     vx = int((v + 0.5) * inv_w)
     hx = abs(vx - gx)
     hy = abs(v - vx * w - gy)
-    f = gv + (hx + (SQRT2 - 1.0) * hy if hx > hy else hy + (SQRT2 - 1.0) * hx)
+    f = gv + (max(hx, hy) + (SQRT2 - 1.0) * min(hx, hy))
     return max(float_bits(f), last)
 
 

@@ -108,25 +108,30 @@ def rh_pop(key, node, nxt, head, mask, free, last, flags, closed):
         e = head[i]
         head[i] = -1
         mask &= ~(np.int64(1) << (i - 1))
+        # one pass: free the closed entries, chain the open ones and find their minimum
         mn = np.int64(0x7FFFFFFFFFFFFFFF)
-        x = e
-        while x >= 0:
-            if key[x] < mn and not flags[node[x]] & closed:
-                mn = key[x]
-            x = nxt[x]
-        if mn != np.int64(0x7FFFFFFFFFFFFFFF):
-            last = mn
+        chain = -1
         while e >= 0:
             x = nxt[e]
             if flags[node[e]] & closed:
                 nxt[e] = free
                 free = e
             else:
-                b = 64 - _ctlz(key[e] ^ last)
-                nxt[e] = head[b]
-                head[b] = e
-                if b > 0:
-                    mask |= np.int64(1) << (b - 1)
+                mn = min(mn, key[e])
+                nxt[e] = chain
+                chain = e
+            e = x
+        if chain < 0:
+            continue
+        last = mn
+        e = chain
+        while e >= 0:
+            x = nxt[e]
+            b = 64 - _ctlz(key[e] ^ last)
+            nxt[e] = head[b]
+            head[b] = e
+            if b > 0:
+                mask |= np.int64(1) << (b - 1)
             e = x
     e = head[0]
     head[0] = nxt[e]

@@ -1,7 +1,7 @@
 """Planning benchmarks: A* vs pyastar2d and scipy Dijkstra; D* Lite vs A* replanning.
 
 Prints Markdown tables. Every number is measured in this run, side by side with its
-reference (single thread; best of ``--repeat`` runs).
+reference (single thread; the A* table: best of ``--repeat`` interleaved rounds).
 
     python bench/bench_planning.py            # everything
     python bench/bench_planning.py --quick    # 1024^2 grids only, skip scipy on 2048^2
@@ -68,6 +68,19 @@ def best_of(repeat: int, fn, *args, **kwargs) -> tuple[float, object]:
     return best * 1e3, out
 
 
+def interleaved_best(repeat: int, *calls) -> list[tuple[float, object]]:
+    """``(best ms, last result)`` per ``(fn, args, kwargs)``, the calls made in turn,
+    ``repeat`` rounds."""
+    best = [math.inf] * len(calls)
+    out: list[object] = [None] * len(calls)
+    for _ in range(repeat):
+        for i, (fn, args, kwargs) in enumerate(calls):
+            t0 = time.perf_counter()
+            out[i] = fn(*args, **kwargs)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return [(b * 1e3, o) for b, o in zip(best, out, strict=True)]
+
+
 def fresh_plan(spec, cost, start, goal):
     """A* with a new planner (new work arrays) per call."""
     return AStarPlanner(cost_weight=1.0).plan_cells(spec, cost, start, goal)
@@ -130,12 +143,15 @@ def bench_astar(sizes, repeat: int, scipy_max: int) -> None:
             a_sq = AStarPlanner(cost_weight=1.0)
             a_cc = AStarPlanner(cost_weight=1.0, corner_cutting=True)
             a_unit = AStarPlanner(cost_weight=1.0, unit_diagonal=True, corner_cutting=True)
-            t_sq, r_sq = best_of(repeat, a_sq.plan_cells, spec, cost, start, goal)
-            t_fr, _ = best_of(repeat, fresh_plan, spec, cost, start, goal)
-            t_cc, _ = best_of(repeat, a_cc.plan_cells, spec, cost, start, goal)
-            t_un, r_un = best_of(repeat, a_unit.plan_cells, spec, cost, start, goal)
-            t_py, p_py = best_of(
-                repeat, pyastar2d.astar_path, weights, start, goal, allow_diagonal=True
+            # Interleaved rounds (every variant once per round), best round per variant:
+            # all of them see the same machine load.
+            (t_sq, r_sq), (t_fr, _), (t_cc, _), (t_un, r_un), (t_py, p_py) = interleaved_best(
+                repeat,
+                (a_sq.plan_cells, (spec, cost, start, goal), {}),
+                (fresh_plan, (spec, cost, start, goal), {}),
+                (a_cc.plan_cells, (spec, cost, start, goal), {}),
+                (a_unit.plan_cells, (spec, cost, start, goal), {}),
+                (pyastar2d.astar_path, (weights, start, goal), {"allow_diagonal": True}),
             )
             if p_py is not None:
                 py_cost = float(np.sum(weights[p_py[1:, 0], p_py[1:, 1]], dtype=np.float64))
@@ -313,7 +329,7 @@ def bench_compile() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="1024^2 grids only")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds of the A* table")
     ap.add_argument("--updates", type=int, default=20, help="scan updates per D* Lite case")
     args = ap.parse_args()
     bench_compile()

@@ -60,12 +60,10 @@ def _stability(qpos, qvel, root_dof, efc_force, max_speed, max_force):
         return _STABLE_SPEED, speed
     force = 0.0
     for v in efc_force:
-        a = abs(v)
-        if not a <= force:
-            force = a if a == a else np.nan
-            if force != force:
-                break
-    if not force <= max_force:  # NaN too
+        if v != v:
+            return _STABLE_FORCE, np.nan
+        force = max(force, abs(v))
+    if force > max_force:
         return _STABLE_FORCE, force
     return _STABLE_OK, force
 

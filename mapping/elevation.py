@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from mapping.grid import GridSpec
+from mapping.scan import finite_row
 
 #: Returns higher or lower than this (metres, world z) are not fused.
 MAX_ABS_HEIGHT = 1.0e5
@@ -57,9 +58,7 @@ def _fuse_kernel(
 ):
     n = points.shape[0]
     for i in range(n):  # nothing is fused from a scan with a non-finite row
-        if not (
-            np.isfinite(points[i, 0]) and np.isfinite(points[i, 1]) and np.isfinite(points[i, 2])
-        ):
+        if not finite_row(points, i):
             return np.empty(0, np.int64), 0, i
     touched = np.empty(n, np.int64)
     n_touched = 0

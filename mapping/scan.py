@@ -76,15 +76,19 @@ class Scan:
         )
 
 
+@njit(cache=True, nogil=True, inline="always")
+def finite_row(points, i):
+    """Whether row ``i`` of an ``[N, 3]`` array is finite."""
+    return np.isfinite(points[i, 0]) and np.isfinite(points[i, 1]) and np.isfinite(points[i, 2])
+
+
 @njit(cache=True, nogil=True)
 def _check_rows(points, labels):
     """One pass: the number of rows with a non-finite coordinate, and the label range
     (``(0, -1)`` when there are no labels)."""
     bad = 0
     for i in range(points.shape[0]):
-        if not (
-            np.isfinite(points[i, 0]) and np.isfinite(points[i, 1]) and np.isfinite(points[i, 2])
-        ):
+        if not finite_row(points, i):
             bad += 1
     lo = 0
     hi = -1

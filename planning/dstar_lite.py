@@ -194,14 +194,7 @@ def _compact(q, g, rhs, mark, w, stx, sty, km, diag_step, h_scale):
     for i in range(n):
         u = keep[i]
         mark[u] = 0
-        m = min(g[u], rhs[u])
-        ux = u // w
-        _q_push(
-            q,
-            m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km,
-            m,
-            u,
-        )
+        _update_vertex(u, w, g, rhs, q, stx, sty, km, diag_step, h_scale)  # u is inconsistent
     _q_rebuild(q)
 
 
@@ -237,12 +230,7 @@ def _update_vertex(u, w, g, rhs, q, stx, sty, km, diag_step, h_scale):
     if gu != ru:
         m = min(gu, ru)
         ux = u // w
-        _q_push(
-            q,
-            m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km,
-            m,
-            u,
-        )
+        _q_push(q, m + _h(ux, u - ux * w, stx, sty, diag_step, h_scale) + km, m, u)
 
 
 @njit(cache=True)
@@ -268,21 +256,7 @@ def _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc):
 
 
 @njit(cache=True)
-def _compute_shortest_path(
-    ce,
-    border,
-    w,
-    g,
-    rhs,
-    q,
-    mark,
-    start,
-    goal,
-    km,
-    diag_step,
-    cc,
-    h_scale,
-):
+def _compute_shortest_path(ce, border, w, g, rhs, q, mark, start, goal, km, diag_step, cc, h_scale):
     qkey, qk2, qnode, qnxt, qhead, qm = q
     off, offx, offy, diag = _moves(w)
     stx = start // w
@@ -536,7 +510,8 @@ def _apply_changes(
                     full[nf] = s
                     nf += 1
                 mark[s] = 1
-    if q[5][_Q_TOP] + nf > q[0].size:
+    qkey, qm = q[0], q[5]
+    if qm[_Q_TOP] + nf > qkey.size:
         # Marks are in use here; _compact needs them clear, so clear and re-mark after.
         for i in range(nf):
             t = full[i]

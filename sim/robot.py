@@ -54,13 +54,15 @@ class RobotState:
         return np.array([self.position[0], self.position[1], self.rpy[2]])
 
 
+@njit(cache=True)
 def quat_to_rpy(q: np.ndarray) -> np.ndarray:
-    """wxyz quaternion -> ``(roll, pitch, yaw)`` radians (ZYX convention)."""
-    w, x, y, z = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
+    """wxyz quaternion ``[4]`` -> ``(roll, pitch, yaw)`` radians (ZYX convention)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    rpy = np.empty(3)
+    rpy[0] = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    rpy[1] = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    rpy[2] = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return rpy
 
 
 @njit(cache=True)
@@ -69,11 +71,8 @@ def _state_kernel(qpos, qvel, q0, v0, geom1, geom2, is_robot, obstacle):
     [3], base-frame angular velocity [3], touching)`` (see :meth:`Robot.state`)."""
     pos = qpos[q0 : q0 + 3].copy()
     quat = qpos[q0 + 3 : q0 + 7].copy()
+    rpy = quat_to_rpy(quat)
     w, x, y, z = quat[0], quat[1], quat[2], quat[3]
-    rpy = np.empty(3)
-    rpy[0] = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    rpy[1] = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    rpy[2] = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     # rotation matrix world <- base (mju_quat2Mat), then R^T v: free-joint qvel holds the
     # linear velocity in the world frame and the angular one in the base frame
     ww, xx, yy, zz = w * w, x * x, y * y, z * z

@@ -78,8 +78,12 @@ class Scan:
 
 @njit(cache=True, nogil=True, inline="always")
 def finite_row(points, i):
-    """Whether row ``i`` of an ``[N, 3]`` array is finite."""
-    return np.isfinite(points[i, 0]) and np.isfinite(points[i, 1]) and np.isfinite(points[i, 2])
+    """Whether row ``i`` of an ``[N, 3]`` array is finite (``v - v`` is 0 for a finite
+    ``v``, NaN for NaN and inf: one branch-free test per row)."""
+    x = points[i, 0]
+    y = points[i, 1]
+    z = points[i, 2]
+    return (x - x) + (y - y) + (z - z) == 0.0
 
 
 @njit(cache=True, nogil=True)

@@ -23,10 +23,11 @@ from __future__ import annotations
 import numpy as np
 
 from mapping.grid import GridSpec
-from sim.lidar import ConvexParts, EmbreeCaster, relabel_surface
+from sim.lidar import ConvexParts, relabel_surface
 from sim.objects import Part
 from sim.semantics import SemanticClass
 from sim.terrain import Terrain
+from sim.world_caster import WorldCaster
 
 _SOLID = (SemanticClass.ROCK, SemanticClass.TREE_TRUNK)
 DOWN = np.array([0.0, 0.0, -1.0], dtype=np.float32)
@@ -56,51 +57,45 @@ class GroundTruth:
     def __init__(self, terrain: Terrain, parts: list[Part]) -> None:
         self.terrain = terrain
         self.parts = parts
-        tv, tf = terrain.triangles()
-        vertices, faces, labels = [tv], [tf], [np.full(len(tf), SemanticClass.TERRAIN, np.uint8)]
-        face_part = [np.full(len(tf), -1, np.int64)]
-        offset = len(tv)
-        for k, part in enumerate(parts):
-            vertices.append(part.vertices_world)
-            faces.append(part.faces + offset)
-            labels.append(np.full(len(part.faces), part.label, np.uint8))
-            face_part.append(np.full(len(part.faces), k, np.int64))
-            offset += len(part.vertices_world)
-        self.vertices = np.concatenate(vertices)
-        self.faces = np.concatenate(faces)
-        self.face_labels = np.concatenate(labels)
-        self.caster = EmbreeCaster(
-            self.vertices,
-            self.faces,
-            self.face_labels,
-            terrain.label_map,
-            face_part=np.concatenate(face_part),
-        )
         self.convex_parts = ConvexParts([(p.vertices_world, p.faces) for p in parts])
         """Part ``k`` is ``parts[k]`` (the LiDAR uses it to cross porous parts)."""
-        self.z_top = float(self.vertices[:, 2].max()) + 1.0
+        self.caster = WorldCaster(
+            terrain, [(p.vertices_world, p.faces, p.label) for p in parts], self.convex_parts
+        )
+        """The fast caster of the whole scene (the LiDAR's)."""
+        self.z_top = self.caster.z_top + 1.0
 
     # ------------------------------------------------------------------ rasters
     def _cast_down(self, xy: np.ndarray, skip: tuple[int, ...]):
-        """Vertical rays from above; surfaces with a label in ``skip`` are passed through."""
+        """Top surface under vertical rays from above: the terrain's exact height, or the
+        first object surface above it (robust casts against the objects alone); surfaces
+        with a label in ``skip`` are passed through."""
         n = len(xy)
+        z_ground = np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64)
         z0 = self.z_top
-        origins = np.column_stack([xy, np.full(n, z0)]).astype(np.float32)
-        dirs = np.tile(DOWN, (n, 1))
-        span = z0 - float(self.vertices[:, 2].min()) + 1.0
-        dist, labels, _ = self.caster.cast(origins, dirs, np.full(n, span, np.float32))
-        total = dist.copy()
-        for _ in range(16):
-            again = np.isfinite(dist) & np.isin(labels, skip)
-            idx = np.flatnonzero(again)
-            if len(idx) == 0:
-                break
-            o2 = origins[idx].copy()
-            o2[:, 2] = z0 - (total[idx] + 1e-3)
-            d2, l2, _ = self.caster.cast(o2, dirs[idx], np.full(len(idx), span, np.float32))
-            total[idx] = total[idx] + 1e-3 + d2
-            dist[idx], labels[idx] = d2, l2
-        z = z0 - total
+        z = np.full(n, -np.inf)
+        labels = np.zeros(n, np.uint8)
+        objects = self.caster.objects
+        if objects is not None:
+            origins = np.column_stack([xy, np.full(n, z0)]).astype(np.float32)
+            dirs = np.tile(DOWN, (n, 1))
+            depth = (z0 - z_ground + 1.0).astype(np.float32)  # to just below the ground
+            dist, labels, _ = objects.cast(origins, dirs, depth)
+            total = dist.copy()
+            for _ in range(16):
+                again = np.isfinite(dist) & np.isin(labels, skip) & (z0 - total > z_ground)
+                idx = np.flatnonzero(again)
+                if len(idx) == 0:
+                    break
+                o2 = origins[idx].copy()
+                o2[:, 2] = z0 - (total[idx] + 1e-3)
+                d2, l2, _ = objects.cast(o2, dirs[idx], depth[idx])
+                total[idx] = total[idx] + 1e-3 + d2
+                dist[idx], labels[idx] = d2, l2
+            z = z0 - total
+        ground = ~(z > z_ground)
+        z = np.where(ground, z_ground, z)
+        labels = np.where(ground, np.uint8(SemanticClass.TERRAIN), labels).astype(np.uint8)
         labels = relabel_surface(labels, np.column_stack([xy, z]), self.terrain.label_at)
         return z, labels
 

@@ -246,14 +246,19 @@ class EmbreeCaster:
         surface_label_fn: Optional ``f(x, y) -> labels`` that relabels TERRAIN hits (mud,
             water patches painted on the terrain).
         face_part: Optional ``[F]`` convex part index per triangle (-1: not a part).
+        robust: Embree's robust traversal, which never lets a ray through an edge shared
+            by two triangles; the fast one (False) costs about 20% less per ray and lets
+            about one in a million through (see :mod:`sim.world_caster`).
     """
 
     name = "embree"
 
-    def __init__(self, vertices, faces, face_labels, surface_label_fn=None, face_part=None) -> None:
+    def __init__(
+        self, vertices, faces, face_labels, surface_label_fn=None, face_part=None, robust=True
+    ) -> None:
         from embreex import mesh_construction, rtcore_scene
 
-        self._scene = rtcore_scene.EmbreeScene()
+        self._scene = rtcore_scene.EmbreeScene(robust=bool(robust))
         self._mesh = mesh_construction.TriangleMesh(
             self._scene,
             np.ascontiguousarray(vertices, dtype=np.float32),
@@ -261,7 +266,7 @@ class EmbreeCaster:
         )
         self.face_labels = np.asarray(face_labels, dtype=np.uint8)
         self.surface_label_fn = surface_label_fn
-        self._normals, self._offsets = _planes(vertices, faces)
+        self.normals, self.offsets = _planes(vertices, faces)
         self.face_part = (
             np.full(len(self.face_labels), -1, np.int64)
             if face_part is None
@@ -282,11 +287,16 @@ class EmbreeCaster:
         """As :meth:`cast`, plus ``part [N]``: the convex part hit (-1: none, or terrain)."""
         origins = np.ascontiguousarray(origins, dtype=np.float32)
         dirs = np.ascontiguousarray(dirs, dtype=np.float32)
-        prim = self._scene.run(
-            origins, dirs, dists=np.ascontiguousarray(tmax, dtype=np.float32), query="INTERSECT"
-        )
+        prim = self.first_hits(origins, dirs, tmax)
         return _resolve_hits(
-            prim, origins, dirs, self._normals, self._offsets, self.face_labels, self.face_part
+            prim, origins, dirs, self.normals, self.offsets, self.face_labels, self.face_part
+        )
+
+    def first_hits(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:
+        """Index of the triangle each ray hits first, ``[N]`` int32 (-1: none); float32
+        ``[N, 3]`` origins and directions, ``[N]`` largest distances."""
+        return self._scene.run(
+            origins, dirs, dists=np.ascontiguousarray(tmax, dtype=np.float32), query="INTERSECT"
         )
 
 
@@ -509,7 +519,8 @@ def _returns(ranges, drop_draws, dropout):
     out = np.empty(n, dtype=np.int64)
     count = 0
     for i in range(n):
-        if np.isfinite(ranges[i]) and (dropout <= 0.0 or drop_draws[i] >= dropout):
+        r = ranges[i]
+        if r - r == 0.0 and (dropout <= 0.0 or drop_draws[i] >= dropout):  # finite
             out[count] = i
             count += 1
     return out[:count]

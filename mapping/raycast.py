@@ -380,6 +380,75 @@ def traverse_band_2d(
 
 #: Fine cells per side of the blocks that flag obstacle returns of the scan (2D).
 BLOCK = 8
+#: Direction bins of the flagged blocks' horizon (over the pseudo-angle's range of 4).
+HORIZON_BINS = 1024
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pseudo_angle(x, y):
+    """A monotone stand-in for ``atan2(y, x)``, in ``(-2, 2]`` (0 for the zero vector)."""
+    s = abs(x) + abs(y)
+    if s == 0.0:
+        return 0.0
+    pa = y / s
+    if x < 0.0:
+        pa = (2.0 if y >= 0.0 else -2.0) - pa
+    return pa
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _horizon_bin_of(pa):
+    """Direction bin of pseudo-angle ``pa``."""
+    b = int(np.floor((pa + 2.0) * (HORIZON_BINS / 4.0)))
+    return min(max(b, 0), HORIZON_BINS - 1)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _horizon_bin(x, y):
+    """Direction bin of the vector ``(x, y)``."""
+    return _horizon_bin_of(_pseudo_angle(x, y))
+
+
+@njit(cache=True, nogil=True)
+def _horizon(cells, ny, gx, gy):
+    """``[HORIZON_BINS]``: per direction bin from grid point ``(gx, gy)``, the least
+    distance (grid cells) to one of the listed cells that covers any direction of the
+    bin (inf: none). Each cell's direction interval is widened by one bin on each side."""
+    near = np.full(HORIZON_BINS, np.inf)
+    for q in range(cells.shape[0]):
+        ix = cells[q] // ny
+        x0 = ix - gx
+        x1 = x0 + 1.0
+        y0 = (cells[q] - ix * ny) - gy
+        y1 = y0 + 1.0
+        cx = min(max(0.0, x0), x1)
+        cy = min(max(0.0, y0), y1)
+        d = np.sqrt(cx * cx + cy * cy)
+        if d <= 1e-9:  # the point is in (or on) the cell: every direction
+            near[:] = 0.0
+            return near
+        lo = np.inf  # least and largest corner directions
+        hi = -np.inf
+        lo_pos = np.inf  # across the branch cut at -x: least of the positive ones,
+        hi_neg = -np.inf  # largest of the negative ones
+        for px, py in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+            pa = _pseudo_angle(px, py)
+            lo = min(lo, pa)
+            hi = max(hi, pa)
+            if pa >= 0.0:
+                lo_pos = min(lo_pos, pa)
+            else:
+                hi_neg = max(hi_neg, pa)
+        if hi - lo > 2.0:  # a cell spans less than a half turn: it is across the cut
+            b_lo = _horizon_bin_of(lo_pos) - 1
+            b_hi = _horizon_bin_of(hi_neg) + 1 + HORIZON_BINS
+        else:
+            b_lo = _horizon_bin_of(lo) - 1
+            b_hi = _horizon_bin_of(hi) + 1
+        for b in range(b_lo, b_hi + 1):
+            k = b % HORIZON_BINS
+            near[k] = min(near[k], d)
+    return near
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -407,6 +476,7 @@ def band_beam_2d(
     g_b,
     upd,
     l_occ,
+    u_start,
 ):
     """Clear the part ``[t0, t1]`` of one beam (2D, grid coordinates, ``t = 0`` at the
     sensor), stopping under obstacles as :func:`traverse_band_2d` does from the sensor.
@@ -414,8 +484,9 @@ def band_beam_2d(
     The part before ``t0`` is only looked at inside the ``BLOCK x BLOCK`` blocks that
     hold obstacle returns of this scan (``blk_stamp == scan_id``): it is walked block by
     block, and cell by cell only inside those blocks (the same cells are checked as by
-    a walk from the sensor). ``g_a``, ``g_b``: ``[2]`` scratch; ``upd``: as in
-    :func:`traverse_band_2d`.
+    a walk from the sensor). The walk begins at the fraction ``u_start`` of that part
+    (the caller knows that no obstacle return of the scan lies on it before; 1 or more:
+    no walk). ``g_a``, ``g_b``: ``[2]`` scratch; ``upd``: as in :func:`traverse_band_2d`.
 
     Returns:
         Number of cells updated.
@@ -423,7 +494,7 @@ def band_beam_2d(
     dx = g_end[0] - g_origin[0]
     dy = g_end[1] - g_origin[1]
     dz = z_end - z_origin
-    check_end = t0 > 0.0  # a runtime flag: one compiled signature for both calls below
+    check_end = t0 > 0.0 and u_start < 1.0  # runtime flag: one signature for both calls
     if check_end:
         inv_b = 1.0 / BLOCK
         nbx = (shape[0] + BLOCK - 1) // BLOCK
@@ -434,7 +505,7 @@ def band_beam_2d(
         bdy = dy * t0 * inv_b
         ix = 1.0 / bdx if bdx != 0.0 else 0.0
         iy = 1.0 / bdy if bdy != 0.0 else 0.0
-        u0, u1 = _clip_axis(bx0, bdx, ix, nbx, 0.0, 1.0)
+        u0, u1 = _clip_axis(bx0, bdx, ix, nbx, max(u_start, 0.0), 1.0)
         u0, u1 = _clip_axis(by0, bdy, iy, nby, u0, u1)
         if u0 <= u1:
             cx = _cell(bx0 + u0 * bdx, nbx)
@@ -761,6 +832,8 @@ def insert_scan_2d_kernel(
     blk_ny = (ny + BLOCK - 1) // BLOCK
     rng = np.empty(n)
     cell = np.full(n, -1, np.int64)
+    obstacles = np.empty(n, np.int64)  # the cells holding obstacle returns of this scan
+    n_obstacles = 0
     # 1. occupied endpoints
     for i in range(n):
         dx = points[i, 0] - ox
@@ -782,6 +855,8 @@ def insert_scan_2d_kernel(
             occ_stamp[idx] = scan_id
             occ_zmax[idx] = points[i, 2]
             blk_stamp[(int(gx) // BLOCK) * blk_ny + int(gy) // BLOCK] = scan_id
+            obstacles[n_obstacles] = idx
+            n_obstacles += 1
         elif points[i, 2] > occ_zmax[idx]:
             occ_zmax[idx] = points[i, 2]
         if stamp[idx] != scan_id:
@@ -794,6 +869,10 @@ def insert_scan_2d_kernel(
             if idx >= 0 and cls[i] == 0 and points[i, 2] <= z_ceiling and stamp[idx] != scan_id:
                 _set_cell(logodds, stamp, scan_id, idx, l_miss, lmin, lmax, l_occ, upd)
                 stats[STAT_FREE_CELLS] += 1
+    # band rule: how near the obstacle returns come in each direction from the sensor
+    gx0 = (ox - lower[0]) * inv
+    gy0 = (oy - lower[1]) * inv
+    near = _horizon(obstacles[:n_obstacles], strides[0], gx0, gy0) if band else rng[:0]
     # 2. beams: clear interval [t0, t1] of each
     n_slots = 1
     if not band:
@@ -882,6 +961,9 @@ def insert_scan_2d_kernel(
             g_o[1] = (oy - lower[1]) * inv
             g_e[0] = (ox + wx - lower[0]) * inv
             g_e[1] = (oy + wy - lower[1]) * inv
+            # the first obstacle return of the scan the part before t0 may meet
+            reach = t0 * np.sqrt(wx * wx + wy * wy) * inv
+            u_start = (near[_horizon_bin(wx, wy)] - 1e-6) / reach if reach > 0.0 else 1.0
             stats[STAT_FREE_CELLS] += band_beam_2d(
                 logodds,
                 stamp,
@@ -906,6 +988,7 @@ def insert_scan_2d_kernel(
                 g_b,
                 upd,
                 l_occ,
+                u_start,
             )
             continue
         if (mark.shape[0] > 0 and measured) or (wx == 0.0 and wy == 0.0):

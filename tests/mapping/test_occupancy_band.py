@@ -195,3 +195,33 @@ def test_slopes_below_the_limit_stay_ground(slope_deg):
         pts, np.array([-10.0, -10.0]), np.array([20.0, 20.0]), 1.0, math.radians(20), 0.2, 1.5
     )
     assert (cls == GROUND).all() and height.max() < 0.2
+
+
+def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
+    """The per-direction nearest obstacle distance that lets beams skip their walk to the
+    band: every point of a listed cell, seen from the sensor, lies at least that far in
+    its direction bin (cells all around, across the -x branch cut, at 0.5-60 cells)."""
+    from mapping.raycast import _horizon, _horizon_bin
+
+    rng = np.random.default_rng(5)
+    ny = 1000
+    gx, gy = 500.37, 499.81
+    ang = rng.uniform(-math.pi, math.pi, 400)
+    ang[:40] = math.pi - rng.uniform(0, 0.05, 40) * rng.choice([-1, 1], 40)  # the cut
+    dist = rng.uniform(0.5, 60.0, 400)
+    ix = np.floor(gx + dist * np.cos(ang)).astype(np.int64)
+    iy = np.floor(gy + dist * np.sin(ang)).astype(np.int64)
+    cells = np.unique(ix * ny + iy)
+    near = _horizon(cells, ny, gx, gy)
+    for c in cells:
+        px = c // ny + rng.random(200)
+        py = c % ny + rng.random(200)
+        px[:4] = c // ny + np.array([0.0, 1.0, 0.0, 1.0])  # the corners too
+        py[:4] = c % ny + np.array([0.0, 0.0, 1.0, 1.0])
+        for x, y in zip(px - gx, py - gy):
+            assert near[_horizon_bin(x, y)] <= math.hypot(x, y) + 1e-12
+    assert 0.0 < near.min() < near.max()
+    one = _horizon(cells[-1:], ny, gx, gy)  # one cell covers a few bins only
+    assert 2 <= np.isfinite(one).sum() < 60
+    inside = _horizon(np.array([int(gx) * ny + int(gy)]), ny, gx, gy)
+    assert (inside == 0.0).all()

@@ -218,7 +218,7 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
         py = c % ny + rng.random(200)
         px[:4] = c // ny + np.array([0.0, 1.0, 0.0, 1.0])  # the corners too
         py[:4] = c % ny + np.array([0.0, 0.0, 1.0, 1.0])
-        for x, y in zip(px - gx, py - gy):
+        for x, y in zip(px - gx, py - gy, strict=True):
             assert near[_horizon_bin(x, y)] <= math.hypot(x, y) + 1e-12
     assert 0.0 < near.min() < near.max()
     one = _horizon(cells[-1:], ny, gx, gy)  # one cell covers a few bins only

@@ -72,13 +72,13 @@ def lidar_rows(preset: str, subset: int, repeat: int) -> list[tuple[str, int, fl
     all_dirs = (pattern.directions_sensor() @ rot.T).astype(np.float32)
     origins = np.tile(pos.astype(np.float32), (n, 1))
     tmax = np.full(n, pattern.max_range, np.float32)
-    scene = world.ground_truth.caster._scene
+    scene = world.ground_truth.caster.scene
     rows.insert(
         1,
         (
-            "embreex first hit only (no noise, labels, porosity, points)",
+            "embreex first hit only (fast traversal; no guard, noise, labels, porosity)",
             n,
-            n / _best(lambda: scene.run(origins, all_dirs, dists=tmax, query="INTERSECT"), repeat),
+            n / _best(lambda: scene.first_hits(origins, all_dirs, tmax), repeat),
         ),
     )
     from mujoco_lidar import MjLidarWrapper

@@ -114,6 +114,11 @@ class WorldCaster:
         self.z_top = float(max(np.max(v[:, 2]) for v in vertices))
         self.recast = 0
 
+    @property
+    def scene(self) -> EmbreeCaster:
+        """The whole scene with Embree's fast traversal (first hits without the guard)."""
+        return self._full
+
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
         """Cast rays: ``(dist [N] float64, inf where no hit; labels [N] uint8; back [N] bool)``,
         as :meth:`sim.lidar.EmbreeCaster.cast`."""

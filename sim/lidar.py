@@ -3,7 +3,9 @@
 Two interchangeable ray-casting backends see the same geometry:
 
 * ``"embree"`` (default): Intel Embree through ``embreex`` on one static triangle mesh of
-  the terrain and every object. Fast: millions of rays per second on one core.
+  the terrain and every object, with Embree's fast traversal and an exact check for the
+  rays it lets through an edge (:class:`sim.world_caster.WorldCaster`). Fast: millions
+  of rays per second on one core.
 * ``"mujoco"``: MuJoCo's own ``mj_multiRay`` on the compiled model, masked to the
   LiDAR-visible geom groups. Slow on large heightfields; kept as the reference.
 

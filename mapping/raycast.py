@@ -380,12 +380,12 @@ def traverse_band_2d(
 
 #: Fine cells per side of the blocks that flag obstacle returns of the scan (2D).
 BLOCK = 8
-#: Direction bins of the flagged blocks' horizon (over the pseudo-angle's range of 4).
+#: Direction bins over the pseudo-angle's range of 4 (see :func:`direction_bin`).
 HORIZON_BINS = 1024
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _pseudo_angle(x, y):
+def pseudo_angle(x, y):
     """A monotone stand-in for ``atan2(y, x)``, in ``(-2, 2]`` (0 for the zero vector)."""
     s = abs(x) + abs(y)
     if s == 0.0:
@@ -397,23 +397,44 @@ def _pseudo_angle(x, y):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _horizon_bin_of(pa):
-    """Direction bin of pseudo-angle ``pa``."""
+def _bin_of(pa):
     b = int(np.floor((pa + 2.0) * (HORIZON_BINS / 4.0)))
     return min(max(b, 0), HORIZON_BINS - 1)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _horizon_bin(x, y):
-    """Direction bin of the vector ``(x, y)``."""
-    return _horizon_bin_of(_pseudo_angle(x, y))
+def direction_bin(x, y):
+    """Direction bin (``[0, HORIZON_BINS)``) of the vector ``(x, y)``."""
+    return _bin_of(pseudo_angle(x, y))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def direction_bins(x0, x1, y0, y1):
+    """``(b_lo, b_hi)``: the direction bins ``b_lo..b_hi`` (modulo ``HORIZON_BINS``) that
+    hold every direction from the origin into the box ``[x0, x1] x [y0, y1]``, which
+    must not contain the origin; widened by one bin on each side."""
+    lo = np.inf  # least and largest corner directions
+    hi = -np.inf
+    lo_pos = np.inf  # across the branch cut at -x: least of the positive ones,
+    hi_neg = -np.inf  # largest of the negative ones
+    for px, py in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+        pa = pseudo_angle(px, py)
+        lo = min(lo, pa)
+        hi = max(hi, pa)
+        if pa >= 0.0:
+            lo_pos = min(lo_pos, pa)
+        else:
+            hi_neg = max(hi_neg, pa)
+    if hi - lo > 2.0:  # a box spans less than a half turn: it is across the cut
+        return _bin_of(lo_pos) - 1, _bin_of(hi_neg) + 1 + HORIZON_BINS
+    return _bin_of(lo) - 1, _bin_of(hi) + 1
 
 
 @njit(cache=True, nogil=True)
 def _horizon(cells, ny, gx, gy):
     """``[HORIZON_BINS]``: per direction bin from grid point ``(gx, gy)``, the least
     distance (grid cells) to one of the listed cells that covers any direction of the
-    bin (inf: none). Each cell's direction interval is widened by one bin on each side."""
+    bin (inf: none)."""
     near = np.full(HORIZON_BINS, np.inf)
     for q in range(cells.shape[0]):
         ix = cells[q] // ny
@@ -427,24 +448,7 @@ def _horizon(cells, ny, gx, gy):
         if d <= 1e-9:  # the point is in (or on) the cell: every direction
             near[:] = 0.0
             return near
-        lo = np.inf  # least and largest corner directions
-        hi = -np.inf
-        lo_pos = np.inf  # across the branch cut at -x: least of the positive ones,
-        hi_neg = -np.inf  # largest of the negative ones
-        for px, py in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
-            pa = _pseudo_angle(px, py)
-            lo = min(lo, pa)
-            hi = max(hi, pa)
-            if pa >= 0.0:
-                lo_pos = min(lo_pos, pa)
-            else:
-                hi_neg = max(hi_neg, pa)
-        if hi - lo > 2.0:  # a cell spans less than a half turn: it is across the cut
-            b_lo = _horizon_bin_of(lo_pos) - 1
-            b_hi = _horizon_bin_of(hi_neg) + 1 + HORIZON_BINS
-        else:
-            b_lo = _horizon_bin_of(lo) - 1
-            b_hi = _horizon_bin_of(hi) + 1
+        b_lo, b_hi = direction_bins(x0, x1, y0, y1)
         for b in range(b_lo, b_hi + 1):
             k = b % HORIZON_BINS
             near[k] = min(near[k], d)
@@ -963,7 +967,7 @@ def insert_scan_2d_kernel(
             g_e[1] = (oy + wy - lower[1]) * inv
             # the first obstacle return of the scan the part before t0 may meet
             reach = t0 * np.sqrt(wx * wx + wy * wy) * inv
-            u_start = (near[_horizon_bin(wx, wy)] - 1e-6) / reach if reach > 0.0 else 1.0
+            u_start = (near[direction_bin(wx, wy)] - 1e-6) / reach if reach > 0.0 else 1.0
             stats[STAT_FREE_CELLS] += band_beam_2d(
                 logodds,
                 stamp,

@@ -201,7 +201,7 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
     """The per-direction nearest obstacle distance that lets beams skip their walk to the
     band: every point of a listed cell, seen from the sensor, lies at least that far in
     its direction bin (cells all around, across the -x branch cut, at 0.5-60 cells)."""
-    from mapping.raycast import _horizon, _horizon_bin
+    from mapping.raycast import _horizon, direction_bin
 
     rng = np.random.default_rng(5)
     ny = 1000
@@ -219,7 +219,7 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
         px[:4] = c // ny + np.array([0.0, 1.0, 0.0, 1.0])  # the corners too
         py[:4] = c % ny + np.array([0.0, 0.0, 1.0, 1.0])
         for x, y in zip(px - gx, py - gy, strict=True):
-            assert near[_horizon_bin(x, y)] <= math.hypot(x, y) + 1e-12
+            assert near[direction_bin(x, y)] <= math.hypot(x, y) + 1e-12
     assert 0.0 < near.min() < near.max()
     one = _horizon(cells[-1:], ny, gx, gy)  # one cell covers a few bins only
     assert 2 <= np.isfinite(one).sum() < 60

@@ -78,9 +78,13 @@ def _segment_kernel(
     points, hit, lower, cell, nx, ny, tan_slope, obstacle_height, clearance_height, cls, height
 ):
     n = points.shape[0]
-    zmin = np.full(nx * ny, np.inf)
-    px = np.empty(nx * ny)
-    py = np.empty(nx * ny)
+    # the coarse grid with a ring of empty cells around it: the 3x3 search below never
+    # leaves it (empty cells are inf, their cones too)
+    pny = ny + 2
+    size = (nx + 2) * pny
+    zmin = np.full(size, np.inf)
+    px = np.zeros(size)
+    py = np.zeros(size)
     ck = np.empty(n, np.int64)
     inv = 1.0 / cell
     x0 = np.int64(nx)
@@ -96,7 +100,7 @@ def _segment_kernel(
         if gx >= 0 and gx < nx and gy >= 0 and gy < ny:
             ix = int(gx)
             iy = int(gy)
-            k = ix * ny + iy
+            k = (ix + 1) * pny + iy + 1
             ck[i] = k
             if points[i, 2] < zmin[k]:
                 zmin[k] = points[i, 2]
@@ -111,29 +115,28 @@ def _segment_kernel(
     # box too: the 3x3 search below reads them)
     for ix in range(max(x0 - 1, 0), min(x1 + 2, nx)):
         for iy in range(max(y0 - 1, 0), min(y1 + 2, ny)):
-            k = ix * ny + iy
+            k = (ix + 1) * pny + iy + 1
             if zmin[k] == np.inf:
                 px[k] = lower[0] + (ix + 0.5) * cell
                 py[k] = lower[1] + (iy + 0.5) * cell
     # two-pass chamfer propagation of the candidate cones over the candidates' box
     if x1 >= x0:
-        _chamfer(zeff, px, py, ny, x0, x1, y0, y1, tan_slope)
+        _chamfer(zeff, px, py, pny, x0 + 1, x1 + 1, y0 + 1, y1 + 1, tan_slope)
     for i in range(n):
         k0 = ck[i]
         if k0 < 0:
             cls[i] = GROUND
             height[i] = 0.0
             continue
-        cx = k0 // ny
-        cy = k0 - cx * ny
-        # the lowest cone of the 3x3 cells (empty ones are inf), branch-free
+        x = points[i, 0]
+        y = points[i, 1]
+        # the lowest cone of the 3x3 cells, branch-free
         ground = np.inf
         lowest = np.inf
-        for jx in range(max(cx - 1, 0), min(cx + 2, nx)):
-            for jy in range(max(cy - 1, 0), min(cy + 2, ny)):
-                k = jx * ny + jy
-                lowest = min(lowest, zmin[k])
-                ground = _cone(ground, points[i, 0], points[i, 1], zeff[k], px[k], py[k], tan_slope)
+        for dk in (-pny - 1, -pny, -pny + 1, -1, 0, 1, pny - 1, pny, pny + 1):
+            k = k0 + dk
+            lowest = min(lowest, zmin[k])
+            ground = _cone(ground, x, y, zeff[k], px[k], py[k], tan_slope)
         h = points[i, 2] - ground
         if h < 0.0:
             h = 0.0

@@ -961,8 +961,8 @@ def insert_scan_2d_kernel(
             wx = lower[0] + (np.floor((ex - lower[0]) * inv) + 0.5) * resolution - ox
             wy = lower[1] + (np.floor((ey - lower[1]) * inv) + 0.5) * resolution - oy
         if band:
-            g_o[0] = (ox - lower[0]) * inv
-            g_o[1] = (oy - lower[1]) * inv
+            g_o[0] = gx0
+            g_o[1] = gy0
             g_e[0] = (ox + wx - lower[0]) * inv
             g_e[1] = (oy + wy - lower[1]) * inv
             # the first obstacle return of the scan the part before t0 may meet
@@ -1024,11 +1024,7 @@ def insert_scan_2d_kernel(
         seg[i, 4] = t0 * length
         # the end distance carries the include_end flag in its sign bit (> 0 always)
         seg[i, 5] = -t1 * length if include_end else t1 * length
-        # pseudo-angle in (-2, 2], monotone in the azimuth
-        pa = wy / (abs(wx) + abs(wy))
-        if wx < 0.0:
-            pa = (2.0 if wy >= 0.0 else -2.0) - pa
-        key = np.int64(np.floor(pa * 1e10))
+        key = np.int64(np.floor(pseudo_angle(wx, wy) * 1e10))  # monotone in the azimuth
         h = (key * np.int64(-7046029254386353131)) & (n_slots - 1)
         while True:
             if slot_head[h] < 0:

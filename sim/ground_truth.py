@@ -29,7 +29,6 @@ from sim.semantics import SemanticClass
 from sim.terrain import Terrain
 from sim.world_caster import WorldCaster
 
-_SOLID = (SemanticClass.ROCK, SemanticClass.TREE_TRUNK)
 DOWN = np.array([0.0, 0.0, -1.0], dtype=np.float32)
 
 

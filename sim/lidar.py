@@ -302,6 +302,15 @@ class EmbreeCaster:
         )
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def plane_hit(normals, offsets, p, ox, oy, oz, dx, dy, dz):
+    """``(t, n . d)``: where the ray ``o + t d`` meets the plane of triangle ``p``
+    (``n . x = offset``; t = 0 for a ray parallel to it), float64."""
+    nd = normals[p, 0] * dx + normals[p, 1] * dy + normals[p, 2] * dz
+    no = normals[p, 0] * ox + normals[p, 1] * oy + normals[p, 2] * oz
+    return ((offsets[p] - no) / nd if nd != 0.0 else 0.0), nd
+
+
 @numba.njit(cache=True, nogil=True)
 def _resolve_hits(prim, origins, dirs, normals, offsets, face_labels, face_part):
     """Exact float64 distance to each hit triangle's plane, its label, facing and part."""
@@ -316,12 +325,20 @@ def _resolve_hits(prim, origins, dirs, normals, offsets, face_labels, face_part)
             dist[i] = np.inf
             continue
         part[i] = face_part[p]
-        nd = 0.0
-        no = 0.0
-        for k in range(3):
-            nd += normals[p, k] * dirs[i, k]
-            no += normals[p, k] * origins[i, k]
-        dist[i] = (offsets[p] - no) / nd if nd != 0.0 else 0.0
+        o = origins[i]
+        d = dirs[i]
+        t, nd = plane_hit(
+            normals,
+            offsets,
+            p,
+            np.float64(o[0]),
+            np.float64(o[1]),
+            np.float64(o[2]),
+            np.float64(d[0]),
+            np.float64(d[1]),
+            np.float64(d[2]),
+        )
+        dist[i] = t
         labels[i] = face_labels[p]
         back[i] = nd > 0.0
     return dist, labels, back, part
@@ -521,8 +538,7 @@ def _returns(ranges, drop_draws, dropout):
     out = np.empty(n, dtype=np.int64)
     count = 0
     for i in range(n):
-        r = ranges[i]
-        if r - r == 0.0 and (dropout <= 0.0 or drop_draws[i] >= dropout):  # finite
+        if np.isfinite(ranges[i]) and (dropout <= 0.0 or drop_draws[i] >= dropout):
             out[count] = i
             count += 1
     return out[:count]

@@ -31,13 +31,39 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from sim.lidar import ConvexParts, EmbreeCaster
+from sim.lidar import ConvexParts, EmbreeCaster, plane_hit
 from sim.semantics import SemanticClass
 from sim.terrain import Terrain
 
 TERRAIN_LABEL = int(SemanticClass.TERRAIN)
 _TOL = 1e-9
 """Tolerance of the exact terrain walk and of the evidence tests, metres."""
+
+
+def scene_mesh(terrain: Terrain, parts):
+    """The whole scene as one mesh: the terrain's triangles (:meth:`Terrain.triangles`),
+    then each part's.
+
+    Args:
+        terrain: The heightfield.
+        parts: ``[(vertices_world [V, 3], faces [F, 3], label), ...]``.
+
+    Returns:
+        ``(vertices [V, 3], faces [F, 3], labels [F] uint8, face_part [F] int64)``;
+        ``face_part`` is -1 on the terrain, ``k`` on part ``k``.
+    """
+    tv, tf = terrain.triangles()
+    vertices, faces = [tv], [tf]
+    labels = [np.full(len(tf), TERRAIN_LABEL, np.uint8)]
+    face_part = [np.full(len(tf), -1, np.int64)]
+    offset = len(tv)
+    for k, (v, f, label) in enumerate(parts):
+        vertices.append(v)
+        faces.append(np.asarray(f) + offset)
+        labels.append(np.full(len(f), label, np.uint8))
+        face_part.append(np.full(len(f), k, np.int64))
+        offset += len(v)
+    return tuple(np.concatenate(a) for a in (vertices, faces, labels, face_part))
 
 
 class WorldCaster:
@@ -54,7 +80,8 @@ class WorldCaster:
         convex: Face planes of the same parts.
 
     Attributes:
-        objects: Robust :class:`~sim.lidar.EmbreeCaster` of the object parts alone.
+        objects: Robust :class:`~sim.lidar.EmbreeCaster` of the object parts alone (None
+            without parts).
         recast: Rays cast again so far (the guard's count).
         z_top: Highest vertex of the scene, metres (world z).
     """
@@ -62,47 +89,25 @@ class WorldCaster:
     name = "embree"
 
     def __init__(self, terrain: Terrain, parts, convex: ConvexParts) -> None:
-        tv, tf = terrain.triangles()
-        vertices, faces, labels, face_part = [tv], [tf], [], [np.full(len(tf), -1, np.int64)]
-        labels.append(np.full(len(tf), TERRAIN_LABEL, np.uint8))
-        obj_v, obj_f, obj_l, obj_p = [], [], [], []
-        offset, obj_offset = len(tv), 0
-        for k, (v, f, label) in enumerate(parts):
-            f = np.asarray(f)
-            vertices.append(v)
-            faces.append(f + offset)
-            obj_v.append(v)
-            obj_f.append(f + obj_offset)
-            lab = np.full(len(f), label, np.uint8)
-            labels.append(lab)
-            obj_l.append(lab)
-            part = np.full(len(f), k, np.int64)
-            face_part.append(part)
-            obj_p.append(part)
-            offset += len(v)
-            obj_offset += len(v)
+        vertices, faces, labels, face_part = scene_mesh(terrain, parts)
         self.surface_label_fn = terrain.label_map
         self._full = EmbreeCaster(
-            np.concatenate(vertices),
-            np.concatenate(faces),
-            np.concatenate(labels),
-            self.surface_label_fn,
-            face_part=np.concatenate(face_part),
-            robust=False,
+            vertices, faces, labels, self.surface_label_fn, face_part=face_part, robust=False
         )
-        self.face_labels = self._full.face_labels
+        # the objects alone: the faces after the terrain's, re-indexed past its vertices
+        n_terrain = int(np.count_nonzero(face_part < 0))
+        v0 = terrain.heights.size
         self.objects = (
             EmbreeCaster(
-                np.concatenate(obj_v),
-                np.concatenate(obj_f),
-                np.concatenate(obj_l),
-                face_part=np.concatenate(obj_p),
+                vertices[v0:],
+                faces[n_terrain:] - v0,
+                labels[n_terrain:],
+                face_part=face_part[n_terrain:],
                 robust=True,
             )
             if parts
             else None
         )
-        self.convex = convex
         heights = np.ascontiguousarray(terrain.heights, dtype=np.float64)
         self._terrain = (
             heights,
@@ -111,7 +116,7 @@ class WorldCaster:
             float(terrain.resolution),
         )
         self._parts = (convex.normals, convex.offsets, convex.start, convex.end)
-        self.z_top = float(max(np.max(v[:, 2]) for v in vertices))
+        self.z_top = float(vertices[:, 2].max())
         self.recast = 0
 
     @property
@@ -276,9 +281,7 @@ def _resolve_guarded(
                 ns += 1
             continue
         k = face_part[p]
-        nd = normals[p, 0] * dx + normals[p, 1] * dy + normals[p, 2] * dz
-        no = normals[p, 0] * ox + normals[p, 1] * oy + normals[p, 2] * oz
-        t = (offsets[p] - no) / nd if nd != 0.0 else 0.0
+        t, nd = plane_hit(normals, offsets, p, ox, oy, oz, dx, dy, dz)
         dist[i] = t
         labels[i] = face_labels[p]
         bk = nd > 0.0

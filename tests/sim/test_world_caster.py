@@ -8,29 +8,15 @@ import numpy as np
 from mapping.grid import GridSpec
 from sim.lidar import EmbreeCaster
 from sim.semantics import SemanticClass
-from sim.world_caster import terrain_hit
+from sim.world_caster import scene_mesh, terrain_hit
 
 
 def _robust_scene(gt) -> EmbreeCaster:
     """The whole scene (terrain + parts, in the world caster's part order), robust."""
-    tv, tf = gt.terrain.triangles()
-    vertices, faces = [tv], [tf]
-    labels = [np.full(len(tf), SemanticClass.TERRAIN, np.uint8)]
-    face_part = [np.full(len(tf), -1)]
-    offset = len(tv)
-    for k, p in enumerate(gt.parts):
-        vertices.append(p.vertices_world)
-        faces.append(p.faces + offset)
-        labels.append(np.full(len(p.faces), p.label, np.uint8))
-        face_part.append(np.full(len(p.faces), k))
-        offset += len(p.vertices_world)
-    return EmbreeCaster(
-        np.concatenate(vertices),
-        np.concatenate(faces),
-        np.concatenate(labels),
-        face_part=np.concatenate(face_part),
-        robust=True,
+    vertices, faces, labels, face_part = scene_mesh(
+        gt.terrain, [(p.vertices_world, p.faces, p.label) for p in gt.parts]
     )
+    return EmbreeCaster(vertices, faces, labels, face_part=face_part, robust=True)
 
 
 def _fans(world, count: int, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

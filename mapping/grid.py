@@ -175,14 +175,23 @@ class GridSpec:
         """Bool mask: which world points (metres) fall inside the grid."""
         return self.world_to_index(points_world)[1]
 
-    def contains_point(self, point_world) -> bool:
-        """:meth:`contains` for one point (metres; extra trailing coordinates ignored),
-        without array overhead: for per-step checks."""
+    def point_index(self, point_world) -> tuple[int, ...] | None:
+        """:meth:`world_to_index` for one point (metres; extra trailing coordinates
+        ignored), without array overhead: its cell, or None outside the grid."""
+        index = []
         for a in range(self.ndim):
             u = (float(point_world[a]) - self.origin[a]) / self.resolution
-            if not (math.isfinite(u) and 0 <= math.floor(u) < self.shape[a]):
-                return False
-        return True
+            if not math.isfinite(u):
+                return None
+            i = math.floor(u)
+            if not 0 <= i < self.shape[a]:
+                return None
+            index.append(i)
+        return tuple(index)
+
+    def contains_point(self, point_world) -> bool:
+        """:meth:`contains` for one point (see :meth:`point_index`): for per-step checks."""
+        return self.point_index(point_world) is not None
 
     def index_to_world(self, index: np.ndarray) -> np.ndarray:
         """World coordinates (metres) of cell centres.

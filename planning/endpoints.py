@@ -24,14 +24,13 @@ def world_to_cell(spec: GridSpec, point_world, name: str) -> tuple[int, int]:
         raise ValueError(f"{name} must be finite (x, y) metres, got {point_world!r}") from None
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"{name} must be finite (x, y) metres, got {point_world!r}")
-    if not spec.contains_point((x, y)):
+    cell = spec.point_index((x, y))
+    if cell is None:
         raise OutsideMapError(
             f"{name} ({x:.3f}, {y:.3f}) is outside the map "
             f"[{spec.lower.tolist()}, {spec.upper.tolist()})"
         )
-    # The same arithmetic as GridSpec.world_to_index, on scalars.
-    res = spec.resolution
-    return math.floor((x - spec.origin[0]) / res), math.floor((y - spec.origin[1]) / res)
+    return cell[0], cell[1]
 
 
 def check_cell(spec_shape: tuple[int, ...], cell, name: str) -> tuple[int, int]:

@@ -133,3 +133,8 @@ def test_contains_point_agrees_with_contains(grid, data):
     ]
     point = np.array(coords + [0.0])  # an extra trailing coordinate is ignored
     assert grid.contains_point(point) == bool(grid.contains(point[None, : grid.ndim])[0])
+    idx, ok = grid.world_to_index(point[None, : grid.ndim])
+    cell = grid.point_index(point)
+    assert (cell is not None) == bool(ok[0])
+    if cell is not None:
+        assert cell == tuple(int(v) for v in idx[0])

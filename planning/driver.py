@@ -153,7 +153,8 @@ class AStarDriver:
 
     # ------------------------------------------------------------ state
     def reset(self) -> None:
-        """Forget the goal, the path and all recovery state."""
+        """Forget the goal, the path, the follower's state and all recovery state."""
+        self.follower.clear()
         self._goal: tuple[float, float] | None = None
         self._plan: PlanResult | None = None
         self._path = np.zeros((0, 2))

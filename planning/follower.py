@@ -118,12 +118,7 @@ class RegulatedPurePursuit:
         self.min_approach_linear_velocity = float(min_approach_linear_velocity)
         self.max_angular_vel = float(max_angular_vel)
         self.use_interpolation = bool(use_interpolation)
-        self._path = np.zeros((0, 2))
-        self._cum = np.zeros(0)
-        self._index = 0
-        self._last_omega = 0.0
-        self.last_carrot_world = np.full(2, np.nan)
-        self.last_lookahead = float("nan")
+        self.clear()
 
     # ------------------------------------------------------------ path
     def set_path(self, points_world: np.ndarray) -> None:
@@ -139,11 +134,13 @@ class RegulatedPurePursuit:
         self._index = 0
 
     def clear(self) -> None:
-        """Drop the path; :meth:`compute_velocity` then commands zero."""
+        """Drop the path and the last command; :meth:`compute_velocity` then commands zero."""
         self._path = np.zeros((0, 2))
         self._cum = np.zeros(0)
         self._index = 0
         self._last_omega = 0.0
+        self.last_carrot_world = np.full(2, np.nan)
+        self.last_lookahead = float("nan")
 
     @property
     def progress_index(self) -> int:

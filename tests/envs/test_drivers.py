@@ -25,6 +25,31 @@ def test_astar_driver_reaches_goal_on_easy_world(mode):
     assert not info["rolled_over"]
 
 
+def _actions(env, driver, seed, steps):
+    obs, info = env.reset(seed=seed)
+    driver.reset()
+    out = []
+    for _ in range(steps):
+        out.append(driver.act(obs, info))
+        obs, _, terminated, truncated, info = env.step(out[-1])
+        if terminated or truncated:
+            break
+    return np.array(out)
+
+
+def test_astar_episode_does_not_depend_on_the_one_before():
+    env = OffRoadNavEnv(**SMALL_KW)
+    driver = AStarDriver(env)
+    fresh = _actions(env, driver, seed=2, steps=40)
+    assert fresh[0][0] == 0.0 and fresh[0][1] < 0.0  # it starts turning right, in place
+    # another episode, cut short while the robot turns left in place
+    other = _actions(env, driver, seed=3, steps=6)
+    assert other[-1][0] == 0.0 and other[-1][1] > 0.3
+    again = _actions(env, driver, seed=2, steps=40)
+    assert len(fresh) == 40
+    np.testing.assert_array_equal(fresh, again)
+
+
 def test_random_driver_is_seeded_and_in_range():
     a, b = RandomDriver(seed=3), RandomDriver(seed=3)
     xs = [a.act({}, {}) for _ in range(50)]

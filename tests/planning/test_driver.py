@@ -137,6 +137,34 @@ def test_stuck_detection_and_recoveries_then_give_up():
     assert all(c.status is DriverStatus.DRIVING and c.v >= 0 for c in before)
 
 
+def test_reset_forgets_the_last_episode():
+    """After reset() a driver commands what a fresh one does: nothing of the previous
+    episode (path, turn rate, recovery) carries over."""
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 100))
+    costmap = np.zeros(spec.shape, np.uint8)
+
+    def drive(driver, pose, goal, steps):
+        pose, cmds = np.array(pose, float), []
+        for k in range(steps):
+            cmd = driver.step(spec, costmap, pose, goal, k * DT)
+            cmds.append((cmd.status, cmd.v, cmd.omega, cmd.path_world.copy()))
+            pose = unicycle(pose, cmd.v, cmd.omega)
+        return cmds
+
+    used = make_driver()
+    # the first episode ends turning in place to the left (its goal lies behind)
+    first = drive(used, (10.0, 10.0, 0.0), (2.0, 11.0), 8)
+    assert first[-1][1] == 0.0 and first[-1][2] > 0.5
+    used.reset()
+    # the second one starts turning to the right, as from rest
+    fresh = drive(make_driver(), (10.0, 10.0, 0.0), (2.0, 9.0), 40)
+    again = drive(used, (10.0, 10.0, 0.0), (2.0, 9.0), 40)
+    assert fresh[0][2] < 0.0
+    for a, b in zip(fresh, again, strict=True):
+        assert a[:3] == b[:3]
+        np.testing.assert_array_equal(a[3], b[3])
+
+
 def test_config_from_yaml(tmp_path):
     p = tmp_path / "planning.yaml"
     p.write_text(

@@ -1,10 +1,12 @@
 """Env throughput: OffRoadNav-v0 steps/s per observation mode, with a per-stage breakdown.
 
-Run: ``python bench/bench_envs.py [--steps N] [--repeat R]`` (one process, one core;
-prints Markdown). The modes run interleaved, ``R`` rounds, each round after a
-physics-alone anchor measurement, so that the machine's speed at the time is in the table.
-The default env world is used (100 m, 230 objects, VLP-16 with 450 columns); actions are
-a fixed random sequence, episodes reset on termination (reset time is reported apart).
+Run: ``python bench/bench_envs.py [--steps N] [--repeat R] [--columns C [C ...]]`` (one
+process, one core; prints Markdown). The modes run interleaved, ``R`` rounds, each round
+after a physics-alone anchor measurement, so that the machine's speed at the time is in
+the table. The default env world is used (100 m, 230 objects, VLP-16 with 360 columns);
+``--columns`` measures the LiDAR-driven modes at other azimuth resolutions as well, each
+in every round (``ground_truth`` casts no beams and runs once per round). Actions are a
+fixed random sequence, episodes reset on termination (reset time is reported apart).
 """
 
 from __future__ import annotations
@@ -15,12 +17,20 @@ import time
 import numpy as np
 
 
-def measure(mode: str, steps: int, seed: int = 0) -> dict:
+def measure(mode: str, steps: int, seed: int = 0, columns: int | None = None) -> dict:
+    """Steps/s of one env in ``mode``; ``columns``: the LiDAR's azimuth columns (None: the
+    env's default world)."""
     import gymnasium as gym
 
     import envs
+    from envs.offroad_nav import default_env_world
 
-    env = gym.make(envs.ENV_ID, observation_mode=mode)
+    kwargs = {}
+    if columns is not None:
+        world = default_env_world()
+        lidar = world.lidar.model_copy(update={"columns": columns})
+        kwargs["world_config"] = world.model_copy(update={"lidar": lidar})
+    env = gym.make(envs.ENV_ID, observation_mode=mode, **kwargs)
     t = time.perf_counter()
     env.reset(seed=seed)
     reset_s = time.perf_counter() - t
@@ -95,32 +105,52 @@ def main() -> None:
     parser.add_argument(
         "--repeat", type=int, default=3, help="rounds; modes run interleaved in each round"
     )
+    parser.add_argument(
+        "--columns",
+        type=int,
+        nargs="+",
+        default=None,
+        help="LiDAR azimuth columns to measure (default: the env's, 360)",
+    )
     args = parser.parse_args()
+    from envs.offroad_nav import default_env_world
+
+    default_columns = default_env_world().lidar.columns
+    columns = args.columns or [default_columns]
+    for c in columns:
+        if c < 1 or c % 5:
+            parser.error(
+                f"--columns: {c} is not a positive multiple of 5 (the env's lidar_downsample)"
+            )
     targets = {"ground_truth": 1000, "online": 200, "lidar": 200}
-    modes = ("ground_truth", "online", "lidar")
-    runs: dict[str, list[dict]] = {m: [] for m in modes}
+    # (mode, columns): ground truth casts no beams, so it runs at the default only
+    cases = [("ground_truth", None)] + [
+        (mode, None if c == default_columns else c) for c in columns for mode in ("online", "lidar")
+    ]
+    runs: dict[tuple, list[dict]] = {case: [] for case in cases}
     anchors = []
     for _ in range(args.repeat):
         anchors.append(physics_anchor())
-        for mode in modes:
-            runs[mode].append(measure(mode, args.steps))
+        for mode, c in cases:
+            runs[(mode, c)].append(measure(mode, args.steps, columns=c))
     print(
         f"Physics alone (the anchor) in this run: {np.median(anchors) / 1e3:.1f} k steps/s "
         f"median ({min(anchors) / 1e3:.1f}-{max(anchors) / 1e3:.1f} k over {args.repeat} "
         "rounds).\n"
     )
     print(
-        "| mode | steps/s median | steps/s range | target | per step [ms] | physics | scan "
-        "| mapping | observation | reset [s] |"
+        "| mode | LiDAR columns | steps/s median | steps/s range | target | per step [ms] "
+        "| physics | scan | mapping | observation | reset [s] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for mode in modes:
-        rates = [r["steps"] / r["wall"] for r in runs[mode]]
-        r = runs[mode][int(np.argsort(rates)[len(rates) // 2])]  # the median run's stages
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for mode, c in cases:
+        rates = [r["steps"] / r["wall"] for r in runs[(mode, c)]]
+        r = runs[(mode, c)][int(np.argsort(rates)[len(rates) // 2])]  # the median run's stages
         per = r["wall"] / r["steps"] * 1e3
         st = {k: v / r["steps"] * 1e3 for k, v in r["stage"].items()}
+        shown = "-" if mode == "ground_truth" else (c or default_columns)
         print(
-            f"| {mode} | {np.median(rates):.0f} | {min(rates):.0f}-{max(rates):.0f} "
+            f"| {mode} | {shown} | {np.median(rates):.0f} | {min(rates):.0f}-{max(rates):.0f} "
             f"| {targets[mode]} | {per:.2f} | "
             f"{st['physics']:.2f} | {st['scan']:.2f} | {st['mapping']:.2f} | "
             f"{st['observation']:.2f} | {r['reset_s']:.2f} |"

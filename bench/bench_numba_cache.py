@@ -16,13 +16,13 @@ PROBE = r"""
 import json, time
 t = time.perf_counter()
 from sim.world import World
-from sim.config import WorldConfig, LidarConfig
 from mapping.mapper import Mapper
 from mapping.config import MapperConfig
 from mapping.grid import GridSpec
 from envs.observations import EgoGridObservation
 t_import = time.perf_counter() - t
-world = World(WorldConfig(lidar=LidarConfig(columns=450)))
+from envs.offroad_nav import default_env_world
+world = World(default_env_world())
 t = time.perf_counter(); scan = world.scan(); t_scan = time.perf_counter() - t
 t = time.perf_counter(); scan2 = world.scan(); t_scan2 = time.perf_counter() - t
 grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))

@@ -34,9 +34,17 @@ REWARD_KEYS = (
 )
 
 
+#: Azimuth columns of the env's default LiDAR: 1 deg, one beam per 0.2 m map cell out to
+#: 11.5 m, beyond the default crop's farthest cell (11.3 m). Against 450 and 900 columns
+#: on the default world, the crop and the A* driver come out the same
+#: (``bench/bench_lidar_resolution.py``), at 7-13% more env steps per second than 450.
+DEFAULT_LIDAR_COLUMNS = 360
+
+
 def default_env_world() -> WorldConfig:
-    """The env's default world: the default world with a 16 x 450 beam LiDAR (0.8 deg azimuth)."""
-    return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=450))
+    """The env's default world: the default world with a VLP-16 of 16 x 360 beams (1 deg
+    azimuth, :data:`DEFAULT_LIDAR_COLUMNS`)."""
+    return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=DEFAULT_LIDAR_COLUMNS))
 
 
 def default_env_mapper() -> MapperConfig:
@@ -140,6 +148,7 @@ class OffRoadNavEnv(gym.Env):
     |---|---|---|
     | control step | ``control_dt`` (0.1) | s |
     | LiDAR rate | one scan per control step (10 Hz) | |
+    | LiDAR beams (default world) | 16 x ``DEFAULT_LIDAR_COLUMNS`` (360: 1 deg azimuth) | |
     | physics timestep | ``world_config.physics.timestep`` (0.005) | s |
     """
 

@@ -14,6 +14,7 @@ A scenario file (``assets/scenarios/NAME.yaml``)::
       start: [-12, 0, 0]        # x [m], y [m], yaw [rad]
       goal: [12, 0]             # x [m], y [m]
       lidar: vlp16              # preset
+      lidar_columns: 360        # azimuth columns (default: the env's, 360)
       time_limit: 80            # seconds
       observation_mode: online
     runs:                       # one closed-loop run per driver setting
@@ -52,6 +53,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from assets import ASSETS_DIR
+from envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
 from mapping.grid import GridSpec
 from sim.config import LidarConfig, MissionConfig, WorldConfig, format_validation_error
 
@@ -130,7 +132,7 @@ class Mission(_Model):
     start: tuple[Finite, Finite, Finite]
     goal: tuple[Finite, Finite]
     lidar: Literal["vlp16", "hdl32", "os1_64", "planar"] = "vlp16"
-    lidar_columns: Annotated[int, Field(ge=8, le=8192)] | None = 450
+    lidar_columns: Annotated[int, Field(ge=8, le=8192)] | None = DEFAULT_LIDAR_COLUMNS
     time_limit: Positive = 120.0
     observation_mode: Literal["online", "ground_truth"] = "online"
     goal_tolerance: Positive = 1.0

@@ -31,5 +31,5 @@ SMALL_WORLD = WorldConfig(
     lidar=LidarConfig(preset="vlp16", columns=360),
     mission=MissionConfig(start=(-8.0, -8.0, 0.0), goal=(5.0, 5.0)),
 )
-"""A 40 m world with a few dozen objects and a light LiDAR: builds in ~0.2 s. Use it with
-``goal_distance`` of about (8, 15) m; the mission is replaced per episode."""
+"""A 40 m world with a few dozen objects and the env's 16 x 360 LiDAR: builds in ~0.2 s.
+Use it with ``goal_distance`` of about (8, 15) m; the mission is replaced per episode."""

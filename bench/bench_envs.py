@@ -25,11 +25,7 @@ def measure(mode: str, steps: int, seed: int = 0, columns: int | None = None) ->
     import envs
     from envs.offroad_nav import default_env_world
 
-    kwargs = {}
-    if columns is not None:
-        world = default_env_world()
-        lidar = world.lidar.model_copy(update={"columns": columns})
-        kwargs["world_config"] = world.model_copy(update={"lidar": lidar})
+    kwargs = {} if columns is None else {"world_config": default_env_world(columns)}
     env = gym.make(envs.ENV_ID, observation_mode=mode, **kwargs)
     t = time.perf_counter()
     env.reset(seed=seed)
@@ -113,14 +109,19 @@ def main() -> None:
         help="LiDAR azimuth columns to measure (default: the env's, 360)",
     )
     args = parser.parse_args()
-    from envs.offroad_nav import default_env_world
+    import inspect
 
-    default_columns = default_env_world().lidar.columns
+    from envs.offroad_nav import DEFAULT_LIDAR_COLUMNS as default_columns
+    from envs.offroad_nav import OffRoadNavEnv
+
+    # `lidar` mode pools the columns in blocks of the env's default lidar_downsample
+    downsample = inspect.signature(OffRoadNavEnv).parameters["lidar_downsample"].default
     columns = args.columns or [default_columns]
     for c in columns:
-        if c < 1 or c % 5:
+        if c < 1 or c % downsample:
             parser.error(
-                f"--columns: {c} is not a positive multiple of 5 (the env's lidar_downsample)"
+                f"--columns: {c} is not a positive multiple of {downsample} (the env's "
+                "lidar_downsample)"
             )
     targets = {"ground_truth": 1000, "online": 200, "lidar": 200}
     # (mode, columns): ground truth casts no beams, so it runs at the default only

@@ -74,14 +74,8 @@ class CropAgreement(gym.Wrapper):
 
 
 def measure(columns: int, episodes: int, seed: int) -> dict:
-    world = default_env_world()
-    lidar = world.lidar.model_copy(update={"columns": columns})
     env = CropAgreement(
-        gym.make(
-            envs.ENV_ID,
-            observation_mode="online",
-            world_config=world.model_copy(update={"lidar": lidar}),
-        )
+        gym.make(envs.ENV_ID, observation_mode="online", world_config=default_env_world(columns))
     )
     rows = evaluate(env, AStarDriver(env), episodes, seed=seed)
     env.close()
@@ -106,10 +100,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=200, help="first episode seed")
     args = parser.parse_args()
     for c in args.columns:
-        if c < 1 or c % 5:
-            parser.error(
-                f"--columns: {c} is not a positive multiple of 5 (the env's lidar_downsample)"
-            )
+        if c < 1:  # online mode: any column count (LidarConfig bounds it too)
+            parser.error(f"--columns: {c} is not a positive column count")
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
     print(

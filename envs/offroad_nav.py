@@ -41,10 +41,10 @@ REWARD_KEYS = (
 DEFAULT_LIDAR_COLUMNS = 360
 
 
-def default_env_world() -> WorldConfig:
-    """The env's default world: the default world with a VLP-16 of 16 x 360 beams (1 deg
-    azimuth, :data:`DEFAULT_LIDAR_COLUMNS`)."""
-    return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=DEFAULT_LIDAR_COLUMNS))
+def default_env_world(lidar_columns: int = DEFAULT_LIDAR_COLUMNS) -> WorldConfig:
+    """The env's default world: the default world with a VLP-16 of 16 x ``lidar_columns``
+    beams (default :data:`DEFAULT_LIDAR_COLUMNS`, 360: 1 deg azimuth)."""
+    return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=lidar_columns))
 
 
 def default_env_mapper() -> MapperConfig:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
 from sim.config import (
     BushFieldConfig,
     LidarConfig,
@@ -28,8 +29,8 @@ SMALL_WORLD = WorldConfig(
         bushes=BushFieldConfig(count=15),
         trees=TreeFieldConfig(count=4),
     ),
-    lidar=LidarConfig(preset="vlp16", columns=360),
+    lidar=LidarConfig(preset="vlp16", columns=DEFAULT_LIDAR_COLUMNS),
     mission=MissionConfig(start=(-8.0, -8.0, 0.0), goal=(5.0, 5.0)),
 )
-"""A 40 m world with a few dozen objects and the env's 16 x 360 LiDAR: builds in ~0.2 s.
+"""A 40 m world with a few dozen objects and the env's default LiDAR (16 x 360): builds in ~0.2 s.
 Use it with ``goal_distance`` of about (8, 15) m; the mission is replaced per episode."""

@@ -8,44 +8,35 @@ from .conftest import SMALL_KW
 
 
 def _run(env, driver, seed, max_steps=400):
+    """One episode of at most ``max_steps``: ``(last info, actions [T, 2])``."""
     obs, info = env.reset(seed=seed)
     driver.reset()
+    actions = []
     for _ in range(max_steps):
-        obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
+        actions.append(driver.act(obs, info))
+        obs, _, terminated, truncated, info = env.step(actions[-1])
         if terminated or truncated:
             break
-    return info
+    return info, np.array(actions)
 
 
 @pytest.mark.parametrize("mode", ["ground_truth", "online", "lidar"])
 def test_astar_driver_reaches_goal_on_easy_world(mode):
     env = OffRoadNavEnv(observation_mode=mode, **SMALL_KW)
-    info = _run(env, AStarDriver(env), seed=2)
+    info, _ = _run(env, AStarDriver(env), seed=2)
     assert info["success"], info
     assert not info["rolled_over"]
-
-
-def _actions(env, driver, seed, steps):
-    obs, info = env.reset(seed=seed)
-    driver.reset()
-    out = []
-    for _ in range(steps):
-        out.append(driver.act(obs, info))
-        obs, _, terminated, truncated, info = env.step(out[-1])
-        if terminated or truncated:
-            break
-    return np.array(out)
 
 
 def test_astar_episode_does_not_depend_on_the_one_before():
     env = OffRoadNavEnv(**SMALL_KW)
     driver = AStarDriver(env)
-    fresh = _actions(env, driver, seed=2, steps=40)
+    _, fresh = _run(env, driver, seed=2, max_steps=40)
     assert fresh[0][0] == 0.0 and fresh[0][1] < 0.0  # it starts turning right, in place
     # another episode, cut short while the robot turns left in place
-    other = _actions(env, driver, seed=3, steps=6)
+    _, other = _run(env, driver, seed=3, max_steps=6)
     assert other[-1][0] == 0.0 and other[-1][1] > 0.3
-    again = _actions(env, driver, seed=2, steps=40)
+    _, again = _run(env, driver, seed=2, max_steps=40)
     assert len(fresh) == 40
     np.testing.assert_array_equal(fresh, again)
 

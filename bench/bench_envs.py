@@ -22,8 +22,8 @@ def measure(mode: str, steps: int, seed: int = 0, columns: int | None = None) ->
     env's default world)."""
     import gymnasium as gym
 
-    import envs
-    from envs.offroad_nav import default_env_world
+    from offroad import envs
+    from offroad.envs.offroad_nav import default_env_world
 
     kwargs = {} if columns is None else {"world_config": default_env_world(columns)}
     env = gym.make(envs.ENV_ID, observation_mode=mode, **kwargs)
@@ -80,7 +80,7 @@ def physics_anchor(seed: int = 0, steps: int = 4000) -> float:
     import gymnasium as gym
     import mujoco
 
-    import envs
+    from offroad import envs
 
     env = gym.make(envs.ENV_ID, observation_mode="ground_truth")
     env.reset(seed=seed)
@@ -111,8 +111,8 @@ def main() -> None:
     args = parser.parse_args()
     import inspect
 
-    from envs.offroad_nav import DEFAULT_LIDAR_COLUMNS as default_columns
-    from envs.offroad_nav import OffRoadNavEnv
+    from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS as default_columns
+    from offroad.envs.offroad_nav import OffRoadNavEnv
 
     # `lidar` mode pools the columns in blocks of the env's default lidar_downsample
     downsample = inspect.signature(OffRoadNavEnv).parameters["lidar_downsample"].default

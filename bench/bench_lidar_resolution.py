@@ -24,11 +24,11 @@ import argparse
 import gymnasium as gym
 import numpy as np
 
-import envs
-from envs.drivers import AStarDriver
-from envs.maps import GroundTruthMaps
-from envs.offroad_nav import DEFAULT_LIDAR_COLUMNS, default_env_world
-from envs.train import evaluate
+from offroad import envs
+from offroad.envs.drivers import AStarDriver
+from offroad.envs.maps import GroundTruthMaps
+from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS, default_env_world
+from offroad.envs.train import evaluate
 
 
 class CropAgreement(gym.Wrapper):

@@ -8,9 +8,9 @@ Prints Markdown tables. Run from the repository root::
 1. Five OS1-64-like scans (64 x 1024 beams, -22.5..+22.5 deg, max range 50 m) of a
    synthetic outdoor scene (ground plane plus boxes), fed to OctoMap (pyoctomap,
    ``insertPointCloud`` with ``lazy_eval`` and ``discretize``, then
-   ``updateInnerOccupancy``) and to :class:`mapping.occupancy.VoxelGrid3D` at 0.2 m
+   ``updateInnerOccupancy``) and to :class:`offroad.mapping.occupancy.VoxelGrid3D` at 0.2 m
    (500 x 500 x 50) and 0.5 m (200 x 200 x 20), side by side in this run.
-2. The full :class:`mapping.mapper.Mapper` update for VLP-16 scans (16 x 1800 beams,
+2. The full :class:`offroad.mapping.mapper.Mapper` update for VLP-16 scans (16 x 1800 beams,
    -15..+15 deg), per layer, with ``threads=1`` (one core) and ``threads=2`` (the
    voxel layer on a second thread): scans of the synthetic scene while the robot drives
    at 1 m/s, and real LiDAR scans of the default simulated world (``sim.World``) while
@@ -30,12 +30,10 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-
-from mapping.config import MapperConfig  # noqa: E402
-from mapping.grid import GridSpec  # noqa: E402
-from mapping.mapper import Mapper  # noqa: E402
-from mapping.occupancy import VoxelGrid3D  # noqa: E402
+from offroad.mapping.config import MapperConfig
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.mapper import Mapper
+from offroad.mapping.occupancy import VoxelGrid3D
 
 
 # ---------------------------------------------------------------------- scene
@@ -172,8 +170,8 @@ def world_scans(n: int):
     """VLP-16 scans (noise, porous bushes, labels) of the default simulated world while
     the robot drives at 0.8 m/s, 10 Hz."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from sim.config import WorldConfig
-    from sim.world import World
+    from offroad.sim.config import WorldConfig
+    from offroad.sim.world import World
 
     world = World(WorldConfig())
     for k in range(n):
@@ -233,10 +231,10 @@ _COMPILE_SNIPPET = """
 import time
 t0 = time.perf_counter()
 import numpy as np
-from mapping.config import MapperConfig
-from mapping.grid import GridSpec
-from mapping.mapper import Mapper
-from mapping.occupancy import VoxelGrid3D
+from offroad.mapping.config import MapperConfig
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.mapper import Mapper
+from offroad.mapping.occupancy import VoxelGrid3D
 t1 = time.perf_counter()
 m = Mapper.from_config(MapperConfig(), GridSpec((-10.0, -10.0), 0.2, (100, 100)))
 pts = np.array([[3.0, 0.1, 0.0], [2.0, 1.0, 0.5], [5.0, -1.0, 3.0]])

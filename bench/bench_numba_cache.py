@@ -15,13 +15,13 @@ import tempfile
 PROBE = r"""
 import json, time
 t = time.perf_counter()
-from sim.world import World
-from mapping.mapper import Mapper
-from mapping.config import MapperConfig
-from mapping.grid import GridSpec
-from envs.observations import EgoGridObservation
+from offroad.sim.world import World
+from offroad.mapping.mapper import Mapper
+from offroad.mapping.config import MapperConfig
+from offroad.mapping.grid import GridSpec
+from offroad.envs.observations import EgoGridObservation
 t_import = time.perf_counter() - t
-from envs.offroad_nav import default_env_world
+from offroad.envs.offroad_nav import default_env_world
 world = World(default_env_world())
 t = time.perf_counter(); scan = world.scan(); t_scan = time.perf_counter() - t
 t = time.perf_counter(); scan2 = world.scan(); t_scan2 = time.perf_counter() - t

@@ -23,9 +23,9 @@ from scipy.ndimage import gaussian_filter
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner
-from planning.dstar_lite import DStarLite
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner
+from offroad.planning.dstar_lite import DStarLite
 
 # ---------------------------------------------------------------- grids
 
@@ -285,9 +285,9 @@ def bench_dstar(repeat_updates: int) -> None:
 _FIRST_CALL = """
 import time, numpy as np
 t0 = time.perf_counter()
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner
-from planning.dstar_lite import DStarLite
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner
+from offroad.planning.dstar_lite import DStarLite
 spec = GridSpec((0.0, 0.0), 1.0, (8, 8))
 cost = np.zeros((8, 8))
 t1 = time.perf_counter()

@@ -12,7 +12,7 @@ import argparse
 import tempfile
 import time
 
-from envs.presets import SMALL_WORLD
+from offroad.envs.presets import SMALL_WORLD
 
 ENV_KW = dict(world_config=SMALL_WORLD, goal_distance=(8.0, 15.0), observation_mode="ground_truth")
 
@@ -20,9 +20,9 @@ ENV_KW = dict(world_config=SMALL_WORLD, goal_distance=(8.0, 15.0), observation_m
 def main() -> None:
     import gymnasium as gym
 
-    import envs
-    from envs.drivers import AStarDriver, PolicyDriver, RandomDriver
-    from envs.train import evaluate, train_ppo
+    from offroad import envs
+    from offroad.envs.drivers import AStarDriver, PolicyDriver, RandomDriver
+    from offroad.envs.train import evaluate, train_ppo
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--timesteps", type=int, default=100_000)

@@ -20,11 +20,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sim.config import LidarConfig, PhysicsConfig, WorldConfig  # noqa: E402
-from sim.lidar import make_pattern  # noqa: E402
-from sim.objects import LIDAR_GEOMGROUP  # noqa: E402
-from sim.presets import ramp_world  # noqa: E402
-from sim.world import World  # noqa: E402
+from offroad.sim.config import LidarConfig, PhysicsConfig, WorldConfig  # noqa: E402
+from offroad.sim.lidar import make_pattern  # noqa: E402
+from offroad.sim.objects import LIDAR_GEOMGROUP  # noqa: E402
+from offroad.sim.presets import ramp_world  # noqa: E402
+from offroad.sim.world import World  # noqa: E402
 
 
 def _best(fn, repeat):
@@ -127,7 +127,7 @@ def behaviour_rows() -> list[tuple[float, float, float, float]]:
     starts at x = 13.3 m."""
     import math
 
-    from sim.config import MissionConfig
+    from offroad.sim.config import MissionConfig
 
     rows = []
     for dt in (0.002, 0.005, 0.01):

@@ -24,7 +24,7 @@ def rss_mib() -> float:
 def main() -> None:
     import gymnasium as gym
 
-    import envs
+    from offroad import envs
 
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=20_000)

@@ -3,10 +3,10 @@
 Importing this package registers ``OffRoadNav-v0``::
 
     import gymnasium as gym
-    import envs  # noqa: F401  (registers the env)
+    from offroad import envs  # noqa: F401  (registers the env)
     env = gym.make("OffRoadNav-v0")
 
-or, without the explicit import, ``gym.make("envs:OffRoadNav-v0")`` (Gymnasium imports the
+or, without the explicit import, ``gym.make("offroad.envs:OffRoadNav-v0")`` (Gymnasium imports the
 module named before the colon, which registers the id).
 """
 
@@ -19,7 +19,7 @@ MAX_EPISODE_STEPS = 1500
 if ENV_ID not in registry:
     register(
         id=ENV_ID,
-        entry_point="envs.offroad_nav:OffRoadNavEnv",
+        entry_point="offroad.envs.offroad_nav:OffRoadNavEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
     )
 

@@ -8,8 +8,8 @@ import sys
 
 
 def _cmd_snapshot(args: argparse.Namespace) -> int:
-    from envs.snapshot import snapshot
-    from sim.config import WorldConfig
+    from offroad.envs.snapshot import snapshot
+    from offroad.sim.config import WorldConfig
 
     config = WorldConfig.from_yaml(args.config) if args.config else None
     steps = snapshot(args.seed, args.out, config=config, render=not args.no_render)
@@ -20,7 +20,7 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
 
 
 def _env_kwargs(args: argparse.Namespace) -> dict:
-    from sim.config import WorldConfig
+    from offroad.sim.config import WorldConfig
 
     kw: dict = {"observation_mode": args.mode}
     if getattr(args, "config", None):
@@ -31,7 +31,7 @@ def _env_kwargs(args: argparse.Namespace) -> dict:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from envs.demo import run_demo
+    from offroad.envs.demo import run_demo
 
     run_demo(
         seed=args.seed,
@@ -49,7 +49,7 @@ def _write_table(rows: list[dict], out: str, title: str) -> str:
     import io
     from pathlib import Path
 
-    from mapping.atomic import atomic_write_bytes
+    from offroad.mapping.atomic import atomic_write_bytes
 
     n = len(rows)
     mean = lambda k: sum(float(r[k]) for r in rows) / max(n, 1)  # noqa: E731
@@ -84,9 +84,9 @@ def _write_table(rows: list[dict], out: str, title: str) -> str:
 def _cmd_run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
-    import envs
-    from envs.drivers import make_driver_by_name
-    from envs.train import evaluate
+    from offroad import envs
+    from offroad.envs.drivers import make_driver_by_name
+    from offroad.envs.train import evaluate
 
     env = gym.make(envs.ENV_ID, **_env_kwargs(args))
     driver = make_driver_by_name(args.driver, env, seed=args.seed)
@@ -97,7 +97,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from envs.train import train_ppo
+    from offroad.envs.train import train_ppo
 
     if args.algo != "ppo":
         raise ValueError(f"--algo {args.algo!r}: only 'ppo' is supported")
@@ -120,14 +120,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _scenario_job(job):
-    from envs.scenario import run_scenario
+    from offroad.envs.scenario import run_scenario
 
     name, index, out, record = job
     return run_scenario(name, index, out=out, record=record)
 
 
 def _scenario_jobs(names, driver, out, record):
-    from envs.scenario import load_scenario
+    from offroad.envs.scenario import load_scenario
 
     jobs = []
     for name in names:
@@ -152,7 +152,7 @@ def _run_jobs(jobs, n_jobs):
 
 
 def _cmd_scenario(args: argparse.Namespace) -> int:
-    from envs.scenario import list_scenarios, load_scenario, results_table
+    from offroad.envs.scenario import list_scenarios, load_scenario, results_table
 
     if args.action == "list":
         for name in list_scenarios():
@@ -174,7 +174,7 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     if args.out:
         from pathlib import Path
 
-        from mapping.atomic import atomic_write_bytes
+        from offroad.mapping.atomic import atomic_write_bytes
 
         atomic_write_bytes(Path(args.out) / "results.md", table.encode())
     return 0 if all(t["passed"] for t in traces) else 1

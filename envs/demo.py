@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.images import colorize_labels, raster_to_image, save_png
-from envs.render import cost_colors
-from mapping.atomic import atomic_write_bytes
+from offroad.envs.images import colorize_labels, raster_to_image, save_png
+from offroad.envs.render import cost_colors
+from offroad.mapping.atomic import atomic_write_bytes
 
 
 def _map_pngs(env, out: Path) -> list[Path]:
@@ -38,7 +38,7 @@ def _map_pngs(env, out: Path) -> list[Path]:
             out / "traversability.png", raster_to_image(cost_colors(cost, lethal, unknown, known))
         ),
     ]
-    from sim.semantics import color_lut
+    from offroad.sim.semantics import color_lut
 
     if hasattr(maps, "mapper") and maps.mapper.semantics2d is not None:
         labels = np.asarray(maps.mapper.semantics2d.label)
@@ -64,8 +64,8 @@ def run_demo(
     """Run the demo episode; returns the metrics written to ``metrics.json``."""
     import imageio.v3 as iio
 
-    from envs.drivers import AStarDriver
-    from envs.offroad_nav import OffRoadNavEnv
+    from offroad.envs.drivers import AStarDriver
+    from offroad.envs.offroad_nav import OffRoadNavEnv
 
     out = Path(out)
     t0 = time.perf_counter()

@@ -9,8 +9,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from planning.config import PlanningConfig, make_driver
-from planning.driver import DriveCommand, DriverStatus
+from offroad.planning.config import PlanningConfig, make_driver
+from offroad.planning.driver import DriveCommand, DriverStatus
 
 
 class Driver(Protocol):
@@ -58,7 +58,7 @@ class AStarDriver:
     def __init__(
         self, env, config: PlanningConfig | None = None, costs: str = "traversability"
     ) -> None:
-        from envs.maps import COSTMAP_SOURCES
+        from offroad.envs.maps import COSTMAP_SOURCES
 
         if costs not in COSTMAP_SOURCES:
             raise ValueError(f"costs {costs!r} is not one of {list(COSTMAP_SOURCES)}")

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from sim.config import MissionConfig, WorldConfig
+from offroad.sim.config import MissionConfig, WorldConfig
 
 
 def sample_mission(

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from mapping.atomic import atomic_write
-from mapping.grid import GridSpec
+from offroad.mapping.atomic import atomic_write
+from offroad.mapping.grid import GridSpec
 
 
 def raster_to_image(raster: np.ndarray) -> np.ndarray:

@@ -1,18 +1,18 @@
 """Map sources for the env: online maps from LiDAR scans, or privileged ground truth.
 
 Both expose the same layers on one world-aligned 2D grid covering the whole terrain
-(:class:`envs.observations.MapLayers`) plus a Nav2 costmap for planners.
+(:class:`offroad.envs.observations.MapLayers`) plus a Nav2 costmap for planners.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from mapping.config import MapperConfig
-from mapping.costmap import grade_cost, inflate
-from mapping.grid import GridSpec
-from mapping.mapper import Mapper
-from sim.semantics import SemanticClass
+from offroad.mapping.config import MapperConfig
+from offroad.mapping.costmap import grade_cost, inflate
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.mapper import Mapper
+from offroad.sim.semantics import SemanticClass
 
 LIDAR_OCCUPIED = (SemanticClass.ROCK, SemanticClass.TREE_TRUNK, SemanticClass.BUSH)
 """Classes a LiDAR sees as occupied at the robot's height (canopies are above it)."""
@@ -65,7 +65,7 @@ class GroundTruthMaps(_Costmaps):
     """Fully known maps computed once per episode from the world's geometry.
 
     Args:
-        world: ``sim.world.World``.
+        world: ``offroad.sim.world.World``.
         resolution: Map cell size, metres.
         config: Mapper configuration (its traversability and costmap sections are used).
     """
@@ -140,7 +140,7 @@ class OnlineMaps(_Costmaps):
     """Maps built online by :class:`mapping.Mapper` from every LiDAR scan.
 
     Args:
-        world: ``sim.world.World`` (only its terrain bounds are read).
+        world: ``offroad.sim.world.World`` (only its terrain bounds are read).
         resolution: Map cell size, metres.
         config: Mapper configuration.
     """

@@ -26,7 +26,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from mapping.grid import GridSpec
+from offroad.mapping.grid import GridSpec
 
 GRID_CHANNELS = ("occupancy", "cost", "elevation", "known")
 UNKNOWN_U8 = 128

@@ -13,16 +13,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.episode import episode_config
-from envs.maps import GroundTruthMaps, OnlineMaps
-from envs.observations import (
+from offroad.envs.episode import episode_config
+from offroad.envs.maps import GroundTruthMaps, OnlineMaps
+from offroad.envs.observations import (
     EgoGridObservation,
     GoalObservation,
     LidarRangeObservation,
     StateObservation,
 )
-from mapping.config import MapperConfig
-from sim.config import LidarConfig, WorldConfig
+from offroad.mapping.config import MapperConfig
+from offroad.sim.config import LidarConfig, WorldConfig
 
 OBSERVATION_MODES = ("online", "ground_truth", "lidar")
 REWARD_KEYS = (
@@ -82,9 +82,9 @@ def _release_memory() -> None:
 
 def shortest_drive(world, gt: GroundTruthMaps, tolerance: float) -> float:
     """Ground-truth shortest path length from start to goal, less ``tolerance`` (metres)."""
-    from planning.astar import AStarPlanner
-    from planning.costs import nav2_to_cost
-    from planning.smoothing import shortcut_path
+    from offroad.planning.astar import AStarPlanner
+    from offroad.planning.costs import nav2_to_cost
+    from offroad.planning.smoothing import shortcut_path
 
     cost = nav2_to_cost(gt.costmap())
     plan = AStarPlanner(snap_radius=1.0).plan(gt.grid, cost, world.start[:2], world.goal)
@@ -211,7 +211,7 @@ class OffRoadNavEnv(gym.Env):
         self._state_obs = StateObservation()
         obs_spaces: dict[str, spaces.Space] = {}
         if observation_mode == "lidar":
-            from sim.lidar import pattern_from_config
+            from offroad.sim.lidar import pattern_from_config
 
             pattern = pattern_from_config(self.world_config.lidar)
             self._lidar_obs = LidarRangeObservation(
@@ -249,7 +249,7 @@ class OffRoadNavEnv(gym.Env):
         """
         super().reset(seed=seed)
         options = options or {}
-        from sim.world import World
+        from offroad.sim.world import World
 
         self._gt = None
         self._shortest = None
@@ -325,9 +325,9 @@ class OffRoadNavEnv(gym.Env):
     # ------------------------------------------------------------------ internals
     def _sample_reachable_world(self):
         """A new world whose goal is reachable from the start on the ground-truth map."""
-        from planning.astar import AStarPlanner
-        from planning.costs import nav2_to_cost
-        from sim.world import World
+        from offroad.planning.astar import AStarPlanner
+        from offroad.planning.costs import nav2_to_cost
+        from offroad.sim.world import World
 
         planner = AStarPlanner(snap_radius=1.0)
         reasons = []
@@ -424,15 +424,15 @@ class OffRoadNavEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from envs.render import map_view
+        from offroad.envs.render import map_view
 
         state = self.world.robot_state()
         image = map_view(
             self.maps, state.pose2d, self.goal, self.path_world, costs=self.render_costs
         )
         if self.render_third_person:
-            from envs.render import side_by_side
-            from sim.render import ChaseCamera
+            from offroad.envs.render import side_by_side
+            from offroad.sim.render import ChaseCamera
 
             if self._camera is None:
                 self._camera = ChaseCamera(self.world, width=image.shape[1], height=image.shape[0])

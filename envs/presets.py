@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
-from sim.config import (
+from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
+from offroad.sim.config import (
     BushFieldConfig,
     LidarConfig,
     MissionConfig,

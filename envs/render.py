@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image, ImageDraw
 
-from envs.images import raster_to_image
+from offroad.envs.images import raster_to_image
 
 
 def cost_colors(

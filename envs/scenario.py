@@ -3,7 +3,7 @@
 A scenario file (``assets/scenarios/NAME.yaml``)::
 
     description: The short way runs through bushes; the long way round is clear.
-    world:                      # a sim.config.WorldConfig, without its mission
+    world:                      # a offroad.sim.config.WorldConfig, without its mission
       seed: 3
       terrain: {size: 40, hills: {amplitude: 0.0}, random_ramps: 0}
       objects:
@@ -52,10 +52,10 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from assets import ASSETS_DIR
-from envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
-from mapping.grid import GridSpec
-from sim.config import LidarConfig, MissionConfig, WorldConfig, format_validation_error
+from offroad.assets import ASSETS_DIR
+from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
+from offroad.mapping.grid import GridSpec
+from offroad.sim.config import LidarConfig, MissionConfig, WorldConfig, format_validation_error
 
 SCENARIO_DIR = ASSETS_DIR / "scenarios"
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -208,7 +208,7 @@ def load_scenario(name: str | Path) -> Scenario:
 
 def check_buildable(scenario: Scenario, world, maps) -> None:
     """Raise ``ValueError`` if the start or goal sits inside an obstacle."""
-    from sim.semantics import SemanticClass
+    from offroad.sim.semantics import SemanticClass
 
     blocked = (SemanticClass.ROCK, SemanticClass.TREE_TRUNK)
     for name, xy in (("mission.start", world.start[:2]), ("mission.goal", world.goal)):
@@ -275,9 +275,9 @@ def run_scenario(
     """
     import json
 
-    from envs.drivers import AStarDriver, RandomDriver
-    from envs.offroad_nav import OffRoadNavEnv
-    from planning.config import GridPlannerConfig, PlanningConfig
+    from offroad.envs.drivers import AStarDriver, RandomDriver
+    from offroad.envs.offroad_nav import OffRoadNavEnv
+    from offroad.planning.config import GridPlannerConfig, PlanningConfig
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -339,7 +339,7 @@ def run_scenario(
     passed, verdict = evaluate_run(run, trace)
     trace["passed"], trace["verdict"] = passed, verdict
     if out is not None:
-        from mapping.atomic import atomic_write_bytes
+        from offroad.mapping.atomic import atomic_write_bytes
 
         out = Path(out)
         stem = f"{scenario.name}-{run.driver.name}"

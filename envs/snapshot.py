@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.images import colorize_labels, draw_points, hillshade, raster_to_image, save_png
-from mapping.atomic import atomic_write_bytes
-from mapping.grid import GridSpec
-from sim.config import WorldConfig
-from sim.semantics import color_lut
+from offroad.envs.images import colorize_labels, draw_points, hillshade, raster_to_image, save_png
+from offroad.mapping.atomic import atomic_write_bytes
+from offroad.mapping.grid import GridSpec
+from offroad.sim.config import WorldConfig
+from offroad.sim.semantics import color_lut
 
 
 def snapshot(
@@ -28,7 +28,7 @@ def snapshot(
     Returns:
         ``[(step, seconds, path or detail), ...]`` in the order done.
     """
-    from sim.world import World
+    from offroad.sim.world import World
 
     out = Path(out)
     steps: list[tuple[str, float, str]] = []
@@ -93,7 +93,7 @@ def snapshot(
     steps.append(("write scan npz", time.perf_counter() - t, str(path)))
 
     if render:
-        from sim.render import ChaseCamera
+        from offroad.sim.render import ChaseCamera
 
         t = time.perf_counter()
         cam = ChaseCamera(world)

@@ -19,7 +19,7 @@ def make_env_fn(env_kwargs: dict[str, Any], seed: int, rank: int) -> Callable:
     def _make():
         import gymnasium as gym
 
-        import envs  # noqa: F401  (registers the id)
+        from offroad import envs  # noqa: F401  (registers the id)
 
         env = gym.make(envs.ENV_ID, **env_kwargs)
         env.reset(seed=seed + rank)

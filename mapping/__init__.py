@@ -1,7 +1,7 @@
 """Online mapping from point clouds: occupancy, semantic voxels, elevation, traversability.
 
 Arrays in, arrays out: nothing here imports the simulator, so it works on real scans.
-The public classes are exported lazily, so that ``from mapping.grid import GridSpec``
+The public classes are exported lazily, so that ``from offroad.mapping.grid import GridSpec``
 stays light.
 """
 
@@ -9,20 +9,20 @@ from __future__ import annotations
 
 import importlib
 
-from mapping.grid import GridSpec
+from offroad.mapping.grid import GridSpec
 
 _EXPORTS = {
-    "Costmap2D": "mapping.costmap",
-    "ElevationMap": "mapping.elevation",
-    "LogOddsModel": "mapping.occupancy",
-    "Mapper": "mapping.mapper",
-    "MapperConfig": "mapping.config",
-    "MapperStats": "mapping.mapper",
-    "OccupancyGrid2D": "mapping.occupancy",
-    "SemanticGrid2D": "mapping.semantic",
-    "TraversabilityMap": "mapping.traversability",
-    "UpdateStats": "mapping.scan",
-    "VoxelGrid3D": "mapping.occupancy",
+    "Costmap2D": "offroad.mapping.costmap",
+    "ElevationMap": "offroad.mapping.elevation",
+    "LogOddsModel": "offroad.mapping.occupancy",
+    "Mapper": "offroad.mapping.mapper",
+    "MapperConfig": "offroad.mapping.config",
+    "MapperStats": "offroad.mapping.mapper",
+    "OccupancyGrid2D": "offroad.mapping.occupancy",
+    "SemanticGrid2D": "offroad.mapping.semantic",
+    "TraversabilityMap": "offroad.mapping.traversability",
+    "UpdateStats": "offroad.mapping.scan",
+    "VoxelGrid3D": "offroad.mapping.occupancy",
 }
 
 __all__ = ["GridSpec", *sorted(_EXPORTS)]

@@ -13,7 +13,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from mapping.labels import (
+from offroad.mapping.labels import (
     DEFAULT_COST,
     DEFAULT_DROP,
     DEFAULT_LETHAL,
@@ -47,7 +47,7 @@ class OccupancyConfig(_Section):
     clearing: Literal["band", "ceiling"] = "band"
     """Beams clear the 2D cells where they run within ``free_height`` of the ground
     (``band``), or their whole projection below the clearance ceiling (``ceiling``);
-    see :mod:`mapping.occupancy`."""
+    see :mod:`offroad.mapping.occupancy`."""
     free_height: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     """Half-width of the free band around the ground, metres (None: obstacle_height)."""
     base_height: float = Field(0.165, allow_inf_nan=False)
@@ -106,7 +106,7 @@ class ElevationConfig(_Section):
 
 
 class TraversabilityConfig(_Section):
-    """Traversability layers and their critical values (see mapping.traversability)."""
+    """Traversability layers and their critical values (see offroad.mapping.traversability)."""
 
     enabled: bool = True
     slope_window_radius: float = Field(0.4, gt=0.0, allow_inf_nan=False)

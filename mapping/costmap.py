@@ -1,6 +1,6 @@
 """Nav2-style costmaps: cost values, inflation and ROS map_server / OccupancyGrid export.
 
-Costmaps are indexed ``[ix, iy]`` like every grid (see :mod:`mapping.grid`). Image files
+Costmaps are indexed ``[ix, iy]`` like every grid (see :mod:`offroad.mapping.grid`). Image files
 are transposed and flipped so that the grid origin is the bottom-left pixel.
 """
 
@@ -15,8 +15,8 @@ import yaml
 from numba import njit
 from scipy import ndimage
 
-from mapping.atomic import atomic_write_bytes
-from mapping.grid import GridSpec
+from offroad.mapping.atomic import atomic_write_bytes
+from offroad.mapping.grid import GridSpec
 
 # Nav2 cost values (nav2_costmap_2d/cost_values.hpp).
 FREE_SPACE = 0

@@ -15,7 +15,7 @@ Fusion rule, per return, in scan order:
 * lower than the gate: the return is not fused, but ``multi_height_noise`` is added to
   the variance so that a surface that really went away is eventually replaced.
 
-What goes in is the caller's choice. :class:`mapping.mapper.Mapper` feeds the returns
+What goes in is the caller's choice. :class:`offroad.mapping.mapper.Mapper` feeds the returns
 that describe a *supporting surface*: by default all labels but vegetation (bush,
 canopy) and the robot, and never returns above the robot's clearance. Obstacles
 (rocks, trunks) therefore do enter the map, and traversability sees them as steps,
@@ -27,8 +27,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mapping.grid import GridSpec
-from mapping.scan import finite_row
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.scan import finite_row
 
 #: Returns higher or lower than this (metres, world z) are not fused.
 MAX_ABS_HEIGHT = 1.0e5
@@ -175,7 +175,7 @@ class ElevationMap:
 
         Args:
             points_world: ``[N, 3]`` finite returns, metres, world frame (already
-                validated and filtered, see :func:`mapping.scan.validate_scan`).
+                validated and filtered, see :func:`offroad.mapping.scan.validate_scan`).
             origin_world: ``[3]`` sensor origin, metres, world frame.
 
         Returns:

@@ -9,7 +9,7 @@ Array axis ``k`` follows world axis ``k``: a 2D grid is indexed ``[ix, iy]`` and
 World coordinates are metres in the ENU world frame (REP 103) unless a grid is
 explicitly robot-centric.
 
-Image exports (PNG, PGM) transpose and flip this layout; see ``mapping.costmap``.
+Image exports (PNG, PGM) transpose and flip this layout; see ``offroad.mapping.costmap``.
 
 Bounds
 ------

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mapping.atomic import atomic_write_bytes
-from mapping.grid import GridSpec
+from offroad.mapping.atomic import atomic_write_bytes
+from offroad.mapping.grid import GridSpec
 
 FORMAT = "offroad-testbed-map"
 VERSION = 1

@@ -8,7 +8,7 @@ Per scan (:meth:`Mapper.update`):
    :meth:`Mapper.update` returns);
 3. ground segmentation: height of each return above the local ground;
 4. 2D occupancy: obstacle returns occupied, ground returns free, beams free only where
-   they run through the free band near the ground (see :mod:`mapping.occupancy`);
+   they run through the free band near the ground (see :mod:`offroad.mapping.occupancy`);
 5. elevation: fuse the supporting-surface returns (no vegetation, nothing overhead);
 6. 2D semantics: majority label per cell;
 7. traversability: recompute the cells whose inputs changed (around elevation changes,
@@ -34,16 +34,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from mapping.config import MapperConfig
-from mapping.costmap import Costmap2D
-from mapping.elevation import ElevationMap
-from mapping.grid import GridSpec
-from mapping.ground import OVERHEAD, segment_ground
-from mapping.labels import as_lut
-from mapping.occupancy import LogOddsModel, OccupancyGrid2D, VoxelGrid3D
-from mapping.scan import UpdateStats, validate_scan
-from mapping.semantic import SemanticGrid2D
-from mapping.traversability import TraversabilityMap
+from offroad.mapping.config import MapperConfig
+from offroad.mapping.costmap import Costmap2D
+from offroad.mapping.elevation import ElevationMap
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.ground import OVERHEAD, segment_ground
+from offroad.mapping.labels import as_lut
+from offroad.mapping.occupancy import LogOddsModel, OccupancyGrid2D, VoxelGrid3D
+from offroad.mapping.scan import UpdateStats, validate_scan
+from offroad.mapping.semantic import SemanticGrid2D
+from offroad.mapping.traversability import TraversabilityMap
 
 
 @njit(cache=True, nogil=True)

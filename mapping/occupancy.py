@@ -7,14 +7,14 @@ per scan and an occupied update wins over a free one. A return past ``max_range`
 no-return row (``hit=False``) clear the beam up to ``max_range`` and mark nothing
 occupied. As in OctoMap, the last cell of a truncated beam is not cleared.
 
-Beams are traversed exactly (Amanatides-Woo, see :mod:`mapping.raycast`). The 3D voxel
+Beams are traversed exactly (Amanatides-Woo, see :mod:`offroad.mapping.raycast`). The 3D voxel
 grid follows OctoMap exactly; the 2D grid projects beams on x-y, as follows.
 
 2D: what a free cell means
 --------------------------
 A 2D cell is an obstacle when something stands in it more than ``obstacle_height`` above
 the local ground (and below the robot's clearance): that is what returns classified as
-obstacles by the ground segmentation (:mod:`mapping.ground`) mark. A beam that passes a
+obstacles by the ground segmentation (:mod:`offroad.mapping.ground`) mark. A beam that passes a
 cell at height ``h`` above the ground shows only that nothing standing there reaches up
 to ``h``: it says nothing about anything lower. So a beam proves a cell free only where
 it runs *within the free band* ``|h| <= free_height`` around the ground (default
@@ -50,12 +50,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from mapping import raycast
-from mapping.grid import GridSpec
-from mapping.ground import segment_ground
-from mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
-from mapping.scan import Scan, UpdateStats, validate_range, validate_scan
-from mapping.semantic import (
+from offroad.mapping import raycast
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.ground import segment_ground
+from offroad.mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
+from offroad.mapping.scan import Scan, UpdateStats, validate_range, validate_scan
+from offroad.mapping.semantic import (
     bev_from_volume,
     flu_to_orad_index,
     majority_label,
@@ -290,7 +290,7 @@ class OccupancyGrid2D(_LogOddsGrid):
     ``clearance_height``) mark their cell occupied; ground returns mark their cell free
     (the floor-points problem); returns above the clearance (canopies) mark nothing.
     Beams clear the cells where they run through the free band around the ground (see
-    the module docstring). See :mod:`mapping.ground` for the segmentation.
+    the module docstring). See :mod:`offroad.mapping.ground` for the segmentation.
 
     Args:
         grid: 2D grid geometry (world frame).
@@ -403,7 +403,7 @@ class OccupancyGrid2D(_LogOddsGrid):
 
         Args:
             points_world: ``[N, 3]`` endpoints, metres, world frame; or an already
-                validated :class:`mapping.scan.Scan`, whose origin, labels and hit flags
+                validated :class:`offroad.mapping.scan.Scan`, whose origin, labels and hit flags
                 are then used instead of the next three arguments.
             origin_world: ``[3]`` sensor origin, metres, world frame.
             labels: Unused by the geometric map; accepted for a uniform interface.
@@ -474,7 +474,7 @@ class VoxelGrid3D(_LogOddsGrid):
     :meth:`recenter` scrolls the window and keeps every voxel that stays inside.
 
     Each voxel keeps ``uint8`` counts of the labels of its returns; its label is the
-    majority (see :mod:`mapping.semantic`).
+    majority (see :mod:`offroad.mapping.semantic`).
 
     Args:
         resolution: Voxel edge, metres.
@@ -581,7 +581,7 @@ class VoxelGrid3D(_LogOddsGrid):
 
         Args:
             points_world: ``[N, 3]`` endpoints, metres, world frame; or an already
-                validated :class:`mapping.scan.Scan`, whose origin, labels and hit flags
+                validated :class:`offroad.mapping.scan.Scan`, whose origin, labels and hit flags
                 are then used instead of the next three arguments.
             origin_world: ``[3]`` sensor origin, metres, world frame.
             labels: ``[N]`` label ids in ``[0, num_labels)`` (optional).

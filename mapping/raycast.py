@@ -773,7 +773,7 @@ def insert_scan_2d_kernel(
 
     1. obstacle returns (``cls == 1``) inside the range limits mark their cell occupied;
     2. every beam clears the cells under the part of it that runs through the free band
-       (``band``) or below the ceiling (otherwise), see :mod:`mapping.occupancy`. A part
+       (``band``) or below the ceiling (otherwise), see :mod:`offroad.mapping.occupancy`. A part
        cut short by the band or ceiling includes its exit cell; the end cell of a
        truncated beam is not cleared (as in OctoMap); ground returns (``cls == 0``)
        clear their end cell.

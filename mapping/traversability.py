@@ -38,7 +38,7 @@ Measuring the step from the cell itself (rather than ``max - min`` over the whol
 keeps a plain slope from reading as a step: a neighbour one diagonal away rises only
 ``sqrt(2) * res * tan(slope)`` (0.10 m at 0.2 m cells and 20 deg), so the slope layer,
 not the step layer, decides on smooth slopes up to about 23 deg at that resolution.
-Obstacle tops win in the elevation map (see :mod:`mapping.elevation`), so a cell that a
+Obstacle tops win in the elevation map (see :mod:`offroad.mapping.elevation`), so a cell that a
 step edge crosses reads as the top and the full step height is seen next to it.
 
 Only cells within the window radius of the cells touched by the latest scan are
@@ -52,8 +52,8 @@ import math
 import numpy as np
 from numba import njit
 
-from mapping.grid import GridSpec
-from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
 
 
 @njit(cache=True, nogil=True)

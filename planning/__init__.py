@@ -1,13 +1,13 @@
 """Planning on 2D costmaps: A*, D* Lite, RRT*, path smoothing, Regulated Pure Pursuit and a
 closed-loop driver.
 
-Arrays in, arrays out: float cost arrays ``[nx, ny]`` on a :class:`mapping.grid.GridSpec`
-(``np.inf`` = impassable; :func:`planning.costs.nav2_to_cost` converts Nav2 ``uint8``),
+Arrays in, arrays out: float cost arrays ``[nx, ny]`` on a :class:`offroad.mapping.grid.GridSpec`
+(``np.inf`` = impassable; :func:`offroad.planning.costs.nav2_to_cost` converts Nav2 ``uint8``),
 world poses ``(x, y, yaw)`` in metres and radians. Nothing here imports the simulator.
 """
 
-from planning.astar import AStarPlanner, path_cost
-from planning.config import (
+from offroad.planning.astar import AStarPlanner, path_cost
+from offroad.planning.config import (
     DriverConfig,
     FollowerConfig,
     GridPlannerConfig,
@@ -15,13 +15,13 @@ from planning.config import (
     make_driver,
     make_follower,
 )
-from planning.costs import nav2_to_cost, validate_cost
-from planning.driver import AStarDriver, DriveCommand, DriverStatus
-from planning.dstar_lite import DStarLite
-from planning.follower import RegulatedPurePursuit
-from planning.result import OutsideMapError, PlanResult
-from planning.rrt import RRTStarPlanner
-from planning.smoothing import line_of_sight, resample_path, shortcut_path, smooth_path
+from offroad.planning.costs import nav2_to_cost, validate_cost
+from offroad.planning.driver import AStarDriver, DriveCommand, DriverStatus
+from offroad.planning.dstar_lite import DStarLite
+from offroad.planning.follower import RegulatedPurePursuit
+from offroad.planning.result import OutsideMapError, PlanResult
+from offroad.planning.rrt import RRTStarPlanner
+from offroad.planning.smoothing import line_of_sight, resample_path, shortcut_path, smooth_path
 
 __all__ = [
     "AStarDriver",

@@ -1,6 +1,6 @@
 """A* on the 8-connected cell graph of a float costmap (numba).
 
-Move model (shared with :mod:`planning.dstar_lite`): moving from a cell into a neighbour
+Move model (shared with :mod:`offroad.planning.dstar_lite`): moving from a cell into a neighbour
 ``v`` costs ``resolution * step * (1 + w * cost[v])`` metres, where ``step`` is 1 for a
 straight move and ``sqrt(2)`` for a diagonal one (or 1 in ``unit_diagonal`` mode, which
 charges moves the way ``pyastar2d`` does) and ``w`` is ``cost_weight``. Cells with
@@ -15,9 +15,9 @@ One pass over the cost array validates it, finds its finite minimum and maximum 
 passability mask with a one-cell impassable border (so the search needs no bounds checks).
 Two search kernels share that mask:
 
-* graded costs: a radix heap on f (:mod:`planning.radix_heap`) with lazy deletion;
+* graded costs: a radix heap on f (:mod:`offroad.planning.radix_heap`) with lazy deletion;
 * uniform costs (every passable cell costs the same, or ``w == 0``) with true ``sqrt(2)``
-  diagonals: Jump Point Search (:mod:`planning.jps`), which returns a path of the same
+  diagonals: Jump Point Search (:mod:`offroad.planning.jps`), which returns a path of the same
   optimal cost while putting only jump points on its open list;
 * uniform costs in ``unit_diagonal`` mode: every move then costs ``a`` and so does the
   heuristic, so g and f are exact integer pairs ``(p, q)`` meaning ``a * (p + q * step)``.
@@ -39,12 +39,12 @@ import math
 import numpy as np
 from numba import njit
 
-from mapping.grid import GridSpec
-from planning.costs import validate_cost_min
-from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
-from planning.jps import jps_kernel
-from planning.radix_heap import float_bits, rh_pop, rh_push
-from planning.result import PlanResult
+from offroad.mapping.grid import GridSpec
+from offroad.planning.costs import validate_cost_min
+from offroad.planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
+from offroad.planning.jps import jps_kernel
+from offroad.planning.radix_heap import float_bits, rh_pop, rh_push
+from offroad.planning.result import PlanResult
 
 SQRT2 = math.sqrt(2.0)
 _INF_BITS = 0x7FF0000000000000  # bit pattern of +inf; finite non-negative floats are below
@@ -220,7 +220,7 @@ def _astar_graded(
     ``cost`` is ``[nx, ny]``; ``cells`` the padded flags of :func:`_prepare` (the search
     adds the closed bit and the move into each reached cell); ``g`` (float64, padded size,
     any content) a work array; ``hkey`` (int64), ``hnode`` and ``hnext`` (int32) the entry
-    pool of a radix heap on f (:mod:`planning.radix_heap`) with lazy deletion. Returns
+    pool of a radix heap on f (:mod:`offroad.planning.radix_heap`) with lazy deletion. Returns
     ``(status, total_cost, expansions, path_flat)`` with status 1 found, 0 unreachable, -1
     heap capacity exceeded (rerun with ``8 nx ny``).
     """

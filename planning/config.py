@@ -11,8 +11,8 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from planning.driver import AStarDriver
-from planning.follower import RegulatedPurePursuit
+from offroad.planning.driver import AStarDriver
+from offroad.planning.follower import RegulatedPurePursuit
 
 
 class _Section(BaseModel):

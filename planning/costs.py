@@ -1,6 +1,6 @@
 """Cost conversion and validation: Nav2 ``uint8`` costmaps to float cell costs.
 
-The planners work on float cost arrays ``[nx, ny]`` indexed like :class:`mapping.grid.GridSpec`
+The planners work on float cost arrays ``[nx, ny]`` indexed like ``GridSpec``
 (``[ix, iy]``): a finite value ``>= 0`` is the cell's traversal cost (``0`` free, ``1`` the most
 expensive graded Nav2 cell), ``np.inf`` marks an impassable cell.
 """
@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mapping.costmap import (
+from offroad.mapping.costmap import (
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     MAX_NON_OBSTACLE,
     NO_INFORMATION,
 )
-from mapping.grid import GridSpec
+from offroad.mapping.grid import GridSpec
 
 
 def nav2_to_cost(

@@ -20,14 +20,14 @@ from enum import StrEnum
 
 import numpy as np
 
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner
-from planning.costs import nav2_to_cost
-from planning.dstar_lite import DStarLite
-from planning.endpoints import world_to_cell
-from planning.follower import RegulatedPurePursuit
-from planning.result import OutsideMapError, PlanResult
-from planning.smoothing import shortcut_path_by_cost, smooth_path
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner
+from offroad.planning.costs import nav2_to_cost
+from offroad.planning.dstar_lite import DStarLite
+from offroad.planning.endpoints import world_to_cell
+from offroad.planning.follower import RegulatedPurePursuit
+from offroad.planning.result import OutsideMapError, PlanResult
+from offroad.planning.smoothing import shortcut_path_by_cost, smooth_path
 
 
 class DriverStatus(StrEnum):
@@ -65,7 +65,7 @@ class DriveCommand:
 
 
 class AStarDriver:
-    """Goal-seeking driver; build it with :func:`planning.config.make_driver`.
+    """Goal-seeking driver; build it with :func:`offroad.planning.config.make_driver`.
 
     Args:
         follower: Path tracker.

@@ -1,6 +1,6 @@
 """D* Lite (Koenig & Likhachev 2002, optimized version) for replanning on a changing costmap.
 
-Same graph and move model as :mod:`planning.astar`: entering cell ``v`` costs
+Same graph and move model as :mod:`offroad.planning.astar`: entering cell ``v`` costs
 ``resolution * step * (1 + w * cost[v])`` with ``step`` 1 or ``sqrt(2)`` (1 in
 ``unit_diagonal`` mode), non-finite cost = impassable, and without ``corner_cutting`` a
 diagonal move needs both side cells passable. The search runs from the goal towards the
@@ -18,12 +18,12 @@ import math
 import numpy as np
 from numba import njit
 
-from mapping.grid import GridSpec
-from planning.astar import SQRT2, AStarPlanner
-from planning.costs import validate_cost
-from planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
-from planning.radix_heap import _ctlz, _cttz, bits_float, float_bits
-from planning.result import PlanResult
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import SQRT2, AStarPlanner
+from offroad.planning.costs import validate_cost
+from offroad.planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
+from offroad.planning.radix_heap import _ctlz, _cttz, bits_float, float_bits
+from offroad.planning.result import PlanResult
 
 _DX = (-1, -1, -1, 0, 0, 1, 1, 1)
 _DY = (-1, 0, 1, -1, 1, -1, 0, 1)
@@ -35,7 +35,7 @@ _DY = (-1, 0, 1, -1, 1, -1, 0, 1)
 # min(g, rhs) is no longer the entry's k2 (every such change pushed a fresh entry).
 #
 # Within one ComputeShortestPath the popped k1 never decreases (consistent heuristic), so
-# the queue is a radix heap on k1's bit pattern (:mod:`planning.radix_heap`). Entries with
+# the queue is a radix heap on k1's bit pattern (:mod:`offroad.planning.radix_heap`). Entries with
 # equal k1 (bucket 0) pop in any order: expanding a cell out of k2 order can only use a
 # neighbour's g that a tied, not yet processed cell will still correct, and the correction
 # re-queues the cell at the same k1, which is processed before the search stops (it stops

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from mapping.grid import GridSpec
-from planning.result import OutsideMapError
+from offroad.mapping.grid import GridSpec
+from offroad.planning.result import OutsideMapError
 
 
 def world_to_cell(spec: GridSpec, point_world, name: str) -> tuple[int, int]:

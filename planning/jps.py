@@ -9,7 +9,7 @@ returned has exactly the optimal cost of the same 8-connected graph.
 Search, step by step:
 
 1. Pop the open point with the smallest ``f = g + h`` (octile ``h``) from a radix heap
-   (:mod:`planning.radix_heap`; ``f`` never decreases with the consistent octile ``h``).
+   (:mod:`offroad.planning.radix_heap`; ``f`` never decreases with the consistent octile ``h``).
 2. From its arrival direction, keep only the natural and forced neighbour directions.
 3. Scan a ray in each kept direction. A straight ray stops at a blocked cell, the goal or a
    cell with a forced neighbour (a jump point, pushed on the heap). A diagonal ray scans both
@@ -23,7 +23,7 @@ Search, step by step:
 A parent -> child segment is always the diagonal-first octile line between them, which is
 how the full 8-connected cell path is rebuilt from the jump points.
 
-Cell flags (``uint8``, padded grid of :func:`planning.astar._prepare`: one impassable border
+Cell flags (``uint8``, padded grid of :func:`offroad.planning.astar._prepare`: one impassable border
 cell all round, so rays need no bounds checks): bit 0 passable, bit 1 closed, bit 2 reached
 (has ``g``), bits 4..7 the direction of the ray that reached the cell,
 ``(dx + 1) * 3 + (dy + 1)``.
@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from planning.radix_heap import float_bits, rh_pop, rh_push
+from offroad.planning.radix_heap import float_bits, rh_pop, rh_push
 
 SQRT2 = math.sqrt(2.0)
 _CLOSED = 2

@@ -13,10 +13,10 @@ import math
 import numpy as np
 from numba import njit
 
-from mapping.grid import GridSpec
-from planning.costs import validate_cost
-from planning.endpoints import resolve_endpoint, world_to_cell
-from planning.result import PlanResult
+from offroad.mapping.grid import GridSpec
+from offroad.planning.costs import validate_cost
+from offroad.planning.endpoints import resolve_endpoint, world_to_cell
+from offroad.planning.result import PlanResult
 
 
 @njit(cache=True)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from mapping.grid import GridSpec
+from offroad.mapping.grid import GridSpec
 
 
 @njit(cache=True)

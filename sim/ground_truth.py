@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mapping.grid import GridSpec
-from sim.lidar import ConvexParts, relabel_surface
-from sim.objects import Part
-from sim.semantics import SemanticClass
-from sim.terrain import Terrain
-from sim.world_caster import WorldCaster
+from offroad.mapping.grid import GridSpec
+from offroad.sim.lidar import ConvexParts, relabel_surface
+from offroad.sim.objects import Part
+from offroad.sim.semantics import SemanticClass
+from offroad.sim.terrain import Terrain
+from offroad.sim.world_caster import WorldCaster
 
 DOWN = np.array([0.0, 0.0, -1.0], dtype=np.float32)
 

@@ -4,7 +4,7 @@ Two interchangeable ray-casting backends see the same geometry:
 
 * ``"embree"`` (default): Intel Embree through ``embreex`` on one static triangle mesh of
   the terrain and every object, with Embree's fast traversal and an exact check for the
-  rays it lets through an edge (:class:`sim.world_caster.WorldCaster`). Fast: millions
+  rays it lets through an edge (:class:`offroad.sim.world_caster.WorldCaster`). Fast: millions
   of rays per second on one core.
 * ``"mujoco"``: MuJoCo's own ``mj_multiRay`` on the compiled model, masked to the
   LiDAR-visible geom groups. Slow on large heightfields; kept as the reference.
@@ -23,9 +23,9 @@ import mujoco
 import numba
 import numpy as np
 
-from sim.config import LidarConfig
-from sim.semantics import NUM_CLASSES, SemanticClass
-from sim.terrain import SurfaceLabelMap
+from offroad.sim.config import LidarConfig
+from offroad.sim.semantics import NUM_CLASSES, SemanticClass
+from offroad.sim.terrain import SurfaceLabelMap
 
 RESUME_EPS = 1e-3
 """Distance (metres) a beam is advanced past a porous surface before it is cast again."""
@@ -250,7 +250,7 @@ class EmbreeCaster:
         face_part: Optional ``[F]`` convex part index per triangle (-1: not a part).
         robust: Embree's robust traversal, which never lets a ray through an edge shared
             by two triangles; the fast one (False) costs about 20% less per ray and lets
-            about one in a million through (see :mod:`sim.world_caster`).
+            about one in a million through (see :mod:`offroad.sim.world_caster`).
     """
 
     name = "embree"

@@ -24,9 +24,9 @@ import mujoco
 import numpy as np
 import trimesh
 
-from sim.config import ObjectsConfig, PlacedObject
-from sim.semantics import CLASS_TABLE, SemanticClass
-from sim.terrain import Terrain
+from offroad.sim.config import ObjectsConfig, PlacedObject
+from offroad.sim.semantics import CLASS_TABLE, SemanticClass
+from offroad.sim.terrain import Terrain
 
 GROUP_TERRAIN = 0
 GROUP_SOLID = 1

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from sim.config import (
+from offroad.sim.config import (
     BushFieldConfig,
     HillsConfig,
     LidarConfig,

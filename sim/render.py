@@ -10,7 +10,7 @@ class ChaseCamera:
     """A camera that tracks the robot from behind and above.
 
     Args:
-        world: The world to render (``sim.world.World``).
+        world: The world to render (``offroad.sim.world.World``).
         width, height: Image size, pixels.
         distance: Camera distance from the robot, metres.
         elevation: Camera elevation, degrees (negative looks down).

@@ -14,8 +14,8 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from assets import asset_path
-from sim.config import RobotConfig
+from offroad.assets import asset_path
+from offroad.sim.config import RobotConfig
 
 WHEELS = ("wheel_fl", "wheel_fr", "wheel_rl", "wheel_rr")
 LEFT = np.array([1.0, 0.0, 1.0, 0.0])

@@ -2,7 +2,7 @@
 rough patches, mud and water, and flat pads at the start and the goal.
 
 Heights are stored per *sample* (vertex) in the world ENU frame, indexed ``[ix, iy]``
-(x-major, like every grid here). ``sample_grid`` is a :class:`mapping.grid.GridSpec`
+(x-major, like every grid here). ``sample_grid`` is a :class:`offroad.mapping.grid.GridSpec`
 whose cell centres are the samples. MuJoCo stores heightfields row-major with rows
 along y, and normalised to [0, 1]; :meth:`Terrain.add_to_spec` handles both, and the
 heights kept here are already quantised to exactly what MuJoCo collides with.
@@ -19,8 +19,8 @@ import numba
 import numpy as np
 from scipy import ndimage
 
-from mapping.grid import GridSpec
-from sim.config import (
+from offroad.mapping.grid import GridSpec
+from offroad.sim.config import (
     DitchConfig,
     PatchConfig,
     RampConfig,
@@ -28,7 +28,7 @@ from sim.config import (
     StepConfig,
     TerrainConfig,
 )
-from sim.semantics import SemanticClass
+from offroad.sim.semantics import SemanticClass
 
 Disc = tuple[float, float, float]  # (x, y, radius), metres
 

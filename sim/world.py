@@ -14,13 +14,13 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from sim.config import WorldConfig
-from sim.ground_truth import GroundTruth
-from sim.lidar import Lidar, LidarScan, MujocoCaster, pattern_from_config
-from sim.objects import LIDAR_GEOMGROUP, ObjectField
-from sim.robot import Robot, RobotState, yaw_quat
-from sim.semantics import CLASS_TABLE, NUM_CLASSES, SemanticClass
-from sim.terrain import Terrain
+from offroad.sim.config import WorldConfig
+from offroad.sim.ground_truth import GroundTruth
+from offroad.sim.lidar import Lidar, LidarScan, MujocoCaster, pattern_from_config
+from offroad.sim.objects import LIDAR_GEOMGROUP, ObjectField
+from offroad.sim.robot import Robot, RobotState, yaw_quat
+from offroad.sim.semantics import CLASS_TABLE, NUM_CLASSES, SemanticClass
+from offroad.sim.terrain import Terrain
 
 SETTLE_TIME = 0.5
 """Seconds of physics run at build/reset so that the robot rests on its wheels."""

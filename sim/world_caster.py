@@ -31,9 +31,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from sim.lidar import ConvexParts, EmbreeCaster, plane_hit
-from sim.semantics import SemanticClass
-from sim.terrain import Terrain
+from offroad.sim.lidar import ConvexParts, EmbreeCaster, plane_hit
+from offroad.sim.semantics import SemanticClass
+from offroad.sim.terrain import Terrain
 
 TERRAIN_LABEL = int(SemanticClass.TERRAIN)
 _TOL = 1e-9
@@ -69,7 +69,7 @@ def scene_mesh(terrain: Terrain, parts):
 class WorldCaster:
     """First-hit ray casting on the terrain and every object part.
 
-    Same interface as :class:`~sim.lidar.EmbreeCaster` (``cast``, ``cast_parts``,
+    Same interface as :class:`~offroad.sim.lidar.EmbreeCaster` (``cast``, ``cast_parts``,
     ``surface_label_fn``); results agree with Embree's robust traversal of the whole
     scene (see the module docstring).
 
@@ -80,7 +80,7 @@ class WorldCaster:
         convex: Face planes of the same parts.
 
     Attributes:
-        objects: Robust :class:`~sim.lidar.EmbreeCaster` of the object parts alone (None
+        objects: Robust :class:`~offroad.sim.lidar.EmbreeCaster` of the object parts alone (None
             without parts).
         recast: Rays cast again so far (the guard's count).
         z_top: Highest vertex of the scene, metres (world z).
@@ -126,7 +126,7 @@ class WorldCaster:
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
         """Cast rays: ``(dist [N] float64, inf where no hit; labels [N] uint8; back [N] bool)``,
-        as :meth:`sim.lidar.EmbreeCaster.cast`."""
+        as :meth:`offroad.sim.lidar.EmbreeCaster.cast`."""
         return self.cast_parts(origins, dirs, tmax)[:3]
 
     def cast_parts(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
@@ -168,7 +168,7 @@ class WorldCaster:
 @numba.njit(cache=True, nogil=True, inline="always")
 def _height(heights, x0, y0, res, x, y):
     """Terrain height at world ``(x, y)`` (clamped to the field), as
-    :meth:`sim.terrain.Terrain.height_at`."""
+    :meth:`offroad.sim.terrain.Terrain.height_at`."""
     nx, ny = heights.shape
     u = min(max((x - x0) / res, 0.0), nx - 1.0)
     v = min(max((y - y0) / res, 0.0), ny - 1.0)
@@ -233,7 +233,7 @@ def _resolve_guarded(
     Args:
         terrain: ``(heights, max height, x0, y0, resolution)`` of the heightfield.
         parts: ``(normals, offsets, start, end)``: the parts' face planes (as
-            :class:`~sim.lidar.ConvexParts`).
+            :class:`~offroad.sim.lidar.ConvexParts`).
 
     Returns:
         ``(dist [N], labels [N] uint8, back [N] bool, part [N] int64, suspect [S])``.

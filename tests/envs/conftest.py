@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from envs.presets import SMALL_WORLD
+from offroad.envs.presets import SMALL_WORLD
 
 SMALL_KW = dict(world_config=SMALL_WORLD, goal_distance=(10.0, 15.0))
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from envs.drivers import AStarDriver, RandomDriver, make_driver_by_name
-from envs.offroad_nav import OffRoadNavEnv
+from offroad.envs.drivers import AStarDriver, RandomDriver, make_driver_by_name
+from offroad.envs.offroad_nav import OffRoadNavEnv
 
 from .conftest import SMALL_KW
 
@@ -75,8 +75,8 @@ def test_driver_names():
 
 def test_simulator_class_table_matches_mapping_defaults():
     """mapping cannot import sim; its default label tables must agree with sim's table."""
-    from mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_TRAVERSABLE
-    from sim.semantics import SemanticClass, cost_lut, traversable_lut
+    from offroad.mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_TRAVERSABLE
+    from offroad.sim.semantics import SemanticClass, cost_lut, traversable_lut
 
     trav = traversable_lut()
     np.testing.assert_array_equal(cost_lut(), DEFAULT_COST)

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import envs
-from envs.offroad_nav import OBSERVATION_MODES, REWARD_KEYS, OffRoadNavEnv
+from offroad import envs
+from offroad.envs.offroad_nav import OBSERVATION_MODES, REWARD_KEYS, OffRoadNavEnv
 
 from .conftest import SMALL_KW
 
@@ -21,7 +21,7 @@ def test_gymnasium_and_sb3_env_checkers_pass(mode):
 def test_registered_ids_and_time_limit():
     env = gym.make(envs.ENV_ID, **SMALL_KW)
     assert env.spec.max_episode_steps == envs.MAX_EPISODE_STEPS
-    env2 = gym.make("envs:OffRoadNav-v0", **SMALL_KW)
+    env2 = gym.make("offroad.envs:OffRoadNav-v0", **SMALL_KW)
     assert isinstance(env2.unwrapped, OffRoadNavEnv)
     short = gym.make(envs.ENV_ID, max_episode_steps=3, observation_mode="ground_truth", **SMALL_KW)
     short.reset(seed=0)
@@ -30,7 +30,7 @@ def test_registered_ids_and_time_limit():
 
 
 def test_default_mapper_skips_the_voxels_a_given_config_builds_them():
-    from mapping.config import MapperConfig
+    from offroad.mapping.config import MapperConfig
 
     env = OffRoadNavEnv(**SMALL_KW)
     env.reset(seed=2)
@@ -138,7 +138,7 @@ def test_render_rgb_array_with_third_person_view():
 
 
 def test_fixed_scenario_through_reset_options():
-    from sim.config import MissionConfig
+    from offroad.sim.config import MissionConfig
 
     cfg = SMALL_KW["world_config"].model_copy(
         update={"seed": 5, "mission": MissionConfig(start=(-5.0, -5.0, 0.0), goal=(8.0, 3.0))}
@@ -150,7 +150,7 @@ def test_fixed_scenario_through_reset_options():
 
 
 def test_deferred_traversability_gives_the_eager_observations():
-    from envs.offroad_nav import default_env_mapper
+    from offroad.envs.offroad_nav import default_env_mapper
 
     cfg = default_env_mapper()
     assert cfg.traversability.deferred

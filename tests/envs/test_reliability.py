@@ -13,15 +13,15 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mapping.atomic import atomic_write, atomic_write_bytes
+from offroad.mapping.atomic import atomic_write, atomic_write_bytes
 
 DIGEST_SCRIPT = textwrap.dedent(
     """
     import hashlib, json, sys
     import numpy as np
-    from envs.offroad_nav import OffRoadNavEnv
-    from mapping.config import MapperConfig
-    from sim.config import WorldConfig
+    from offroad.envs.offroad_nav import OffRoadNavEnv
+    from offroad.mapping.config import MapperConfig
+    from offroad.sim.config import WorldConfig
 
     kw = json.loads(sys.argv[1])
     kw["world_config"] = WorldConfig.model_validate(kw["world_config"])
@@ -122,10 +122,10 @@ trees = st.recursive(
 )
 @given(data=trees)
 def test_arbitrary_yaml_only_ever_raises_validation_errors(tmp_path, data):
-    from envs.scenario import load_scenario
-    from mapping.config import MapperConfig
-    from planning.config import PlanningConfig
-    from sim.config import WorldConfig
+    from offroad.envs.scenario import load_scenario
+    from offroad.mapping.config import MapperConfig
+    from offroad.planning.config import PlanningConfig
+    from offroad.sim.config import WorldConfig
 
     path = tmp_path / "fuzz.yaml"
     path.write_text(yaml.safe_dump(data))
@@ -143,7 +143,7 @@ def test_arbitrary_yaml_only_ever_raises_validation_errors(tmp_path, data):
 
 @pytest.mark.parametrize("text", ["a: [1, 2", "\t- x: :", "key: !!python/object:os.system 1"])
 def test_malformed_yaml_is_a_clear_error(tmp_path, text):
-    from sim.config import WorldConfig
+    from offroad.sim.config import WorldConfig
 
     path = tmp_path / "bad.yaml"
     path.write_text(text)
@@ -167,8 +167,8 @@ def test_crash_mid_write_leaves_old_file_intact_and_no_temp_files(tmp_path):
 
 
 def test_map_file_writes_are_atomic(tmp_path, monkeypatch):
-    from mapping.grid import GridSpec
-    from mapping.io import load_npz, save_npz
+    from offroad.mapping.grid import GridSpec
+    from offroad.mapping.io import load_npz, save_npz
 
     grid = GridSpec((0.0, 0.0), 0.5, (4, 3))
     path = tmp_path / "layers.npz"

@@ -1,7 +1,7 @@
 import pytest
 import yaml
 
-from envs.scenario import (
+from offroad.envs.scenario import (
     Region,
     check_buildable,
     list_scenarios,
@@ -113,8 +113,8 @@ def test_goal_inside_a_rock_cannot_be_built(tmp_path):
     sc = load_scenario(path)
     assert sc.name == "s"
     with pytest.raises(ValueError):
-        from envs.maps import GroundTruthMaps
-        from sim.world import World
+        from offroad.envs.maps import GroundTruthMaps
+        from offroad.sim.world import World
 
         world = World(sc.world_config())
         check_buildable(sc, world, GroundTruthMaps(world))

@@ -2,11 +2,11 @@ import json
 
 import numpy as np
 
-from envs.cli import main
-from envs.demo import run_demo
-from envs.drivers import PolicyDriver
-from envs.offroad_nav import OffRoadNavEnv
-from envs.train import curriculum_distance, evaluate, train_ppo
+from offroad.envs.cli import main
+from offroad.envs.demo import run_demo
+from offroad.envs.drivers import PolicyDriver
+from offroad.envs.offroad_nav import OffRoadNavEnv
+from offroad.envs.train import curriculum_distance, evaluate, train_ppo
 
 from .conftest import SMALL_KW
 
@@ -40,7 +40,7 @@ def test_ppo_smoke_train_save_load_and_drive(tmp_path):
 
 def test_evaluate_reports_metrics():
     env = OffRoadNavEnv(observation_mode="ground_truth", **SMALL_KW)
-    from envs.drivers import AStarDriver
+    from offroad.envs.drivers import AStarDriver
 
     rows = evaluate(env, AStarDriver(env), episodes=1, seed=2)
     (row,) = rows

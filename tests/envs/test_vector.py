@@ -2,8 +2,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import envs
-from envs.train import make_env_fn
+from offroad import envs
+from offroad.envs.train import make_env_fn
 
 from .conftest import SMALL_KW
 

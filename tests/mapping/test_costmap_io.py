@@ -10,7 +10,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mapping.costmap import (
+from offroad.mapping.costmap import (
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,
@@ -23,8 +23,8 @@ from mapping.costmap import (
     save_map_server,
     to_occupancy_grid_data,
 )
-from mapping.grid import GridSpec
-from mapping.io import load_npz, save_npz
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.io import load_npz, save_npz
 
 GRID = GridSpec((-2.0, -3.0), 0.05, (80, 120))
 

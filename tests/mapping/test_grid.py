@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mapping.grid import GridSpec
+from offroad.mapping.grid import GridSpec
 
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 resolutions = st.floats(0.01, 5.0, allow_nan=False)

@@ -8,11 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mapping.config import MapperConfig
-from mapping.costmap import LETHAL_OBSTACLE, Costmap2D
-from mapping.grid import GridSpec
-from mapping.mapper import Mapper
-from mapping.traversability import TraversabilityMap
+from offroad.mapping.config import MapperConfig
+from offroad.mapping.costmap import LETHAL_OBSTACLE, Costmap2D
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.mapper import Mapper
+from offroad.mapping.traversability import TraversabilityMap
 
 GRID = GridSpec((-15.0, -15.0), 0.2, (150, 150))
 

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mapping.grid import GridSpec
-from mapping.occupancy import LogOddsModel, OccupancyGrid2D, VoxelGrid3D, logit
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.occupancy import LogOddsModel, OccupancyGrid2D, VoxelGrid3D, logit
 
 M = LogOddsModel()
 

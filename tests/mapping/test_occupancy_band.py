@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mapping.grid import GridSpec
-from mapping.ground import GROUND, OBSTACLE, segment_ground
-from mapping.occupancy import OccupancyGrid2D
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.ground import GROUND, OBSTACLE, segment_ground
+from offroad.mapping.occupancy import OccupancyGrid2D
 
 GRID = GridSpec((-20.0, -20.0), 0.2, (200, 200))
 BASE = 0.165  # robot base above the ground
@@ -201,7 +201,7 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
     """The per-direction nearest obstacle distance that lets beams skip their walk to the
     band: every point of a listed cell, seen from the sensor, lies at least that far in
     its direction bin (cells all around, across the -x branch cut, at 0.5-60 cells)."""
-    from mapping.raycast import _horizon, direction_bin
+    from offroad.mapping.raycast import _horizon, direction_bin
 
     rng = np.random.default_rng(5)
     ny = 1000

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mapping.occupancy import VoxelGrid3D
+from offroad.mapping.occupancy import VoxelGrid3D
 
 pyoctomap = pytest.importorskip("pyoctomap")
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from mapping.occupancy import VoxelGrid3D
-from mapping.semantic import (
+from offroad.mapping.occupancy import VoxelGrid3D
+from offroad.mapping.semantic import (
     BEV_DRIVABLE,
     BEV_NON_DRIVABLE,
     accumulate_labels,

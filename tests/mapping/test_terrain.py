@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mapping.elevation import ElevationMap
-from mapping.grid import GridSpec
-from mapping.traversability import TraversabilityMap
+from offroad.mapping.elevation import ElevationMap
+from offroad.mapping.grid import GridSpec
+from offroad.mapping.traversability import TraversabilityMap
 
 GRID = GridSpec((-4.0, -4.0), 0.2, (40, 40))
 
@@ -134,7 +134,7 @@ def test_small_moves_that_add_up_are_reported():
 
 
 def test_bad_rows_are_rejected_before_anything_is_written():
-    from mapping.semantic import SemanticGrid2D
+    from offroad.mapping.semantic import SemanticGrid2D
 
     elev = ElevationMap(GRID)
     pts = np.array([[1.0, 1.0, 0.1], [2.0, 2.0, np.nan]])
@@ -222,7 +222,7 @@ def test_unknown_without_data_and_bad_args():
 
 
 def test_semantic_cost_is_a_floor_of_the_cell_cost():
-    from mapping.labels import DEFAULT_COST
+    from offroad.mapping.labels import DEFAULT_COST
 
     mud, water, bush, rock = 6, 7, 3, 2
     flat = ElevationMap(GRID)

@@ -6,9 +6,9 @@ import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner, path_cost
-from planning.result import OutsideMapError
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner, path_cost
+from offroad.planning.result import OutsideMapError
 
 SQ2 = math.sqrt(2.0)
 

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner, path_cost
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner, path_cost
 
 from .test_astar import dijkstra_cost
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from planning.costs import nav2_to_cost, validate_cost
+from offroad.planning.costs import nav2_to_cost, validate_cost
 
 
 def test_nav2_conversion_default_unknown_impassable():

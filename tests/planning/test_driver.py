@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from scipy.ndimage import distance_transform_edt
 
-from mapping.grid import GridSpec
-from planning.config import DriverConfig, PlanningConfig, make_driver
-from planning.driver import DriverStatus
+from offroad.mapping.grid import GridSpec
+from offroad.planning.config import DriverConfig, PlanningConfig, make_driver
+from offroad.planning.driver import DriverStatus
 
 DT = 0.05
 

@@ -5,9 +5,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner, path_cost
-from planning.dstar_lite import _Q_COMPACTIONS, _Q_TOP, DStarLite, _q_new
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner, path_cost
+from offroad.planning.dstar_lite import _Q_COMPACTIONS, _Q_TOP, DStarLite, _q_new
 
 
 def check_against_astar(dstar, spec, cost, start, corner_cutting, unit_diagonal, w):

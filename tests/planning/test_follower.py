@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from mapping.grid import GridSpec
-from planning.follower import RegulatedPurePursuit
-from planning.smoothing import line_of_sight, resample_path, shortcut_path, smooth_path
+from offroad.mapping.grid import GridSpec
+from offroad.planning.follower import RegulatedPurePursuit
+from offroad.planning.smoothing import line_of_sight, resample_path, shortcut_path, smooth_path
 
 
 def unicycle(pose, v, omega, dt):

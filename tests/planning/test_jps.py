@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse.csgraph import breadth_first_order
 
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner, path_cost
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner, path_cost
 
 from .test_astar import dijkstra_cost, move_graph
 

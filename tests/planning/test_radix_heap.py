@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numba import njit
 
-from planning.radix_heap import bits_float, float_bits, rh_pop, rh_push
+from offroad.planning.radix_heap import bits_float, float_bits, rh_pop, rh_push
 
 CLOSED = 2
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from mapping.grid import GridSpec
-from planning.astar import AStarPlanner
-from planning.rrt import RRTStarPlanner
+from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner
+from offroad.planning.rrt import RRTStarPlanner
 
 
 def segment_cells(p0, p1, spec):

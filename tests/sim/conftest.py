@@ -1,14 +1,14 @@
-"""Shared fixtures of the simulator tests (small worlds: :mod:`sim.presets`)."""
+"""Shared fixtures of the simulator tests (small worlds: :mod:`offroad.sim.presets`)."""
 
 from __future__ import annotations
 
 import pytest
 
-from sim.config import WorldConfig
+from offroad.sim.config import WorldConfig
 
 
 @pytest.fixture(scope="session")
 def default_world():
-    from sim.world import World
+    from offroad.sim.world import World
 
     return World(WorldConfig())

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from mapping.grid import GridSpec
-from sim.ground_truth import orad_index
-from sim.presets import flat_world
-from sim.semantics import SemanticClass
-from sim.world import World
+from offroad.mapping.grid import GridSpec
+from offroad.sim.ground_truth import orad_index
+from offroad.sim.presets import flat_world
+from offroad.sim.semantics import SemanticClass
+from offroad.sim.world import World
 
 
 @pytest.fixture(scope="module")

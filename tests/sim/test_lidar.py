@@ -3,11 +3,11 @@ import math
 import numpy as np
 import pytest
 
-from sim.config import LidarConfig, WorldConfig
-from sim.lidar import make_pattern
-from sim.presets import flat_world
-from sim.semantics import SemanticClass
-from sim.world import World
+from offroad.sim.config import LidarConfig, WorldConfig
+from offroad.sim.lidar import make_pattern
+from offroad.sim.presets import flat_world
+from offroad.sim.semantics import SemanticClass
+from offroad.sim.world import World
 
 NOISELESS = dict(range_noise=0.0, dropout=0.0, bush_porosity=0.0)
 
@@ -88,7 +88,7 @@ def test_robot_never_sees_itself():
     # Without the group mask MuJoCo does hit the robot along those beams.
     import mujoco
 
-    from sim.lidar import MujocoCaster
+    from offroad.sim.lidar import MujocoCaster
 
     unmasked = MujocoCaster(world.model, world.data, np.ones(6, np.uint8), world.geom_labels)
     rot = np.empty(9)

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.config import (
+from offroad.sim.config import (
     DitchConfig,
     HillsConfig,
     RampConfig,
@@ -12,8 +12,8 @@ from sim.config import (
     TerrainConfig,
     WorldConfig,
 )
-from sim.presets import NO_RANDOM_FEATURES
-from sim.terrain import Terrain
+from offroad.sim.presets import NO_RANDOM_FEATURES
+from offroad.sim.terrain import Terrain
 
 
 def _terrain(**kw) -> Terrain:

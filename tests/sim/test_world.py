@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from sim.config import LidarConfig
-from sim.presets import flat_world, ramp_world
-from sim.semantics import SemanticClass
-from sim.world import World
+from offroad.sim.config import LidarConfig
+from offroad.sim.presets import flat_world, ramp_world
+from offroad.sim.semantics import SemanticClass
+from offroad.sim.world import World
 
 
 def _drive(world, v, omega, seconds):

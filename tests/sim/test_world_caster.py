@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mapping.grid import GridSpec
-from sim.lidar import EmbreeCaster
-from sim.semantics import SemanticClass
-from sim.world_caster import scene_mesh, terrain_hit
+from offroad.mapping.grid import GridSpec
+from offroad.sim.lidar import EmbreeCaster
+from offroad.sim.semantics import SemanticClass
+from offroad.sim.world_caster import scene_mesh, terrain_hit
 
 
 def _robust_scene(gt) -> EmbreeCaster:

@@ -1,4 +1,8 @@
-"""The ``offroad`` command line."""
+"""The offroad command line: demo, run, train, eval, scenario and snapshot.
+
+``offroad --help`` lists the commands and ``offroad COMMAND --help`` their options (every
+option says its default).
+"""
 
 from __future__ import annotations
 
@@ -61,14 +65,14 @@ def _write_table(rows: list[dict], out: str, title: str) -> str:
         f"| {n} | {mean('success'):.2f} | {mean('spl'):.2f} | {mean('time'):.1f} | "
         f"{mean('collisions'):.1f} | {mean('path_length'):.1f} |",
         "",
-        "| episode | seed | success | SPL | time [s] | collisions | path [m] | status |",
-        "|---|---|---|---|---|---|---|---|",
+        "| episode | seed | success | SPL | time [s] | collisions | path [m] | status | end |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         md.append(
             f"| {r['episode']} | {r['seed']} | {r['success']} | {r['spl']:.2f} | "
             f"{r['time']:.1f} | {r['collisions']} | {r['path_length']:.1f} | "
-            f"{r['status']} |"
+            f"{r['status']} | {r['end_cause']} |"
         )
     text = "\n".join(md) + "\n"
     buf = io.StringIO()
@@ -180,64 +184,110 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     return 0 if all(t["passed"] for t in traces) else 1
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="offroad", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    snap = sub.add_parser("snapshot", help="build a world, scan once, write images and the scan")
-    snap.add_argument("--seed", type=int, default=0, help="world seed (default 0)")
-    snap.add_argument("--out", default="out/snapshot", help="output folder")
-    snap.add_argument("--config", help="WorldConfig YAML file (default: the built-in world)")
-    snap.add_argument("--no-render", action="store_true", help="skip the MuJoCo render")
-    snap.set_defaults(func=_cmd_snapshot)
+DESCRIPTION = """\
+Off-road navigation testbed. Every command runs on a seeded world (the same seed gives
+the same world and the same result); --config WORLD.yaml changes the world (an
+example ships as offroad/assets/world.yaml).
 
-    def env_args(p, out_default):
-        p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+The first run compiles the numba kernels once (cached afterwards) and says so."""
+
+DRIVERS_HELP = (
+    "astar (A* on the traversability costmap), astar-occupancy (A* on occupancy alone: "
+    "every occupied cell is an obstacle, slopes are invisible), random, or ppo:PATH "
+    "(a saved stable-baselines3 PPO model)"
+)
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except for flags and options without one."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = _HelpFormatter
+    parser = argparse.ArgumentParser(prog="offroad", description=DESCRIPTION, formatter_class=fmt)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name: str, help: str):
+        return sub.add_parser(name, help=help, description=help, formatter_class=fmt)
+
+    def world_args(p, out_default: str, seed_help: str) -> None:
+        p.add_argument("--seed", type=int, default=0, help=seed_help)
         p.add_argument("--out", default=out_default, help="output folder")
-        p.add_argument("--config", help="WorldConfig YAML file (default: the built-in world)")
+        p.add_argument(
+            "--config",
+            metavar="WORLD.yaml",
+            help="world config file (terrain, objects, LiDAR, mission); default: the "
+            "built-in 100 m world",
+        )
+
+    def env_args(p, out_default: str) -> None:
+        world_args(p, out_default, "seed of the first episode (episode k uses seed + k)")
         p.add_argument(
             "--mode",
             default="online",
             choices=["online", "ground_truth", "lidar"],
-            help="observation mode (default online)",
+            help="observation mode: maps built online from the LiDAR, privileged "
+            "ground-truth maps, or raw LiDAR ranges",
         )
         p.add_argument(
             "--goal-distance",
             type=float,
             nargs=2,
             metavar=("MIN", "MAX"),
-            help="goal distance range in metres (default 30 60)",
+            help="range of start-to-goal distances to sample, metres (default: 0.3 and "
+            "0.6 times the terrain size, 30 60 on the default 100 m world)",
         )
 
-    demo = sub.add_parser("demo", help="one closed-loop A* episode: GIF, map PNGs, metrics.json")
+    snap = command("snapshot", "build a world, scan once, write images and the scan")
+    world_args(snap, "out/snapshot", "world seed")
+    snap.add_argument("--no-render", action="store_true", help="skip the MuJoCo render")
+    snap.set_defaults(func=_cmd_snapshot)
+
+    demo = command("demo", "one closed-loop A* episode: GIF, map PNGs, metrics.json")
     env_args(demo, "out/demo")
     demo.add_argument("--max-steps", type=int, default=1500, help="step budget (0.1 s each)")
     demo.add_argument("--no-render", action="store_true", help="skip the third-person view")
     demo.set_defaults(func=_cmd_demo)
 
-    run = sub.add_parser("run", help="run a driver for N episodes, write a metrics table")
+    run = command("run", "run a driver for N episodes, write a metrics table (MD and CSV)")
     env_args(run, "out/run")
-    run.add_argument("--driver", default="astar", help="astar | random | ppo:PATH")
-    run.add_argument("--episodes", type=int, default=5)
+    run.add_argument("--driver", default="astar", help=DRIVERS_HELP)
+    run.add_argument("--episodes", type=int, default=5, help="number of episodes")
     run.set_defaults(func=_cmd_run)
 
-    train = sub.add_parser("train", help="train a learned driver (PPO)")
+    train = command("train", "train a learned driver (PPO with a near-goals-first curriculum)")
     env_args(train, "out/train")
-    train.add_argument("--algo", default="ppo")
-    train.add_argument("--timesteps", type=int, default=100_000)
-    train.add_argument("--n-envs", type=int, default=1)
-    train.add_argument("--no-curriculum", action="store_true")
+    train.add_argument("--algo", default="ppo", choices=["ppo"], help="learning algorithm")
+    train.add_argument("--timesteps", type=int, default=100_000, help="env steps to train")
+    train.add_argument("--n-envs", type=int, default=1, help="parallel envs (processes if > 1)")
+    train.add_argument(
+        "--no-curriculum", action="store_true", help="sample the full goal range from the start"
+    )
     train.set_defaults(func=_cmd_train)
 
-    ev = sub.add_parser("eval", help="evaluate a trained PPO model")
+    ev = command("eval", "evaluate a trained PPO model (the run table)")
     env_args(ev, "out/eval")
-    ev.add_argument("--model", required=True, help="path to model.zip")
-    ev.add_argument("--episodes", type=int, default=5)
+    ev.add_argument("--model", required=True, help="path to a saved model.zip")
+    ev.add_argument("--episodes", type=int, default=5, help="number of episodes")
     ev.set_defaults(func=_cmd_eval)
 
-    sc = sub.add_parser("scenario", help="scripted scenarios with expected outcomes")
-    sc.add_argument("action", choices=["list", "run", "run-all"])
+    sc = command("scenario", "scripted scenarios with expected outcomes")
+    sc.add_argument(
+        "action",
+        choices=["list", "run", "run-all"],
+        help="list the scenarios, run one (with a GIF per run), or run all (a table)",
+    )
     sc.add_argument("name", nargs="?", help="scenario name or YAML path (for run)")
-    sc.add_argument("--driver", help="only the runs of this driver (astar, astar-occupancy)")
+    sc.add_argument(
+        "--driver",
+        help="only the runs of this driver (astar, astar-occupancy, astar-unknown-lethal, "
+        "random); default: every run",
+    )
     sc.add_argument("--out", default="out/scenarios", help="output folder (GIF, JSON, table)")
     sc.add_argument("--jobs", type=int, default=1, help="parallel processes")
     sc.set_defaults(func=_cmd_scenario)

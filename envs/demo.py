@@ -8,7 +8,7 @@ Writes into the output folder:
 | ``occupancy.png`` | final 2D occupancy probability (white free, black occupied, grey unknown) |
 | ``traversability.png`` | final traversability (green to orange cost, red lethal, black unknown) |
 | ``semantic_bev.png`` | final majority label per cell, in the class colours |
-| ``metrics.json`` | success, SPL, time, path length, collisions, driver status |
+| ``metrics.json`` | success, end cause, SPL, time, path length, collisions, driver status |
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from offroad.envs.images import colorize_labels, raster_to_image, save_png
+from offroad.envs.outcome import EpisodeTally, row_status
 from offroad.envs.render import cost_colors
 from offroad.mapping.atomic import atomic_write_bytes
 
@@ -82,14 +83,11 @@ def run_demo(
         f"(ground-truth path {shortest:.1f} m)"
     )
     frames = [env.render()]
-    length, collisions = 0.0, 0
-    prev = info["pose"][:2].copy()
+    tally = EpisodeTally(info)
     t1 = time.perf_counter()
     for step in range(1, max_steps + 1):
         obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
-        length += float(np.hypot(*(info["pose"][:2] - prev)))
-        prev = info["pose"][:2].copy()
-        collisions += int(info["collision"])
+        ended = tally.step(terminated, truncated, info, driver.status)
         if step % frame_every == 0:
             frames.append(env.render())
         if step % 100 == 0:
@@ -97,25 +95,29 @@ def run_demo(
                 f"t={info['time']:6.1f} s  distance to goal {info['distance_to_goal']:5.1f} m  "
                 f"driver {driver.status}"
             )
-        if terminated or truncated or driver.status in ("no_path", "stuck"):
+        if ended:
             break
+    tally.out_of_steps()
     frames.append(env.render())
     wall = time.perf_counter() - t1
-    success = bool(info["success"])
+    success = tally.success
+    length, collisions = tally.path_length, tally.collision_steps
     metrics = {
         "seed": seed,
         "success": success,
-        "driver_status": str(driver.status),
+        "end_cause": str(tally.cause),
+        "driver_status": row_status(success, driver.status),
         "driver_reason": driver.last.reason if driver.last else "",
         "time_s": float(info["time"]),
-        "steps": step,
+        "steps": tally.steps,
         "path_length_m": length,
         "shortest_path_m": shortest,
-        "spl": float(success * shortest / max(length, shortest)) if np.isfinite(shortest) else 0.0,
+        "spl": tally.spl(shortest),
         "collision_steps": collisions,
+        "max_tilt_deg": tally.max_tilt_deg,
         "final_distance_m": float(info["distance_to_goal"]),
         "wall_time_s": wall,
-        "steps_per_s": step / wall if wall > 0 else 0.0,
+        "steps_per_s": tally.steps / wall if wall > 0 else 0.0,
     }
     buf = io.BytesIO()
     iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
@@ -124,7 +126,7 @@ def run_demo(
     written.append(atomic_write_bytes(out / "metrics.json", json.dumps(metrics, indent=2).encode()))
     env.close()
     log(
-        f"{'reached the goal' if success else 'did not reach the goal'} in "
+        f"{'reached the goal' if success else f'did not reach the goal ({tally.cause})'} in "
         f"{metrics['time_s']:.1f} s simulated ({wall:.1f} s wall); path {length:.1f} m, "
         f"SPL {metrics['spl']:.2f}, {collisions} collision steps"
     )

@@ -21,17 +21,13 @@ from offroad.envs.observations import (
     LidarRangeObservation,
     StateObservation,
 )
+from offroad.envs.rewards import RewardConfig, StepOutcome, reward_keys
 from offroad.mapping.config import MapperConfig
 from offroad.sim.config import LidarConfig, WorldConfig
 
 OBSERVATION_MODES = ("online", "ground_truth", "lidar")
-REWARD_KEYS = (
-    "reward_progress",
-    "reward_goal",
-    "reward_collision",
-    "reward_rollover",
-    "reward_time",
-)
+REWARD_KEYS = reward_keys()
+"""``info`` keys of the default reward terms (see :mod:`offroad.envs.rewards`)."""
 
 
 #: Azimuth columns of the env's default LiDAR: 1 deg, one beam per 0.2 m map cell out to
@@ -45,6 +41,12 @@ def default_env_world(lidar_columns: int = DEFAULT_LIDAR_COLUMNS) -> WorldConfig
     """The env's default world: the default world with a VLP-16 of 16 x ``lidar_columns``
     beams (default :data:`DEFAULT_LIDAR_COLUMNS`, 360: 1 deg azimuth)."""
     return WorldConfig(lidar=LidarConfig(preset="vlp16", columns=lidar_columns))
+
+
+def default_goal_distance(world_size: float) -> tuple[float, float]:
+    """The env's default start-to-goal distance range for a square world of edge
+    ``world_size`` metres: 0.3 to 0.6 times the edge (30-60 m on the default 100 m)."""
+    return (0.3 * world_size, 0.6 * world_size)
 
 
 def default_env_mapper() -> MapperConfig:
@@ -98,6 +100,11 @@ def shortest_drive(world, gt: GroundTruthMaps, tolerance: float) -> float:
 class OffRoadNavEnv(gym.Env):
     """Navigate to a goal 30–60 m away over a freshly seeded off-road world.
 
+    The goal distance is ``goal_distance`` (default :func:`default_goal_distance`: 0.3
+    to 0.6 times the terrain size, 30-60 m on the default 100 m world); the start and
+    goal are drawn anew each episode (the world config's own mission is used only when
+    the config is passed to ``reset(options={"world_config": ...})``).
+
     ## Action
     ``Box(-1, 1, (2,), float32)``, scaled to the robot's limits and clipped:
 
@@ -128,15 +135,17 @@ class OffRoadNavEnv(gym.Env):
     layer, no 3D voxels).
 
     ## Reward
-    Every term is reported in ``info`` as ``reward_*`` (same keys from reset and step):
+    The weighted sum of named terms (:mod:`offroad.envs.rewards`), weighted by name by
+    ``rewards`` (a :class:`RewardConfig` or a dict of its fields). Every weighted term
+    is reported in ``info`` as ``reward_<name>`` (same keys from reset and step):
 
-    | term | value |
-    |---|---|
-    | ``reward_progress`` | ``progress_weight`` × decrease of the goal distance [m] |
-    | ``reward_goal`` | ``goal_bonus`` once, when the goal is reached |
-    | ``reward_collision`` | ``collision_penalty`` per step touching a rock or trunk |
-    | ``reward_rollover`` | ``rollover_penalty`` once, when rolled over |
-    | ``reward_time`` | ``time_penalty`` per step |
+    | term | weight (default) | term value | unit |
+    |---|---|---|---|
+    | ``reward_progress`` | ``progress`` (1.0) | decrease of the goal distance | m |
+    | ``reward_goal`` | ``goal`` (10.0) | 1 once, when the goal is reached | 1 |
+    | ``reward_collision`` | ``collision`` (-0.5) | 1 per step touching a rock or trunk | 1 |
+    | ``reward_rollover`` | ``rollover`` (-10.0) | 1 once, when rolled over | 1 |
+    | ``reward_time`` | ``time`` (-0.01) | 1 per step | 1 |
 
     ## Episode end
     Terminated: goal within ``goal_tolerance`` m, rolled over, or left the map.
@@ -163,17 +172,13 @@ class OffRoadNavEnv(gym.Env):
         grid_resolution: float = 0.25,
         map_resolution: float = 0.2,
         mapper_config: MapperConfig | None = None,
-        goal_distance: tuple[float, float] = (30.0, 60.0),
+        goal_distance: tuple[float, float] | None = None,
         goal_tolerance: float = 1.0,
         control_dt: float = 0.1,
         lidar_downsample: int = 5,
         new_world_each_episode: bool = True,
         max_world_tries: int = 10,
-        progress_weight: float = 1.0,
-        goal_bonus: float = 10.0,
-        collision_penalty: float = -0.5,
-        rollover_penalty: float = -10.0,
-        time_penalty: float = -0.01,
+        rewards: RewardConfig | dict | None = None,
         render_mode: str | None = None,
         render_third_person: bool = False,
     ) -> None:
@@ -191,18 +196,18 @@ class OffRoadNavEnv(gym.Env):
         self.observation_mode = observation_mode
         self.map_resolution = float(map_resolution)
         self.mapper_config = mapper_config if mapper_config is not None else default_env_mapper()
+        if goal_distance is None:
+            goal_distance = default_goal_distance(self.world_config.terrain.size)
         self.goal_distance = (float(goal_distance[0]), float(goal_distance[1]))
         self.goal_tolerance = float(goal_tolerance)
         self.control_dt = float(control_dt)
         self.new_world_each_episode = bool(new_world_each_episode)
         self.max_world_tries = int(max_world_tries)
-        self.weights = dict(
-            progress=progress_weight,
-            goal=goal_bonus,
-            collision=collision_penalty,
-            rollover=rollover_penalty,
-            time=time_penalty,
-        )
+        if rewards is None:
+            rewards = RewardConfig()
+        elif not isinstance(rewards, RewardConfig):
+            rewards = RewardConfig.from_mapping(rewards, "rewards")
+        self.rewards = rewards
         self.render_mode = render_mode
         self.render_third_person = bool(render_third_person)
 
@@ -279,7 +284,7 @@ class OffRoadNavEnv(gym.Env):
         state = self.world.robot_state()
         self._sense(state)
         self._prev_distance = self._distance(state)
-        info = self._info(state, dict.fromkeys(REWARD_KEYS, 0.0), success=False)
+        info = self._info(state, self.rewards.zero(), success=False)
         return self._observe(state), info
 
     def step(self, action):
@@ -295,7 +300,7 @@ class OffRoadNavEnv(gym.Env):
         stability = self.world.step(v, omega, self.control_dt)
         self._steps += 1
         if not stability.ok:
-            rewards = dict.fromkeys(REWARD_KEYS, 0.0)
+            rewards = self.rewards.zero()
             state = self.world.robot_state() if np.all(np.isfinite(self.world.data.qpos)) else None
             info = self._info(state, rewards, success=False)
             info["sim_unstable"] = True
@@ -308,14 +313,18 @@ class OffRoadNavEnv(gym.Env):
         distance = self._distance(state)
         success = distance <= self.goal_tolerance
         off_map = not self.maps.grid.contains_point(state.position)
-        w = self.weights
-        rewards = {
-            "reward_progress": w["progress"] * (self._prev_distance - distance),
-            "reward_goal": w["goal"] if success else 0.0,
-            "reward_collision": w["collision"] if state.touching_obstacle else 0.0,
-            "reward_rollover": w["rollover"] if state.rolled_over else 0.0,
-            "reward_time": w["time"],
-        }
+        rewards = self.rewards.terms(
+            StepOutcome(
+                prev_distance=self._prev_distance,
+                distance=distance,
+                reached_goal=success,
+                touching_obstacle=bool(state.touching_obstacle),
+                rolled_over=bool(state.rolled_over),
+                roll=float(state.pose[3]),
+                pitch=float(state.pose[4]),
+                dt=self.control_dt,
+            )
+        )
         self._prev_distance = distance
         terminated = bool(success or state.rolled_over or off_map)
         info = self._info(state, rewards, success=success)

@@ -49,21 +49,26 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from offroad.assets import ASSETS_DIR
 from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
+from offroad.envs.outcome import EndCause, EpisodeTally, row_status
+from offroad.mapping.config_base import (
+    Section,
+    format_validation_error,
+    read_yaml,
+    validate_mapping,
+)
 from offroad.mapping.grid import GridSpec
-from offroad.sim.config import LidarConfig, MissionConfig, WorldConfig, format_validation_error
+from offroad.sim.config import LidarConfig, MissionConfig, WorldConfig
 
 SCENARIO_DIR = ASSETS_DIR / "scenarios"
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+_Model = Section
 
 
 class Region(_Model):
@@ -183,17 +188,9 @@ def list_scenarios() -> list[str]:
 def load_scenario(name: str | Path) -> Scenario:
     """Load and validate a scenario file; every error names the file, key path and value."""
     path = scenario_path(name)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: cannot read scenario: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: a scenario must be a mapping, got {type(data).__name__}")
+    data = read_yaml(path, "scenario")
     data.setdefault("name", path.stem)
-    try:
-        scenario = Scenario.model_validate(data)
-    except ValidationError as exc:
-        raise ValueError(f"{path}: {format_validation_error(exc)}") from exc
+    scenario = validate_mapping(Scenario, data, str(path))
     try:
         scenario.world_config()
     except ValidationError as exc:
@@ -299,39 +296,36 @@ def run_scenario(
         driver = AStarDriver(env, planning, costs=run.driver.costs)
     driver.reset()
     steps = int(math.ceil(m.time_limit / env.control_dt))
-    poses = [info["pose"][:2].copy()]
+    tally = EpisodeTally(info)
     frames = [env.render()] if record else []
-    collisions, length, tilt = 0, 0.0, 0.0
     success_time = no_path_time = None
     status = reason = ""
     for k in range(1, steps + 1):
         obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
-        if "pose" in info:
-            length += float(np.hypot(*(info["pose"][:2] - poses[-1])))
-            poses.append(info["pose"][:2].copy())
-            tilt = max(tilt, float(np.degrees(np.max(np.abs(info["pose"][3:5])))))
-        collisions += int(info.get("collision", False))
         status = str(getattr(driver, "status", "") or "")
         reason = driver.last.reason if getattr(driver, "last", None) else ""
+        ended = tally.step(terminated, truncated, info, status)
         if record and k % frame_every == 0:
             frames.append(env.render())
         if info["success"]:
             success_time = info["time"]
-        if status in ("no_path", "stuck") and no_path_time is None:
+        if tally.cause in (EndCause.NO_PATH, EndCause.STUCK):
             no_path_time = info["time"]
-        if terminated or truncated or no_path_time is not None:
+        if ended:
             break
+    tally.out_of_steps()
     trace = {
         "scenario": scenario.name,
         "driver": run.driver.name,
-        "poses": np.array(poses),
-        "collisions": collisions,
-        "path_length": length,
+        "poses": np.array(tally.poses),
+        "collisions": tally.collision_steps,
+        "path_length": tally.path_length,
         "time": info["time"],
-        "max_tilt_deg": tilt,
+        "max_tilt_deg": tally.max_tilt_deg,
         "success_time": success_time,
         "no_path_time": no_path_time,
-        "status": status,
+        "status": row_status(tally.success, status),
+        "end_cause": str(tally.cause),
         "reason": reason,
         "final_distance": info.get("distance_to_goal", float("nan")),
         "sim_unstable": info["sim_unstable"],

@@ -112,7 +112,13 @@ def train_ppo(
     env_kwargs = dict(env_kwargs or {})
     fns = [make_env_fn(env_kwargs, seed, i) for i in range(n_envs)]
     vec = SubprocVecEnv(fns) if subprocess and n_envs > 1 else DummyVecEnv(fns)
-    full = tuple(env_kwargs.get("goal_distance", (30.0, 60.0)))
+    full = env_kwargs.get("goal_distance")
+    if full is None:
+        from offroad.envs.offroad_nav import default_env_world, default_goal_distance
+
+        world = env_kwargs.get("world_config") or default_env_world()
+        full = default_goal_distance(world.terrain.size)
+    full = tuple(full)
     cur = (curriculum_start, full, curriculum_fraction) if curriculum else None
     model = PPO(
         "MultiInputPolicy",
@@ -137,40 +143,37 @@ def evaluate(env, driver, episodes: int, seed: int = 0, progress: bool = False) 
     """Run ``episodes`` closed-loop episodes; one metrics dict per episode.
 
     Metrics: success, SPL (success weighted by shortest-path length over the path driven),
-    time [s], collisions (steps in contact), path length [m], final distance [m].
+    time [s], collisions (steps in contact), path length [m], final distance [m], the
+    driver's status (``reached`` on success) and the end cause
+    (:class:`~offroad.envs.outcome.EndCause`).
     """
     from tqdm import tqdm
+
+    from offroad.envs.outcome import EpisodeTally, row_status
 
     rows = []
     for ep in tqdm(range(episodes), disable=not progress, desc="episodes"):
         obs, info = env.reset(seed=seed + ep)
         driver.reset()
         shortest = env.unwrapped.shortest_path_length()
-        length, collisions = 0.0, 0
-        prev = info["pose"][:2].copy()
-        while True:
+        tally = EpisodeTally(info)
+        ended = False
+        while not ended:
             obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
-            if "pose" in info:
-                length += float(np.hypot(*(info["pose"][:2] - prev)))
-                prev = info["pose"][:2].copy()
-            collisions += int(info.get("collision", False))
-            status = getattr(driver, "status", None)
-            if terminated or truncated or status in ("no_path", "stuck"):
-                break
-        success = bool(info["success"])
-        spl = success * shortest / max(length, shortest) if np.isfinite(shortest) else 0.0
+            ended = tally.step(terminated, truncated, info, getattr(driver, "status", None))
         rows.append(
             {
                 "episode": ep,
                 "seed": seed + ep,
-                "success": success,
-                "spl": float(spl),
+                "success": tally.success,
+                "spl": tally.spl(shortest),
                 "time": float(info["time"]),
-                "collisions": collisions,
-                "path_length": length,
+                "collisions": tally.collision_steps,
+                "path_length": tally.path_length,
                 "shortest_path": float(shortest),
                 "final_distance": float(info.get("distance_to_goal", np.nan)),
-                "status": str(status or ""),
+                "status": row_status(tally.success, getattr(driver, "status", None)),
+                "end_cause": str(tally.cause),
             }
         )
     return rows

@@ -6,13 +6,11 @@ is SI. Unknown keys are rejected and every value is range-checked; errors name t
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
+from offroad.mapping.config_base import Section as _Section
 from offroad.mapping.labels import (
     DEFAULT_COST,
     DEFAULT_DROP,
@@ -22,10 +20,6 @@ from offroad.mapping.labels import (
     DEFAULT_TRAVERSABLE,
     NUM_LABELS,
 )
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class OccupancyConfig(_Section):
@@ -189,24 +183,3 @@ class MapperConfig(_Section):
         if self.costmap.enabled and not self.traversability.enabled:
             raise ValueError("costmap.enabled requires traversability.enabled")
         return self
-
-    @classmethod
-    def from_yaml(cls, path: str | os.PathLike) -> MapperConfig:
-        """Load from a YAML file (a mapping of sections); errors name the file and field."""
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"{path}: cannot read mapper config: {exc}") from exc
-        if data is None:
-            data = {}
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: mapper config must be a mapping, got {type(data).__name__}")
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            fields = "; ".join(
-                f"{'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}"
-                for e in exc.errors()
-            )
-            raise ValueError(f"{path}: invalid mapper config: {fields}") from exc

@@ -16,6 +16,7 @@ from numba import njit
 from scipy import ndimage
 
 from offroad.mapping.atomic import atomic_write_bytes
+from offroad.mapping.config_base import read_yaml
 from offroad.mapping.grid import GridSpec
 
 # Nav2 cost values (nav2_costmap_2d/cost_values.hpp).
@@ -432,12 +433,7 @@ def load_map_server(path_yaml: str | os.PathLike) -> tuple[np.ndarray, GridSpec,
         ValueError: naming the file and the field for a missing or malformed entry.
     """
     path_yaml = Path(path_yaml)
-    try:
-        meta = yaml.safe_load(path_yaml.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path_yaml}: cannot read map YAML: {exc}") from exc
-    if not isinstance(meta, dict):
-        raise ValueError(f"{path_yaml}: map YAML must be a mapping, got {type(meta).__name__}")
+    meta = read_yaml(path_yaml, "map YAML")
     for key in ("image", "resolution", "origin", "occupied_thresh", "free_thresh"):
         if key not in meta:
             raise ValueError(f"{path_yaml}: missing field {key!r}")

@@ -6,17 +6,11 @@ the configuration tree.
 
 from __future__ import annotations
 
-from pathlib import Path
+from pydantic import Field
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
-
+from offroad.mapping.config_base import Section as _Section
 from offroad.planning.driver import AStarDriver
 from offroad.planning.follower import RegulatedPurePursuit
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class GridPlannerConfig(_Section):
@@ -89,29 +83,6 @@ class PlanningConfig(_Section):
     planner: GridPlannerConfig = GridPlannerConfig()
     follower: FollowerConfig = FollowerConfig()
     driver: DriverConfig = DriverConfig()
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> PlanningConfig:
-        """Load from a YAML file (missing sections/keys take their defaults).
-
-        Raises:
-            ValueError: naming the file, and the key path and value of every bad field.
-        """
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"{path}: cannot read planning config: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: a planning config must be a mapping of sections")
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            errors = "; ".join(
-                f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']} (got {e.get('input')!r})"
-                for e in exc.errors()
-            )
-            raise ValueError(f"{path}: {errors}") from exc
 
 
 def make_follower(config: FollowerConfig) -> RegulatedPurePursuit:

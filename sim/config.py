@@ -8,23 +8,17 @@ All lengths are metres, angles degrees only where the field name says ``_deg``.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Annotated, Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, model_validator
+
+from offroad.mapping.config_base import Section
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Probability = Annotated[float, Field(ge=0.0, le=1.0)]
 XY = tuple[Finite, Finite]
-
-
-class Section(BaseModel):
-    """Base of every config section: unknown keys are errors, values are validated."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class HillsConfig(Section):
@@ -300,9 +294,18 @@ class LidarConfig(Section):
 
 
 class MissionConfig(Section):
-    start: tuple[Finite, Finite, Finite] = (-20.0, -20.0, 0.785)
-    """Robot start ``(x, y, yaw)``: metres, metres, radians."""
-    goal: XY = (20.0, 20.0)
+    """Where the robot starts and where it should go.
+
+    Left out (``null``), each is derived from the terrain size ``s``: the start at
+    ``(-s/5, -s/5)`` facing north-east (yaw ``pi/4``), the goal at ``(s/5, s/5)``; on the
+    default 100 m terrain that is ``(-20, -20, 0.785)`` and ``(20, 20)``. Read the
+    resolved values from :attr:`WorldConfig.start` and :attr:`WorldConfig.goal`.
+    """
+
+    start: tuple[Finite, Finite, Finite] | None = None
+    """Robot start ``(x, y, yaw)``: metres, metres, radians (world frame, ENU)."""
+    goal: XY | None = None
+    """Goal ``(x, y)``, metres (world frame)."""
 
 
 class PhysicsConfig(Section):
@@ -320,37 +323,29 @@ class WorldConfig(Section):
     mission: MissionConfig = MissionConfig()
     physics: PhysicsConfig = PhysicsConfig()
 
+    @property
+    def start(self) -> tuple[float, float, float]:
+        """Robot start ``(x, y, yaw)`` (``mission.start``, or derived from the terrain
+        size), metres and radians, world frame."""
+        if self.mission.start is not None:
+            return tuple(self.mission.start)
+        d = self.terrain.size / 5.0
+        return (-d, -d, round(math.pi / 4, 3))
+
+    @property
+    def goal(self) -> tuple[float, float]:
+        """Goal ``(x, y)`` (``mission.goal``, or derived from the terrain size), metres."""
+        if self.mission.goal is not None:
+            return tuple(self.mission.goal)
+        d = self.terrain.size / 5.0
+        return (d, d)
+
     @model_validator(mode="after")
     def _check(self) -> WorldConfig:
         half = self.terrain.size / 2 - 1.0
-        for name, pt in (
-            ("mission.start", self.mission.start),
-            ("mission.goal", self.mission.goal),
-        ):
+        for name, pt in (("mission.start", self.start), ("mission.goal", self.goal)):
             if max(abs(pt[0]), abs(pt[1])) > half:
                 raise ValueError(
                     f"{name} ({pt[0]}, {pt[1]}) is off the map: it must lie within ±{half} m"
                 )
         return self
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> WorldConfig:
-        """Load and validate a YAML file; errors name the file and the key path."""
-        path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML: {exc}") from exc
-        try:
-            return cls.model_validate(data)
-        except ValidationError as exc:
-            raise ValueError(f"{path}: {format_validation_error(exc)}") from exc
-
-
-def format_validation_error(exc: ValidationError) -> str:
-    """One line per error: ``key.path: message (got value)``."""
-    lines = []
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "<root>"
-        lines.append(f"{loc}: {err['msg']} (got {err.get('input')!r})")
-    return "; ".join(lines)

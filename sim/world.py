@@ -91,8 +91,7 @@ class World:
             rng = np.random.default_rng(config.seed)
         terrain_rng, object_rng, lidar_rng = rng.spawn(3)
         self._lidar_seed = lidar_rng.bit_generator.seed_seq
-        mission = config.mission
-        start, goal = mission.start, mission.goal
+        start, goal = config.start, config.goal
         self.start = np.array(start, dtype=float)
         self.goal = np.array(goal, dtype=float)
 

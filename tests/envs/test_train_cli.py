@@ -1,11 +1,14 @@
+import csv
+import io
 import json
 
 import numpy as np
 
-from offroad.envs.cli import main
+from offroad.envs.cli import build_parser, main
 from offroad.envs.demo import run_demo
 from offroad.envs.drivers import PolicyDriver
 from offroad.envs.offroad_nav import OffRoadNavEnv
+from offroad.envs.outcome import EndCause
 from offroad.envs.train import curriculum_distance, evaluate, train_ppo
 
 from .conftest import SMALL_KW
@@ -46,6 +49,7 @@ def test_evaluate_reports_metrics():
     (row,) = rows
     assert row["success"] and 0.5 < row["spl"] <= 1.0
     assert row["path_length"] >= 0.9 * row["shortest_path"]
+    assert row["status"] == "reached" and row["end_cause"] == "goal"
 
 
 def test_demo_end_to_end_writes_its_files(tmp_path):
@@ -63,6 +67,9 @@ def test_demo_end_to_end_writes_its_files(tmp_path):
         assert (tmp_path / name).stat().st_size > 0
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["steps"] == metrics["steps"] <= 30
+    # 30 steps (3 s) cannot reach a goal 10-15 m away: the step budget ran out
+    assert saved["end_cause"] == "time_limit" and not saved["success"]
+    assert saved["driver_status"] not in ("", "reached")
     assert any("wrote" in line for line in lines)
 
 
@@ -92,6 +99,27 @@ def test_cli_run_writes_tables(tmp_path, capsys, monkeypatch):
     assert rc == 0
     assert (tmp_path / "metrics.csv").read_text().startswith("episode,")
     assert "| episodes | success |" in (tmp_path / "metrics.md").read_text()
+    (row,) = list(csv.DictReader(io.StringIO((tmp_path / "metrics.csv").read_text())))
+    assert row["status"] in ("driving", "reached")  # random drivers have a status too
+    assert row["end_cause"] in {c.value for c in EndCause}
+
+
+def test_cli_help_documents_every_option():
+    parser = build_parser()
+    assert "`" not in parser.format_help()
+    commands = parser._subparsers._group_actions[0].choices
+    for name, sub in commands.items():
+        assert "`" not in sub.format_help(), name
+        formatter = sub._get_formatter()
+        for action in sub._actions:
+            if action.dest == "help":
+                continue
+            where = f"offroad {name} {'/'.join(action.option_strings) or action.dest}"
+            assert action.help, where
+            if action.option_strings and action.default not in (None, False):
+                assert "%(default)" in formatter._get_help_string(action), where
+    driver = next(a for a in commands["run"]._actions if a.dest == "driver")
+    assert "astar-occupancy" in driver.help
 
 
 def test_cli_reports_bad_config_cleanly(tmp_path, capsys):

@@ -294,10 +294,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _compiles_here(args: argparse.Namespace) -> bool:
+    """Commands that run the kernels in this process (scenario jobs > 1 run elsewhere)."""
+    if args.command == "scenario":
+        return args.action != "list" and args.jobs <= 1
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
     try:
+        if _compiles_here(args):
+            from offroad.envs.compile_report import compile_report
+
+            with compile_report(print):
+                return args.func(args)
         return args.func(args)
     except (ValueError, FileNotFoundError) as exc:
         print(f"offroad: error: {exc}", file=sys.stderr)

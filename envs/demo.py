@@ -70,6 +70,7 @@ def run_demo(
 
     out = Path(out)
     t0 = time.perf_counter()
+    log(f"building a world for seed {seed} and its ground-truth maps ...")
     env = OffRoadNavEnv(
         render_mode="rgb_array", render_third_person=third_person, **(env_kwargs or {})
     )

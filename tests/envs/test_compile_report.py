@@ -1,0 +1,51 @@
+"""The first run says that it compiles, and how far it has got."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from offroad.envs.compile_report import compile_report, is_cached, kernel_dispatchers
+
+KERNELS = """
+from numba import njit
+
+
+@njit(cache=True)
+def twice(x):
+    return 2 * x
+
+
+@njit(cache=True, inline="always")
+def _inlined(x):
+    return x + 1
+"""
+
+
+def test_known_kernels_are_found():
+    modules = {d.__module__ for d in kernel_dispatchers()}
+    assert {"offroad.mapping.costmap", "offroad.planning.astar", "offroad.sim.lidar"} <= modules
+
+
+def test_first_run_announces_and_counts_then_stays_quiet(tmp_path, monkeypatch):
+    pkg = tmp_path / "toykernels"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "k.py").write_text(KERNELS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    lines: list[str] = []
+    with compile_report(lines.append, interval=0.01, packages=("toykernels",)):
+        mod = importlib.import_module("toykernels.k")
+        assert mod.twice(3) == 6
+    assert lines[0].startswith("compiling numba kernels (1 not cached yet")
+    assert lines[-1].startswith("compiled 1 kernels")
+    (dispatcher,) = kernel_dispatchers(("toykernels",))
+    assert is_cached(dispatcher)
+    # a later process finds it cached: nothing to say
+    for name in [m for m in sys.modules if m.startswith("toykernels")]:
+        del sys.modules[name]
+    quiet: list[str] = []
+    with compile_report(quiet.append, packages=("toykernels",)):
+        assert importlib.import_module("toykernels.k").twice(4) == 8
+    assert quiet == []

@@ -356,14 +356,15 @@ def run_scenario(
 def results_table(traces: list[dict]) -> str:
     """Markdown table, one row per scenario x driver."""
     lines = [
-        "| scenario | driver | result | reason | time [s] | path [m] | collisions | "
+        "| scenario | driver | result | reason | end | time [s] | path [m] | collisions | "
         "max tilt [deg] |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for t in traces:
         lines.append(
             f"| {t['scenario']} | {t['driver']} | {'pass' if t['passed'] else 'FAIL'} | "
-            f"{t['verdict']} | {t['time']:.1f} | {t['path_length']:.1f} | {t['collisions']} | "
+            f"{t['verdict']} | {t.get('end_cause', '')} | {t['time']:.1f} | "
+            f"{t['path_length']:.1f} | {t['collisions']} | "
             f"{t.get('max_tilt_deg', float('nan')):.1f} |"
         )
     return "\n".join(lines) + "\n"

@@ -229,8 +229,10 @@ class Robot:
             data.qvel,
             self.root_qpos,
             self.root_qvel,
-            contact.geom1[:n],
-            contact.geom2[:n],
+            # contiguous always (MuJoCo's contact fields are strided views): one
+            # specialisation of the kernel instead of one per layout
+            np.ascontiguousarray(contact.geom1[:n]),
+            np.ascontiguousarray(contact.geom2[:n]),
             self.is_robot_geom,
             obstacle_geoms,
         )

@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from offroad import envs
-from offroad.envs.drivers import AStarDriver
+from offroad.envs.drivers import PlannerDriver
 from offroad.envs.maps import GroundTruthMaps
 from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS, default_env_world
 from offroad.envs.train import evaluate
@@ -77,7 +77,7 @@ def measure(columns: int, episodes: int, seed: int) -> dict:
     env = CropAgreement(
         gym.make(envs.ENV_ID, observation_mode="online", world_config=default_env_world(columns))
     )
-    rows = evaluate(env, AStarDriver(env), episodes, seed=seed)
+    rows = evaluate(env, PlannerDriver(env), episodes, seed=seed)
     env.close()
     return {
         "columns": columns,

@@ -21,7 +21,7 @@ def main() -> None:
     import gymnasium as gym
 
     from offroad import envs
-    from offroad.envs.drivers import AStarDriver, PolicyDriver, RandomDriver
+    from offroad.envs.drivers import PlannerDriver, PolicyDriver, RandomDriver
     from offroad.envs.train import evaluate, train_ppo
 
     parser = argparse.ArgumentParser(description=__doc__)
@@ -48,7 +48,7 @@ def main() -> None:
         for name, driver in (
             ("PPO", PolicyDriver(model)),
             ("random", RandomDriver(seed=0)),
-            ("A*", AStarDriver(env)),
+            ("A*", PlannerDriver(env)),
         ):
             t = time.perf_counter()
             res = evaluate(env, driver, args.episodes, seed=10_000)

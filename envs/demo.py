@@ -64,7 +64,7 @@ def run_demo(
     """Run the demo episode; returns the metrics written to ``metrics.json``."""
     import imageio.v3 as iio
 
-    from offroad.envs.drivers import AStarDriver
+    from offroad.envs.drivers import PlannerDriver
     from offroad.envs.offroad_nav import OffRoadNavEnv
 
     out = Path(out)
@@ -73,7 +73,7 @@ def run_demo(
         render_mode="rgb_array", render_third_person=third_person, **(env_kwargs or {})
     )
     obs, info = env.reset(seed=seed)
-    driver = AStarDriver(env)
+    driver = PlannerDriver(env)
     shortest = env.shortest_path_length()
     log(
         f"world built in {time.perf_counter() - t0:.1f} s: start "

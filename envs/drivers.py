@@ -39,8 +39,10 @@ class RandomDriver:
         return self._rng.uniform(-1.0, 1.0, 2).astype(np.float32)
 
 
-class AStarDriver:
-    """The classical baseline: planning's A* driver on the env's own costmap.
+class PlannerDriver:
+    """The classical baseline: planning's :class:`~offroad.planning.driver.PlanningDriver`
+    on the env's own costmap (the planner its configuration names; by default A* with
+    D* Lite replanning).
 
     Privileged access, documented: it reads the env's map (``env.costmap()``: the online
     mapper's costmap in ``online`` and ``lidar`` modes, the ground-truth costmap in
@@ -120,12 +122,12 @@ class PolicyDriver:
 
 
 def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
-    """``"astar"``, ``"astar-occupancy"``, ``"random"`` or ``"ppo:PATH"``; raises
-    ``ValueError`` otherwise."""
+    """``"astar"`` (a :class:`PlannerDriver` with the default planning configuration),
+    ``"astar-occupancy"``, ``"random"`` or ``"ppo:PATH"``; raises ``ValueError`` otherwise."""
     if name == "astar":
-        return AStarDriver(env)
+        return PlannerDriver(env)
     if name == "astar-occupancy":
-        return AStarDriver(env, costs="occupancy")
+        return PlannerDriver(env, costs="occupancy")
     if name == "random":
         return RandomDriver(seed)
     if name.startswith("ppo:"):

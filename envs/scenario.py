@@ -25,6 +25,9 @@ A scenario file (``assets/scenarios/NAME.yaml``)::
       - driver: {costs: occupancy}
         expect:
           never_enter: [{box: [-2, -1, 2, 1]}]
+      - driver: {planner: rrt_star}   # a planner other than the default (dstar_lite)
+        expect:
+          reach_goal: {within: 60}
 
 Expected outcomes (all optional, all must hold):
 
@@ -50,11 +53,19 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from offroad.assets import ASSETS_DIR
 from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
 from offroad.mapping.grid import GridSpec
+from offroad.planning.planner import DEFAULT_PLANNER, check_planner_name
 from offroad.sim.config import LidarConfig, MissionConfig, WorldConfig, format_validation_error
 
 SCENARIO_DIR = ASSETS_DIR / "scenarios"
@@ -112,14 +123,30 @@ class DriverSettings(_Model):
     """Plan on traversability (default) or on occupancy alone."""
     unknown_cost: Annotated[float, Field(ge=0.0)] | None = 0.2
     """Cost of never-observed cells; null makes them impassable."""
+    planner: str = DEFAULT_PLANNER
+    """Global planner of the ``astar`` driver, a name in ``offroad.planning.planner.PLANNERS``."""
+
+    @field_validator("planner")
+    @classmethod
+    def _known_planner(cls, planner: str) -> str:
+        return check_planner_name(planner)
+
+    @model_validator(mode="after")
+    def _planner_needs_planning(self) -> DriverSettings:
+        if self.kind == "random" and self.planner != DEFAULT_PLANNER:
+            raise ValueError("planner applies to the astar driver only")
+        return self
 
     @property
     def name(self) -> str:
-        """``random``, ``astar`` or ``astar-occupancy``, with ``-unknown-lethal`` appended
-        when never-observed cells are impassable."""
+        """``random``, ``astar`` or ``astar-occupancy``, with ``-PLANNER`` appended for a
+        planner other than the default and ``-unknown-lethal`` when never-observed cells
+        are impassable."""
         if self.kind == "random":
             return "random"
         name = "astar" if self.costs == "traversability" else "astar-occupancy"
+        if self.planner != DEFAULT_PLANNER:
+            name += f"-{self.planner}"
         return name + ("-unknown-lethal" if self.unknown_cost is None else "")
 
 
@@ -275,9 +302,9 @@ def run_scenario(
     """
     import json
 
-    from offroad.envs.drivers import AStarDriver, RandomDriver
+    from offroad.envs.drivers import PlannerDriver, RandomDriver
     from offroad.envs.offroad_nav import OffRoadNavEnv
-    from offroad.planning.config import GridPlannerConfig, PlanningConfig
+    from offroad.planning.config import DriverConfig, GridPlannerConfig, PlanningConfig
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -295,8 +322,11 @@ def run_scenario(
     if run.driver.kind == "random":
         driver = RandomDriver(seed=cfg.seed)
     else:
-        planning = PlanningConfig(planner=GridPlannerConfig(unknown_cost=run.driver.unknown_cost))
-        driver = AStarDriver(env, planning, costs=run.driver.costs)
+        planning = PlanningConfig(
+            planner=GridPlannerConfig(kind=run.driver.planner),
+            driver=DriverConfig(unknown_cost=run.driver.unknown_cost),
+        )
+        driver = PlannerDriver(env, planning, costs=run.driver.costs)
     driver.reset()
     steps = int(math.ceil(m.time_limit / env.control_dt))
     poses = [info["pose"][:2].copy()]

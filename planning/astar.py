@@ -434,7 +434,8 @@ def _astar_uniform(cells, ny, start, goal, diag_step, corner_cutting, gpq):
 
 
 class AStarPlanner:
-    """Optimal grid planner (A*) on a float costmap.
+    """Optimal grid planner (A*) on a float costmap; a
+    :class:`~offroad.planning.planner.GridPlanner` (``stats["planner"]`` is ``"astar"``).
 
     The planner keeps its work arrays between calls on grids of the same shape, so one
     instance must not be used from several threads at once.
@@ -547,7 +548,15 @@ class AStarPlanner:
         hi_f = float(np.int64(hi).view(np.float64)) if hi >= 0 else -math.inf
         return arr, lo_f, hi_f, passable
 
+    def reset(self) -> None:
+        """Nothing to forget: A* keeps only scratch buffers between queries."""
+
     def _plan(self, spec, cost, min_cost, max_cost, passable, start, goal) -> PlanResult:
+        result = self._search(spec, cost, min_cost, max_cost, passable, start, goal)
+        result.stats["planner"] = "astar"
+        return result
+
+    def _search(self, spec, cost, min_cost, max_cost, passable, start, goal) -> PlanResult:
         radius_cells = self.snap_radius / spec.resolution
         s, why = resolve_endpoint(cost, start, radius_cells, "start")
         if s is None:

@@ -1,6 +1,6 @@
-"""Configuration of the planning stack: pydantic sections (YAML-loadable) and the factory.
+"""Configuration of the planning stack: pydantic sections (YAML-loadable) and the factories.
 
-The factory unpacks each section into plain keyword arguments, so the algorithms never see
+The factories unpack each section into plain keyword arguments, so the algorithms never see
 the configuration tree.
 """
 
@@ -9,36 +9,45 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from offroad.planning.driver import AStarDriver
+from offroad.planning.driver import PlanningDriver
 from offroad.planning.follower import RegulatedPurePursuit
+from offroad.planning.planner import DEFAULT_PLANNER, PLANNERS, GridPlanner, check_planner_name
 
 
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class GridPlannerConfig(_Section):
-    """Global planner: move model, unknown-cell policy, replanning engine, smoothing."""
+class RRTStarConfig(_Section):
+    """Options of the ``rrt_star`` planner (see :class:`~offroad.planning.rrt.RRTStarPlanner`)."""
 
+    max_iterations: int = Field(5000, ge=1, description="samples per query")
+    step: float = Field(1.0, gt=0.0, description="steering distance, metres")
+    goal_bias: float = Field(0.05, ge=0.0, le=1.0, description="probability of sampling the goal")
+    goal_tolerance: float = Field(1.0, gt=0.0, description="metres")
+    seed: int = Field(0, ge=0)
+
+
+class GridPlannerConfig(_Section):
+    """Global planner: which one (a name in :data:`~offroad.planning.planner.PLANNERS`),
+    its move model and endpoint snapping, and the options of the sampling planner."""
+
+    kind: str = Field(
+        DEFAULT_PLANNER,
+        description="a name in offroad.planning.planner.PLANNERS; the default, dstar_lite, "
+        "plans with A* on a new grid or goal and repairs with D* Lite while they stay put",
+    )
     cost_weight: float = Field(3.0, ge=0.0, description="w in step * res * (1 + w * cost)")
-    unknown_cost: float | None = Field(
-        0.2,
-        ge=0.0,
-        description="cost of unknown (255) cells; null = impassable. Below the cost of known "
-        "costly terrain (mud 0.7, water 0.8), so unexplored ground is not mistaken for mud",
-    )
-    inscribed_is_lethal: bool = True
-    corner_cutting: bool = False
+    corner_cutting: bool = Field(False, description="astar and dstar_lite only")
     snap_radius: float = Field(1.0, ge=0.0, description="metres")
-    incremental: bool = Field(True, description="D* Lite while the grid and goal stay put")
-    shortcut: bool = True
-    shortcut_max_cost: float = Field(
-        0.5, ge=0.0, description="line-of-sight shortcuts only cross cells up to this cost"
-    )
-    smooth: bool = True
-    smoothing_spacing: float = Field(0.2, gt=0.0, description="metres")
+    rrt_star: RRTStarConfig = RRTStarConfig()
+
+    @field_validator("kind")
+    @classmethod
+    def _known_planner(cls, kind: str) -> str:
+        return check_planner_name(kind)
 
 
 class FollowerConfig(_Section):
@@ -69,8 +78,22 @@ class FollowerConfig(_Section):
 
 
 class DriverConfig(_Section):
-    """Closed-loop behaviour: replanning, goal test, stuck detection and recovery."""
+    """Closed-loop behaviour: reading the costmap, post-processing the path, replanning,
+    goal test, stuck detection and recovery."""
 
+    unknown_cost: float | None = Field(
+        0.2,
+        ge=0.0,
+        description="cost of unknown (255) cells; null = impassable. Below the cost of known "
+        "costly terrain (mud 0.7, water 0.8), so unexplored ground is not mistaken for mud",
+    )
+    inscribed_is_lethal: bool = True
+    shortcut: bool = True
+    shortcut_max_cost: float = Field(
+        0.5, ge=0.0, description="line-of-sight shortcuts only cross cells up to this cost"
+    )
+    smooth: bool = True
+    smoothing_spacing: float = Field(0.2, gt=0.0, description="metres")
     replan_rate_hz: float = Field(1.0, gt=0.0)
     goal_tolerance: float = Field(1.0, gt=0.0, description="metres")
     stuck_timeout: float = Field(5.0, gt=0.0, description="seconds without progress")
@@ -114,36 +137,22 @@ class PlanningConfig(_Section):
             raise ValueError(f"{path}: {errors}") from exc
 
 
+def make_planner(config: GridPlannerConfig | None = None) -> GridPlanner:
+    """The planner its section names (defaults if None)."""
+    config = config or GridPlannerConfig()
+    return PLANNERS[config.kind](config)
+
+
 def make_follower(config: FollowerConfig) -> RegulatedPurePursuit:
     """Regulated Pure Pursuit from its section."""
     return RegulatedPurePursuit(**config.model_dump())
 
 
-def make_driver(config: PlanningConfig | None = None) -> AStarDriver:
-    """:class:`AStarDriver` from a :class:`PlanningConfig` (defaults if None)."""
+def make_driver(config: PlanningConfig | None = None) -> PlanningDriver:
+    """:class:`PlanningDriver` from a :class:`PlanningConfig` (defaults if None)."""
     config = config or PlanningConfig()
-    p = config.planner
-    d = config.driver
-    return AStarDriver(
+    return PlanningDriver(
+        planner=make_planner(config.planner),
         follower=make_follower(config.follower),
-        cost_weight=p.cost_weight,
-        unknown_cost=p.unknown_cost,
-        inscribed_is_lethal=p.inscribed_is_lethal,
-        corner_cutting=p.corner_cutting,
-        snap_radius=p.snap_radius,
-        incremental=p.incremental,
-        shortcut=p.shortcut,
-        shortcut_max_cost=p.shortcut_max_cost,
-        smooth=p.smooth,
-        smoothing_spacing=p.smoothing_spacing,
-        replan_period=1.0 / d.replan_rate_hz,
-        goal_tolerance=d.goal_tolerance,
-        stuck_timeout=d.stuck_timeout,
-        stuck_min_progress=d.stuck_min_progress,
-        stuck_min_rotation=d.stuck_min_rotation,
-        max_recoveries=d.max_recoveries,
-        backup_speed=d.backup_speed,
-        backup_duration=d.backup_duration,
-        recovery_turn_rate=d.recovery_turn_rate,
-        recovery_turn_duration=d.recovery_turn_duration,
+        **config.driver.model_dump(),
     )

@@ -1,15 +1,14 @@
 """Closed-loop driver: plan on the costmap, follow with RPP, replan, detect being stuck.
 
-Pure: each :meth:`AStarDriver.step` takes the costmap (a 2D :class:`GridSpec` plus Nav2
+Pure: each :meth:`PlanningDriver.step` takes the costmap (a 2D :class:`GridSpec` plus Nav2
 ``uint8`` costs), the robot pose ``(x, y, yaw)`` (world, metres/radians), the goal
 ``(x, y)`` and the time ``t`` (s), and returns ``(v, omega)`` with a status. Nothing here
 knows the simulator.
 
-Replanning engine: while the grid geometry and the goal stay the same, replans reuse a
-D* Lite search (the cost array is diffed, only changed cells are repaired). When the
-geometry or the goal changes, that step plans with A*, which is cheaper than a fresh
-D* Lite search; D* Lite is (re)built once the same geometry is seen on consecutive replans.
-With ``incremental=False`` every replan is a from-scratch A*.
+The driver plans with any :class:`~offroad.planning.planner.GridPlanner`; the default
+configuration's (:class:`~offroad.planning.dstar_lite.DStarLitePlanner`) answers the first
+plan on a grid geometry and goal with A* and later replans with a D* Lite search that
+repairs only the changed cells.
 """
 
 from __future__ import annotations
@@ -21,11 +20,9 @@ from enum import StrEnum
 import numpy as np
 
 from offroad.mapping.grid import GridSpec
-from offroad.planning.astar import AStarPlanner
 from offroad.planning.costs import nav2_to_cost
-from offroad.planning.dstar_lite import DStarLite
-from offroad.planning.endpoints import world_to_cell
 from offroad.planning.follower import RegulatedPurePursuit
+from offroad.planning.planner import GridPlanner
 from offroad.planning.result import OutsideMapError, PlanResult
 from offroad.planning.smoothing import shortcut_path_by_cost, smooth_path
 
@@ -51,7 +48,8 @@ class DriveCommand:
         path_world: ``[K, 2]`` path being followed (world metres), for rendering.
         recoveries: Recoveries used so far for this goal.
         replanned: Whether this step ran the global planner.
-        planner: Engine of the last plan: ``"astar"`` or ``"dstar_lite"`` (``""`` if none).
+        planner: Engine of the last plan (its ``PlanResult.stats["planner"]``, e.g.
+            ``"astar"`` or ``"dstar_lite"``; ``""`` if none).
     """
 
     v: float
@@ -64,22 +62,20 @@ class DriveCommand:
     planner: str = ""
 
 
-class AStarDriver:
+@dataclass(kw_only=True, eq=False, repr=False)
+class PlanningDriver:
     """Goal-seeking driver; build it with :func:`offroad.planning.config.make_driver`.
 
     Args:
+        planner: Global planner on the float costmap.
         follower: Path tracker.
-        cost_weight: Planner move-cost weight ``w``.
         unknown_cost: Cost of unknown cells in ``[0, 1]`` (``None``: impassable).
         inscribed_is_lethal: Treat Nav2 inscribed cells (253) as impassable.
-        corner_cutting: Allow diagonal moves between two impassable cells.
-        snap_radius: Snap an impassable start/goal cell to a passable one within this, m.
-        incremental: Use D* Lite for replans on an unchanged grid and goal.
-        shortcut: Line-of-sight shortcut the grid path.
+        shortcut: Line-of-sight shortcut the planned path.
         shortcut_max_cost: Shortcuts only cross cells with cost up to this (fraction of 252).
         smooth: Smooth the path (never crossing impassable cells).
         smoothing_spacing: Resampling step of the smoothed path, m.
-        replan_period: Seconds between periodic replans.
+        replan_rate_hz: Rate of periodic replans, Hz.
         goal_tolerance: Distance to the goal that counts as reached, m.
         stuck_timeout: Seconds without progress that count as stuck.
         stuck_min_progress: Translation that counts as progress, m.
@@ -91,77 +87,52 @@ class AStarDriver:
         recovery_turn_duration: Turn time, s.
     """
 
-    def __init__(
-        self,
-        *,
-        follower: RegulatedPurePursuit,
-        cost_weight: float = 3.0,
-        unknown_cost: float | None = 0.2,
-        inscribed_is_lethal: bool = True,
-        corner_cutting: bool = False,
-        snap_radius: float = 1.0,
-        incremental: bool = True,
-        shortcut: bool = True,
-        shortcut_max_cost: float = 0.5,
-        smooth: bool = True,
-        smoothing_spacing: float = 0.2,
-        replan_period: float = 1.0,
-        goal_tolerance: float = 1.0,
-        stuck_timeout: float = 5.0,
-        stuck_min_progress: float = 0.25,
-        stuck_min_rotation: float = 0.5,
-        max_recoveries: int = 3,
-        backup_speed: float = 0.3,
-        backup_duration: float = 1.5,
-        recovery_turn_rate: float = 1.0,
-        recovery_turn_duration: float = 1.5,
-    ) -> None:
-        for name, val in (
-            ("replan_period", replan_period),
-            ("goal_tolerance", goal_tolerance),
-            ("stuck_timeout", stuck_timeout),
-        ):
+    planner: GridPlanner
+    follower: RegulatedPurePursuit
+    unknown_cost: float | None = 0.2
+    inscribed_is_lethal: bool = True
+    shortcut: bool = True
+    shortcut_max_cost: float = 0.5
+    smooth: bool = True
+    smoothing_spacing: float = 0.2
+    replan_rate_hz: float = 1.0
+    goal_tolerance: float = 1.0
+    stuck_timeout: float = 5.0
+    stuck_min_progress: float = 0.25
+    stuck_min_rotation: float = 0.5
+    max_recoveries: int = 3
+    backup_speed: float = 0.3
+    backup_duration: float = 1.5
+    recovery_turn_rate: float = 1.0
+    recovery_turn_duration: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name in ("replan_rate_hz", "goal_tolerance", "stuck_timeout"):
+            val = getattr(self, name)
             if not (math.isfinite(val) and val > 0.0):
                 raise ValueError(f"{name} must be > 0, got {val!r}")
-        self.follower = follower
-        self.cost_weight = float(cost_weight)
-        self.unknown_cost = unknown_cost
-        self.inscribed_is_lethal = bool(inscribed_is_lethal)
-        self.corner_cutting = bool(corner_cutting)
-        self.snap_radius = float(snap_radius)
-        self.incremental = bool(incremental)
-        self.shortcut = bool(shortcut)
-        self.shortcut_max_cost = float(shortcut_max_cost)
-        self.smooth = bool(smooth)
-        self.smoothing_spacing = float(smoothing_spacing)
-        self.replan_period = float(replan_period)
-        self.goal_tolerance = float(goal_tolerance)
-        self.stuck_timeout = float(stuck_timeout)
-        self.stuck_min_progress = float(stuck_min_progress)
-        self.stuck_min_rotation = float(stuck_min_rotation)
-        self.max_recoveries = int(max_recoveries)
-        self.backup_speed = float(backup_speed)
-        self.backup_duration = float(backup_duration)
-        self.recovery_turn_rate = float(recovery_turn_rate)
-        self.recovery_turn_duration = float(recovery_turn_duration)
-        self._astar = AStarPlanner(
-            cost_weight=self.cost_weight,
-            corner_cutting=self.corner_cutting,
-            snap_radius=self.snap_radius,
-        )
+        if not isinstance(self.planner, GridPlanner):
+            raise TypeError(
+                f"planner must have plan(spec, cost, start, goal) and reset(), got "
+                f"{type(self.planner).__name__}"
+            )
         self.reset()
+
+    @property
+    def replan_period(self) -> float:
+        """Seconds between periodic replans."""
+        return 1.0 / self.replan_rate_hz
 
     # ------------------------------------------------------------ state
     def reset(self) -> None:
-        """Forget the goal, the path, the follower's state and all recovery state."""
+        """Forget the goal, the path, the planner's and the follower's state and all
+        recovery state."""
+        self.planner.reset()
         self.follower.clear()
         self._goal: tuple[float, float] | None = None
         self._plan: PlanResult | None = None
         self._path = np.zeros((0, 2))
         self._last_plan_t = -math.inf
-        self._dstar: DStarLite | None = None
-        self._dstar_key = None
-        self._last_spec: GridSpec | None = None
         self._anchor: np.ndarray | None = None
         self._anchor_t = 0.0
         self._recoveries = 0
@@ -306,47 +277,17 @@ class AStarDriver:
     def _replan(self, spec, cost, pose, goal, t) -> None:
         self._last_plan_t = t
         try:
-            world_to_cell(spec, pose, "start")
-            goal_cell = world_to_cell(spec, goal, "goal")
+            result = self.planner.plan(spec, cost, pose, goal)
         except OutsideMapError as exc:
             self._set_no_path(str(exc))
             return
-        result = None
-        if self.incremental and self._last_spec == spec:
-            key = (spec, goal_cell)
-            if self._dstar is None or self._dstar_key != key:
-                self._dstar = self._new_dstar(spec, cost, goal)
-                self._dstar_key = key
-            else:
-                self._dstar.update_cost_array(cost)
-            result = self._dstar.plan(pose)
-            if not result.found and not np.isfinite(cost[self._dstar.goal_cell]):
-                # The snapped goal became impassable: snap again from scratch.
-                self._dstar = self._new_dstar(spec, cost, goal)
-                result = self._dstar.plan(pose)
-            self._planner_used = "dstar_lite"
-        else:
-            self._dstar = None
-            self._dstar_key = None
-            result = self._astar.plan(spec, cost, pose, goal)
-            self._planner_used = "astar"
-        self._last_spec = spec
+        self._planner_used = result.stats.get("planner", "")
         if not result.found:
             self._set_no_path(result.reason)
             return
         self._plan = result
         self._path = self._post_process(spec, cost, result.points_world, pose)
         self.follower.set_path(self._path)
-
-    def _new_dstar(self, spec, cost, goal) -> DStarLite:
-        return DStarLite(
-            spec,
-            cost,
-            goal,
-            cost_weight=self.cost_weight,
-            corner_cutting=self.corner_cutting,
-            snap_radius=self.snap_radius,
-        )
 
     def _set_no_path(self, reason: str) -> None:
         self._plan = None

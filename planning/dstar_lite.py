@@ -850,3 +850,79 @@ class DStarLite:
             start_cell=s,
             goal_cell=goal,
         )
+
+
+class DStarLitePlanner:
+    """Incremental replanning as a :class:`~offroad.planning.planner.GridPlanner`: the
+    first query on a grid geometry and goal is answered by A*, later ones by a D* Lite
+    search that is repaired from the cost difference.
+
+    A* on a new grid or goal is cheaper than a fresh D* Lite search and finds a path of
+    the same (optimal) cost. The D* Lite search is built on the next query with the same
+    :class:`GridSpec` and goal cell, and from then on each query with those diffs the cost
+    array against the last one and repairs only what changed (:meth:`DStarLite.update_cost_array`).
+    A new geometry or goal starts over with A*. Results name their engine in
+    ``stats["planner"]``: ``"astar"`` or ``"dstar_lite"``.
+
+    Args:
+        cost_weight: ``w`` of the move model (``>= 0``).
+        corner_cutting: Allow a diagonal move between two impassable cells.
+        snap_radius: Snap an impassable start or goal cell to the nearest passable cell
+            within this radius, metres.
+    """
+
+    def __init__(
+        self, *, cost_weight: float = 1.0, corner_cutting: bool = False, snap_radius: float = 0.0
+    ) -> None:
+        self._astar = AStarPlanner(
+            cost_weight=cost_weight, corner_cutting=corner_cutting, snap_radius=snap_radius
+        )
+        self.reset()
+
+    @property
+    def cost_weight(self) -> float:
+        return self._astar.cost_weight
+
+    @property
+    def corner_cutting(self) -> bool:
+        return self._astar.corner_cutting
+
+    @property
+    def snap_radius(self) -> float:
+        """Metres."""
+        return self._astar.snap_radius
+
+    def reset(self) -> None:
+        """Drop the D* Lite search; the next query is answered by A*."""
+        self._dstar: DStarLite | None = None
+        self._key: tuple[GridSpec, tuple[int, int]] | None = None
+
+    def plan(self, spec: GridSpec, cost: np.ndarray, start_world, goal_world) -> PlanResult:
+        """Plan between two world points ``(x, y)`` (metres); see :class:`AStarPlanner`."""
+        world_to_cell(spec, start_world, "start")
+        key = (spec, world_to_cell(spec, goal_world, "goal"))
+        if key != self._key:
+            self._dstar = None
+            self._key = key
+            return self._astar.plan(spec, cost, start_world, goal_world)
+        if self._dstar is None:
+            self._dstar = self._new_dstar(spec, cost, goal_world)
+        else:
+            self._dstar.update_cost_array(cost)
+        result = self._dstar.plan(start_world)
+        if not result.found and not np.isfinite(cost[self._dstar.goal_cell]):
+            # The snapped goal became impassable: snap again from scratch.
+            self._dstar = self._new_dstar(spec, cost, goal_world)
+            result = self._dstar.plan(start_world)
+        result.stats["planner"] = "dstar_lite"
+        return result
+
+    def _new_dstar(self, spec: GridSpec, cost: np.ndarray, goal_world) -> DStarLite:
+        return DStarLite(
+            spec,
+            cost,
+            goal_world,
+            cost_weight=self.cost_weight,
+            corner_cutting=self.corner_cutting,
+            snap_radius=self.snap_radius,
+        )

@@ -1,9 +1,11 @@
-"""RRT* (Karaman & Frazzoli 2011) on the same float costmap, for comparison experiments.
+"""RRT* (Karaman & Frazzoli 2011) on the same float costmap, the sampling-based
+:class:`~offroad.planning.planner.GridPlanner`.
 
 Vertices are cell centres. An edge is valid if points sampled every quarter cell along it
 all fall on passable cells; its cost approximates the grid move model, ``length * (1 + w *
-mean cost of the sampled cells)``. Random numbers come from a ``numpy.random.Generator``
-(drawn up front), so a seed gives bit-identical trees.
+mean cost of the sampled cells)``. Random numbers come from the planner's seeded
+``numpy.random.Generator`` (drawn up front for each query), so a seed gives bit-identical
+trees.
 """
 
 from __future__ import annotations
@@ -198,7 +200,12 @@ def _rrt_star(cost, start, goal, samples, step, goal_bias, goal_tol, gamma, w, r
 
 
 class RRTStarPlanner:
-    """Sampling-based planner (RRT*) with the same interface and result as A*.
+    """Sampling-based planner (RRT*) with the same interface and result as A*; a
+    :class:`~offroad.planning.planner.GridPlanner` (``stats["planner"]`` is ``"rrt_star"``).
+
+    Every query grows a new tree from the start, drawing its samples from the planner's own
+    generator: a sequence of queries after :meth:`reset` (or construction) gives
+    bit-identical trees, and each query of the sequence draws fresh samples.
 
     Args:
         max_iterations: Sample budget; no path within it is reported as "no path".
@@ -207,6 +214,7 @@ class RRTStarPlanner:
         goal_tolerance: A vertex this close to the goal (metres) may connect to it.
         cost_weight: ``w`` in the edge cost ``length * (1 + w * mean cost)``.
         snap_radius: Snap an impassable start/goal to a passable cell within this radius, m.
+        seed: Seed of the generator (``max_iterations x 3`` uniforms are drawn per query).
     """
 
     def __init__(
@@ -218,6 +226,7 @@ class RRTStarPlanner:
         goal_tolerance: float = 1.0,
         cost_weight: float = 1.0,
         snap_radius: float = 0.0,
+        seed: int = 0,
     ) -> None:
         if int(max_iterations) < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations!r}")
@@ -228,39 +237,34 @@ class RRTStarPlanner:
             raise ValueError(f"goal_bias must be in [0, 1], got {goal_bias!r}")
         if not (math.isfinite(cost_weight) and cost_weight >= 0.0):
             raise ValueError(f"cost_weight must be finite and >= 0, got {cost_weight!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         self.max_iterations = int(max_iterations)
         self.step = float(step)
         self.goal_bias = float(goal_bias)
         self.goal_tolerance = float(goal_tolerance)
         self.cost_weight = float(cost_weight)
         self.snap_radius = float(snap_radius)
+        self.seed = int(seed)
+        self.reset()
 
-    def plan(
-        self,
-        spec: GridSpec,
-        cost: np.ndarray,
-        start_world,
-        goal_world,
-        rng: np.random.Generator,
-    ) -> PlanResult:
-        """Plan between world points ``(x, y)`` (metres); see :class:`AStarPlanner`.
+    def reset(self) -> None:
+        """Restart the generator from the seed."""
+        self._rng = np.random.default_rng(self.seed)
 
-        Args:
-            rng: Source of all random samples (``max_iterations x 3`` uniforms are drawn).
-        """
+    def plan(self, spec: GridSpec, cost: np.ndarray, start_world, goal_world) -> PlanResult:
+        """Plan between world points ``(x, y)`` (metres); see :class:`AStarPlanner`."""
         cost = validate_cost(cost, spec)
-        if not isinstance(rng, np.random.Generator):
-            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         start = world_to_cell(spec, start_world, "start")
         goal = world_to_cell(spec, goal_world, "goal")
         radius_cells = self.snap_radius / spec.resolution
         s, why = resolve_endpoint(cost, start, radius_cells, "start")
         if s is None:
-            return PlanResult.no_path(why, 0, start, goal)
+            return self._no_path(why, 0, start, goal)
         gcell, why = resolve_endpoint(cost, goal, radius_cells, "goal")
         if gcell is None:
-            return PlanResult.no_path(why, 0, s, goal)
-        samples = rng.random((self.max_iterations, 3))
+            return self._no_path(why, 0, s, goal)
+        samples = self._rng.random((self.max_iterations, 3))
         res = spec.resolution
         free_cells = float(np.count_nonzero(np.isfinite(cost)))
         # gamma > 2 (1 + 1/d)^(1/d) (|X_free| / zeta_d)^(1/d), d = 2, in cell units.
@@ -278,7 +282,7 @@ class RRTStarPlanner:
             res,
         )
         if not found:
-            return PlanResult.no_path(
+            return self._no_path(
                 f"no path found within {self.max_iterations} iterations",
                 self.max_iterations,
                 s,
@@ -292,5 +296,11 @@ class RRTStarPlanner:
             expansions=self.max_iterations,
             start_cell=s,
             goal_cell=gcell,
-            stats={"nodes": int(nodes)},
+            stats={"planner": "rrt_star", "nodes": int(nodes)},
         )
+
+    @staticmethod
+    def _no_path(reason, expansions, start_cell, goal_cell) -> PlanResult:
+        result = PlanResult.no_path(reason, expansions, start_cell, goal_cell)
+        result.stats["planner"] = "rrt_star"
+        return result

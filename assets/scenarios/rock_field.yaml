@@ -1,5 +1,7 @@
 # Scenario 'rock_field': see envs/scenario.py for the format.
-description: A dense rock field between start and goal, with paths through it.
+description: A dense rock field between start and goal, with paths through it. The default
+  planner (A*, then D* Lite repairs) and the sampling planner (RRT*, a new tree every second)
+  both find their way through without touching a rock.
 world:
   seed: 2
   terrain:
@@ -29,3 +31,8 @@ runs:
 - expect:
     reach_goal: {within: 90}
     no_collision: true
+- driver: {planner: rrt_star}
+  expect:
+    reach_goal: {within: 60}
+    no_collision: true
+    max_path_length: 40

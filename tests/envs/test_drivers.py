@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from offroad.envs.drivers import AStarDriver, RandomDriver, make_driver_by_name
+from offroad.envs.drivers import PlannerDriver, RandomDriver, make_driver_by_name
 from offroad.envs.offroad_nav import OffRoadNavEnv
 
 from .conftest import SMALL_KW
@@ -23,14 +23,14 @@ def _run(env, driver, seed, max_steps=400):
 @pytest.mark.parametrize("mode", ["ground_truth", "online", "lidar"])
 def test_astar_driver_reaches_goal_on_easy_world(mode):
     env = OffRoadNavEnv(observation_mode=mode, **SMALL_KW)
-    info, _ = _run(env, AStarDriver(env), seed=2)
+    info, _ = _run(env, PlannerDriver(env), seed=2)
     assert info["success"], info
     assert not info["rolled_over"]
 
 
 def test_astar_episode_does_not_depend_on_the_one_before():
     env = OffRoadNavEnv(**SMALL_KW)
-    driver = AStarDriver(env)
+    driver = PlannerDriver(env)
     _, fresh = _run(env, driver, seed=2, max_steps=40)
     assert fresh[0][0] == 0.0 and fresh[0][1] < 0.0  # it starts turning right, in place
     # another episode, cut short while the robot turns left in place
@@ -68,7 +68,7 @@ def test_occupancy_costmap_follows_the_growing_map():
 
 def test_driver_names():
     env = OffRoadNavEnv(**SMALL_KW)
-    assert isinstance(make_driver_by_name("astar", env), AStarDriver)
+    assert isinstance(make_driver_by_name("astar", env), PlannerDriver)
     with pytest.raises(ValueError, match="driver 'bogus'"):
         make_driver_by_name("bogus", env)
 

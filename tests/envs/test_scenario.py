@@ -71,6 +71,8 @@ BASE = {"mission": {"start": [-5, 0, 0], "goal": [5, 0]}, "world": {"terrain": {
         ),
         ({"runs": [{"expect": {"never_enter": [{"box": [1, 1, 0, 0]}]}}]}, "never_enter"),
         ({"runs": [{"driver": {"costs": "vibes"}}]}, "runs.0.driver.costs"),
+        ({"runs": [{"driver": {"planner": "dijkstra"}}]}, "runs.0.driver.planner"),
+        ({"runs": [{"driver": {"kind": "random", "planner": "rrt_star"}}]}, "astar driver only"),
         ({"world": {"terrain": {"size": -20.0}}}, "terrain.size"),
         ({"world": {"terrain": {"size": 20.0, "unknown_key": 3}}}, "terrain.unknown_key"),
         ({"mission": {"start": [-50, 0, 0], "goal": [5, 0]}}, "mission.start"),

@@ -40,9 +40,9 @@ def test_ppo_smoke_train_save_load_and_drive(tmp_path):
 
 def test_evaluate_reports_metrics():
     env = OffRoadNavEnv(observation_mode="ground_truth", **SMALL_KW)
-    from offroad.envs.drivers import AStarDriver
+    from offroad.envs.drivers import PlannerDriver
 
-    rows = evaluate(env, AStarDriver(env), episodes=1, seed=2)
+    rows = evaluate(env, PlannerDriver(env), episodes=1, seed=2)
     (row,) = rows
     assert row["success"] and 0.5 < row["spl"] <= 1.0
     assert row["path_length"] >= 0.9 * row["shortest_path"]

@@ -5,8 +5,11 @@ import pytest
 from scipy.ndimage import distance_transform_edt
 
 from offroad.mapping.grid import GridSpec
-from offroad.planning.config import DriverConfig, PlanningConfig, make_driver
-from offroad.planning.driver import DriverStatus
+from offroad.planning.astar import AStarPlanner
+from offroad.planning.config import DriverConfig, GridPlannerConfig, PlanningConfig, make_driver
+from offroad.planning.driver import DriverStatus, PlanningDriver
+from offroad.planning.follower import RegulatedPurePursuit
+from offroad.planning.rrt import RRTStarPlanner
 
 DT = 0.05
 
@@ -69,6 +72,47 @@ def test_reaches_goal_on_static_random_costmap(seed):
     assert planners == {"astar", "dstar_lite"}  # first plan A*, replans incremental
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_drives_rrt_star_closed_loop(seed):
+    spec, costmap = random_world(seed)
+    driver = make_driver(PlanningConfig(planner=GridPlannerConfig(kind="rrt_star")))
+    assert isinstance(driver.planner, RRTStarPlanner)
+    pose = np.array([3.0, 3.0, 0.0])
+    goal = (36.0, 36.0)
+    planners, trail, replans = set(), [], 0
+    t = 0.0
+    while t < 150.0:
+        cmd = driver.step(spec, costmap, pose, goal, t)
+        planners.add(cmd.planner)
+        replans += cmd.replanned
+        if cmd.status is DriverStatus.REACHED:
+            break
+        assert cmd.status is DriverStatus.DRIVING, cmd.reason
+        pose = unicycle(pose, cmd.v, cmd.omega)
+        trail.append(pose[:2])
+        t += DT
+    assert cmd.status is DriverStatus.REACHED
+    assert planners == {"rrt_star"}
+    assert replans >= 0.9 * t  # a new tree every second
+    assert t < 1.6 * math.hypot(33.0, 33.0)
+    idx, ok = spec.world_to_index(np.array(trail))
+    assert np.all(ok)
+    assert np.all(costmap[idx[:, 0], idx[:, 1]] < 253)
+
+
+def test_driver_takes_any_grid_planner():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    costmap = np.zeros(spec.shape, np.uint8)
+    driver = PlanningDriver(planner=AStarPlanner(cost_weight=3.0), follower=RegulatedPurePursuit())
+    for k in range(3):  # from scratch every time
+        cmd = driver.step(spec, costmap, (1.0, 5.0, 0.0), (18.0, 5.0), 1.0 * k)
+        assert cmd.replanned and cmd.planner == "astar" and cmd.status is DriverStatus.DRIVING
+    with pytest.raises(TypeError, match="planner must have plan"):
+        PlanningDriver(planner=object(), follower=RegulatedPurePursuit())
+    with pytest.raises(ValueError, match="replan_rate_hz"):
+        PlanningDriver(planner=AStarPlanner(), follower=RegulatedPurePursuit(), replan_rate_hz=0)
+
+
 def test_walled_off_goal_reports_no_path():
     spec = GridSpec((0.0, 0.0), 0.2, (100, 100))
     xx, yy = np.meshgrid(spec.axis_centers(0), spec.axis_centers(1), indexing="ij")
@@ -90,7 +134,7 @@ def test_unknown_space_is_traversable_by_default_and_configurable():
     costmap[:20, :] = 0  # only the start area is known
     cmd = make_driver().step(spec, costmap, (1.0, 5.0, 0.0), (18.0, 5.0), 0.0)
     assert cmd.status is DriverStatus.DRIVING and cmd.v > 0.0
-    cfg = PlanningConfig.model_validate({"planner": {"unknown_cost": None}})
+    cfg = PlanningConfig.model_validate({"driver": {"unknown_cost": None}})
     cmd = make_driver(cfg).step(spec, costmap, (1.0, 5.0, 0.0), (18.0, 5.0), 0.0)
     assert cmd.status is DriverStatus.NO_PATH
 

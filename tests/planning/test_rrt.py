@@ -23,9 +23,9 @@ def wall_map():
 
 def test_finds_collision_free_path_around_wall():
     spec, cost = wall_map()
-    planner = RRTStarPlanner(max_iterations=3000, step=1.5, goal_tolerance=1.0)
+    planner = RRTStarPlanner(max_iterations=3000, step=1.5, goal_tolerance=1.0, seed=3)
     start, goal = (2.0, 2.0), (13.0, 2.0)
-    res = planner.plan(spec, cost, start, goal, np.random.default_rng(3))
+    res = planner.plan(spec, cost, start, goal)
     assert res.found, res.reason
     assert tuple(res.cells[0]) == (8, 8) and tuple(res.cells[-1]) == (52, 8)
     for a, b in zip(res.points_world[:-1], res.points_world[1:], strict=True):
@@ -41,9 +41,7 @@ def test_finds_collision_free_path_around_wall():
 def test_reports_no_path_when_walled_off():
     spec, cost = wall_map()
     cost[28:32, :] = np.inf
-    res = RRTStarPlanner(max_iterations=1500).plan(
-        spec, cost, (2.0, 2.0), (13.0, 2.0), np.random.default_rng(0)
-    )
+    res = RRTStarPlanner(max_iterations=1500, seed=0).plan(spec, cost, (2.0, 2.0), (13.0, 2.0))
     assert not res.found
     assert "no path found within 1500 iterations" in res.reason
     assert res.cells.shape == (0, 2)
@@ -51,11 +49,15 @@ def test_reports_no_path_when_walled_off():
 
 def test_seeded_determinism_and_errors():
     spec, cost = wall_map()
-    planner = RRTStarPlanner(max_iterations=800, step=2.0)
-    a = planner.plan(spec, cost, (2.0, 2.0), (2.0, 13.0), np.random.default_rng(11))
-    b = planner.plan(spec, cost, (2.0, 2.0), (2.0, 13.0), np.random.default_rng(11))
+    planner = RRTStarPlanner(max_iterations=800, step=2.0, seed=11)
+    a = planner.plan(spec, cost, (2.0, 2.0), (2.0, 13.0))
+    planner.reset()
+    b = planner.plan(spec, cost, (2.0, 2.0), (2.0, 13.0))
     assert a.found and np.array_equal(a.cells, b.cells) and a.cost == b.cost
+    # without a reset the next query draws fresh samples: another tree, another path
+    c = planner.plan(spec, cost, (2.0, 2.0), (2.0, 13.0))
+    assert c.found and not (np.array_equal(a.cells, c.cells) and a.cost == c.cost)
     with pytest.raises(IndexError, match=r"goal \(20\.000, 2\.000\) is outside the map"):
-        planner.plan(spec, cost, (2.0, 2.0), (20.0, 2.0), np.random.default_rng(0))
-    with pytest.raises(ValueError, match="rng"):
-        planner.plan(spec, cost, (2.0, 2.0), (2.0, 3.0), 5)
+        planner.plan(spec, cost, (2.0, 2.0), (20.0, 2.0))
+    with pytest.raises(ValueError, match="seed"):
+        RRTStarPlanner(seed="5")

@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from offroad.mapping.grid import GridSpec
-from offroad.sim.lidar import ConvexParts, relabel_surface
+from offroad.sim.casters import ConvexParts
+from offroad.sim.lidar import relabel_surface
 from offroad.sim.objects import Part
 from offroad.sim.semantics import SemanticClass
 from offroad.sim.terrain import Terrain

@@ -14,9 +14,10 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from offroad.sim.casters import Caster, MujocoCaster
 from offroad.sim.config import WorldConfig
 from offroad.sim.ground_truth import GroundTruth
-from offroad.sim.lidar import Lidar, LidarScan, MujocoCaster, pattern_from_config
+from offroad.sim.lidar import Lidar, LidarScan, pattern_from_config
 from offroad.sim.objects import LIDAR_GEOMGROUP, ObjectField
 from offroad.sim.robot import Robot, RobotState, yaw_quat
 from offroad.sim.semantics import CLASS_TABLE, NUM_CLASSES, SemanticClass
@@ -175,7 +176,7 @@ class World:
             convex=self.ground_truth.convex_parts,
         )
 
-    def make_caster(self, backend: str):
+    def make_caster(self, backend: str) -> Caster:
         """A ray caster over this world's static geometry, ``"embree"`` or ``"mujoco"``."""
         if backend == "embree":
             return self.ground_truth.caster

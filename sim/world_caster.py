@@ -31,7 +31,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from offroad.sim.lidar import ConvexParts, EmbreeCaster, plane_hit
+from offroad.sim.casters import ConvexParts, EmbreeCaster, plane_hit
 from offroad.sim.semantics import SemanticClass
 from offroad.sim.terrain import Terrain
 
@@ -67,11 +67,10 @@ def scene_mesh(terrain: Terrain, parts):
 
 
 class WorldCaster:
-    """First-hit ray casting on the terrain and every object part.
-
-    Same interface as :class:`~offroad.sim.lidar.EmbreeCaster` (``cast``, ``cast_parts``,
-    ``surface_label_fn``); results agree with Embree's robust traversal of the whole
-    scene (see the module docstring).
+    """First-hit ray casting on the terrain and every object part; a
+    :class:`~offroad.sim.casters.Caster` (with ``cast`` too, as
+    :class:`~offroad.sim.casters.EmbreeCaster`). Results agree with Embree's robust
+    traversal of the whole scene (see the module docstring).
 
     Args:
         terrain: The world's heightfield.
@@ -80,7 +79,7 @@ class WorldCaster:
         convex: Face planes of the same parts.
 
     Attributes:
-        objects: Robust :class:`~offroad.sim.lidar.EmbreeCaster` of the object parts alone (None
+        objects: Robust :class:`~offroad.sim.casters.EmbreeCaster` of the object parts alone (None
             without parts).
         recast: Rays cast again so far (the guard's count).
         z_top: Highest vertex of the scene, metres (world z).
@@ -126,7 +125,7 @@ class WorldCaster:
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
         """Cast rays: ``(dist [N] float64, inf where no hit; labels [N] uint8; back [N] bool)``,
-        as :meth:`offroad.sim.lidar.EmbreeCaster.cast`."""
+        as :meth:`offroad.sim.casters.EmbreeCaster.cast`."""
         return self.cast_parts(origins, dirs, tmax)[:3]
 
     def cast_parts(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
@@ -233,7 +232,7 @@ def _resolve_guarded(
     Args:
         terrain: ``(heights, max height, x0, y0, resolution)`` of the heightfield.
         parts: ``(normals, offsets, start, end)``: the parts' face planes (as
-            :class:`~offroad.sim.lidar.ConvexParts`).
+            :class:`~offroad.sim.casters.ConvexParts`).
 
     Returns:
         ``(dist [N], labels [N] uint8, back [N] bool, part [N] int64, suspect [S])``.

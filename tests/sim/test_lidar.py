@@ -88,7 +88,7 @@ def test_robot_never_sees_itself():
     # Without the group mask MuJoCo does hit the robot along those beams.
     import mujoco
 
-    from offroad.sim.lidar import MujocoCaster
+    from offroad.sim.casters import MujocoCaster
 
     unmasked = MujocoCaster(world.model, world.data, np.ones(6, np.uint8), world.geom_labels)
     rot = np.empty(9)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from offroad.mapping.grid import GridSpec
-from offroad.sim.lidar import EmbreeCaster
+from offroad.sim.casters import EmbreeCaster
 from offroad.sim.semantics import SemanticClass
 from offroad.sim.world_caster import scene_mesh, terrain_hit
 

@@ -298,6 +298,9 @@ def _astar_graded(
 
 @njit(error_model="numpy", cache=True)
 def _grow_queues(qkey, qnode, qhead, qtail, nact):
+    """Double the capacity of the first ``nact`` ring-buffer queues (rows of ``qkey`` /
+    ``qnode``, power-of-two capacity, ``head``/``tail`` counters), unwrapping each to start
+    at 0; returns the new ``(keys, nodes)`` and resets ``qhead``/``qtail`` in place."""
     cap = qkey.shape[1]
     mask = cap - 1
     nk = np.empty((qkey.shape[0], 2 * cap), np.float64)

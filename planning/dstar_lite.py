@@ -52,6 +52,9 @@ _Q_MASK, _Q_FREE, _Q_TOP, _Q_LAST, _Q_COUNT, _Q_DIRTY, _Q_COMPACTIONS = range(7)
 
 @njit(cache=True)
 def _q_new(cap):
+    """An empty priority queue with room for ``cap`` entries: ``(keys as ordered int64
+    bits, second keys, nodes, next links, 65 bucket heads, 7 counters)`` (see the
+    ``_Q_*`` indices of the counters)."""
     head = np.full(65, -1, np.int64)
     qm = np.zeros(7, np.int64)
     qm[_Q_FREE] = -1
@@ -160,6 +163,8 @@ def _q_rebuild(q):
 
 @njit(cache=True)
 def _h(ux, uy, stx, sty, diag_step, h_scale):
+    """Octile distance from cell ``(ux, uy)`` to the start ``(stx, sty)``, in cells,
+    scaled by ``h_scale`` (``diag_step``: cost of a diagonal move, in straight moves)."""
     ax = abs(ux - stx)
     ay = abs(uy - sty)
     if ax > ay:
@@ -225,6 +230,8 @@ def _moves(w):
 
 @njit(cache=True)
 def _update_vertex(u, w, g, rhs, q, stx, sty, km, diag_step, h_scale):
+    """D* Lite's UpdateVertex: queue cell ``u`` (flat index, row width ``w``) with its
+    key ``min(g, rhs) + h + km`` if it is inconsistent (``g != rhs``)."""
     gu = g[u]
     ru = rhs[u]
     if gu != ru:
@@ -257,6 +264,13 @@ def _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc):
 
 @njit(cache=True)
 def _compute_shortest_path(ce, border, w, g, rhs, q, mark, start, goal, km, diag_step, cc, h_scale):
+    """D* Lite's ComputeShortestPath: pop and expand queued cells until the start is
+    consistent and no queued key is below its key; returns the number of expansions.
+
+    ``ce`` is the per-cell entry cost (inf: blocked) on the padded grid of row width
+    ``w``, ``g``/``rhs`` the cost-to-goal estimates, ``q`` the queue, ``cc`` corner
+    cutting, ``km`` the key modifier accumulated as the start moves.
+    """
     qkey, qk2, qnode, qnxt, qhead, qm = q
     off, offx, offy, diag = _moves(w)
     stx = start // w
@@ -339,6 +353,7 @@ def _compute_shortest_path(ce, border, w, g, rhs, q, mark, start, goal, km, diag
 
 @njit(cache=True)
 def _grow(arr, n):
+    """``arr`` copied into an array of twice its size (first ``n`` entries kept)."""
     out = np.empty(2 * arr.size, arr.dtype)
     out[:n] = arr[:n]
     return out

@@ -106,6 +106,9 @@ def line_of_sight(spec: GridSpec, blocked: np.ndarray, p0_world, p1_world) -> bo
 
 @njit(cache=True)
 def _shortcut(blocked, g):
+    """Greedy line-of-sight shortcut of the grid path ``g`` (``[K, 2]`` cell coordinates):
+    from each kept vertex, jump to the farthest one visible over unblocked cells; returns
+    the indices of the kept vertices."""
     k = g.shape[0]
     keep = np.empty(k, np.int64)
     n = 0
@@ -124,6 +127,9 @@ def _shortcut(blocked, g):
 
 @njit(cache=True)
 def _shortcut_by_cost(cost, g, tolerance):
+    """Like :func:`_shortcut`, but a shortcut is taken only if the worst cell cost it
+    crosses is at most the worst cost of the path it replaces plus ``tolerance``;
+    returns the indices of the kept vertices."""
     k = g.shape[0]
     edge = np.empty(k - 1)  # worst cell on each original segment
     for m in range(k - 1):
@@ -206,6 +212,10 @@ def resample_path(points_world: np.ndarray, spacing: float) -> np.ndarray:
 
 @njit(cache=True)
 def _smooth(blocked, g, w_data, w_smooth, iterations):
+    """Gradient smoothing of the path ``g`` (``[K, 2]``, cells): each interior vertex is
+    pulled towards its original position (``w_data``) and its neighbours' midpoint
+    (``w_smooth``) for ``iterations`` sweeps; a move is kept only if both adjacent
+    segments stay clear of ``blocked`` cells. Endpoints stay fixed."""
     x = g.copy()
     k = x.shape[0]
     for _ in range(iterations):

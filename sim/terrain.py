@@ -310,6 +310,8 @@ class Terrain:
 
 @numba.njit(cache=True, nogil=True)
 def _nearest_label(x, y, x0, y0, res, labels):
+    """Label of the nearest heightfield sample to each world point ``(x[k], y[k])``
+    (metres; samples from origin ``(x0, y0)`` every ``res`` metres), clamped to the grid."""
     nx, ny = labels.shape
     out = np.empty(x.shape[0], dtype=np.uint8)
     for k in range(x.shape[0]):

@@ -207,16 +207,46 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def _count(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     fmt = _HelpFormatter
     parser = argparse.ArgumentParser(prog="offroad", description=DESCRIPTION, formatter_class=fmt)
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def command(name: str, help: str):
-        return sub.add_parser(name, help=help, description=help, formatter_class=fmt)
+        p = sub.add_parser(name, help=help, description=help, formatter_class=fmt)
+        p.add_argument(
+            "--debug",
+            action="store_true",
+            default=argparse.SUPPRESS,
+            help="show the traceback of an error",
+        )
+        return p
 
     def world_args(p, out_default: str, seed_help: str) -> None:
-        p.add_argument("--seed", type=int, default=0, help=seed_help)
+        p.add_argument("--seed", type=_seed, default=0, help=seed_help)
         p.add_argument("--out", default=out_default, help="output folder")
         p.add_argument(
             "--config",
@@ -250,21 +280,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = command("demo", "one closed-loop A* episode: GIF, map PNGs, metrics.json")
     env_args(demo, "out/demo")
-    demo.add_argument("--max-steps", type=int, default=1500, help="step budget (0.1 s each)")
+    demo.add_argument("--max-steps", type=_count, default=1500, help="step budget (0.1 s each)")
     demo.add_argument("--no-render", action="store_true", help="skip the third-person view")
     demo.set_defaults(func=_cmd_demo)
 
     run = command("run", "run a driver for N episodes, write a metrics table (MD and CSV)")
     env_args(run, "out/run")
     run.add_argument("--driver", default="astar", help=DRIVERS_HELP)
-    run.add_argument("--episodes", type=int, default=5, help="number of episodes")
+    run.add_argument("--episodes", type=_count, default=5, help="number of episodes")
     run.set_defaults(func=_cmd_run)
 
     train = command("train", "train a learned driver (PPO with a near-goals-first curriculum)")
     env_args(train, "out/train")
     train.add_argument("--algo", default="ppo", choices=["ppo"], help="learning algorithm")
-    train.add_argument("--timesteps", type=int, default=100_000, help="env steps to train")
-    train.add_argument("--n-envs", type=int, default=1, help="parallel envs (processes if > 1)")
+    train.add_argument("--timesteps", type=_count, default=100_000, help="env steps to train")
+    train.add_argument("--n-envs", type=_count, default=1, help="parallel envs (processes if > 1)")
     train.add_argument(
         "--no-curriculum", action="store_true", help="sample the full goal range from the start"
     )
@@ -273,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev = command("eval", "evaluate a trained PPO model (the run table)")
     env_args(ev, "out/eval")
     ev.add_argument("--model", required=True, help="path to a saved model.zip")
-    ev.add_argument("--episodes", type=int, default=5, help="number of episodes")
+    ev.add_argument("--episodes", type=_count, default=5, help="number of episodes")
     ev.set_defaults(func=_cmd_eval)
 
     sc = command("scenario", "scripted scenarios with expected outcomes")
@@ -289,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
         "random); default: every run",
     )
     sc.add_argument("--out", default="out/scenarios", help="output folder (GIF, JSON, table)")
-    sc.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    sc.add_argument("--jobs", type=_count, default=1, help="parallel processes")
     sc.set_defaults(func=_cmd_scenario)
     return parser
 
@@ -301,18 +331,71 @@ def _compiles_here(args: argparse.Namespace) -> bool:
     return True
 
 
+def _prepare_out(out: str) -> None:
+    """Check before any work that ``--out`` is, or can be made, a writable folder."""
+    import tempfile
+    from pathlib import Path
+
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--out {out}: not a writable folder ({exc.strerror})") from None
+
+
+def _check_before_work(args: argparse.Namespace) -> None:
+    """Fail fast on what would otherwise fail after the work: the output folder and the
+    world config."""
+    if args.command == "scenario" and args.action == "list":
+        return
+    if getattr(args, "out", None):
+        _prepare_out(args.out)
+    if getattr(args, "config", None):
+        from offroad.sim.config import WorldConfig
+
+        WorldConfig.from_yaml(args.config)
+
+
+def _one_line(exc: BaseException, limit: int = 500) -> str:
+    """An error as one line for the terminal (cut to ``limit`` characters)."""
+    if isinstance(exc, (ValueError, LookupError)) and not isinstance(exc, UnicodeError):
+        text = str(exc)
+    elif isinstance(exc, OSError) and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror
+    elif isinstance(exc, RecursionError):
+        text = "input nested too deeply"
+    elif isinstance(exc, MemoryError):
+        text = "out of memory"
+    else:
+        text = f"{type(exc).__name__}: {exc} (--debug shows the traceback)"
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``offroad`` command line; returns the exit code (2 on any error, with one
+    line ``offroad: error: ...`` on stderr; ``--debug`` raises instead)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
     try:
+        _check_before_work(args)
         if _compiles_here(args):
             from offroad.envs.compile_report import compile_report
 
             with compile_report(print):
                 return args.func(args)
         return args.func(args)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"offroad: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("offroad: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(f"offroad: error: {_one_line(exc)}", file=sys.stderr)
         return 2
 
 

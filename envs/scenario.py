@@ -57,6 +57,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from offroad.assets import ASSETS_DIR
 from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
 from offroad.envs.outcome import EndCause, EpisodeTally, row_status
+from offroad.mapping.atomic import check_file_name
 from offroad.mapping.config_base import (
     Section,
     format_validation_error,
@@ -166,13 +167,20 @@ class Mission(_Model):
 class Scenario(_Model):
     """A validated scenario (see the module docstring for the file format)."""
 
-    name: str = ""
+    name: str
+    """Plain file name (letters, digits, ``_ . + -``, spaces): the output files are named
+    after it; defaults to the file's name."""
     description: str = ""
     world: dict[str, Any] = {}
     mission: Mission
     runs: list[Run] = [Run()]
     slow: bool = False
     """Long closed-loop run (marked slow in the test suite; still run)."""
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, name: str) -> str:
+        return check_file_name(name, "name")
 
     def world_config(self) -> WorldConfig:
         """The scenario's WorldConfig with its mission and LiDAR preset."""
@@ -356,10 +364,12 @@ def run_scenario(
     passed, verdict = evaluate_run(run, trace)
     trace["passed"], trace["verdict"] = passed, verdict
     if out is not None:
-        from offroad.mapping.atomic import atomic_write_bytes
+        from offroad.mapping.atomic import atomic_write_bytes, output_path
 
         out = Path(out)
         stem = f"{scenario.name}-{run.driver.name}"
+        gif_path = output_path(out, f"{stem}.gif", "scenario name")
+        json_path = output_path(out, f"{stem}.json", "scenario name")
         if record:
             import io
 
@@ -368,10 +378,10 @@ def run_scenario(
             frames.append(env.render())
             buf = io.BytesIO()
             iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
-            atomic_write_bytes(out / f"{stem}.gif", buf.getvalue())
+            atomic_write_bytes(gif_path, buf.getvalue())
         summary = {k: v for k, v in trace.items() if k != "poses"}
         summary["path_world"] = trace["poses"].round(3).tolist()
-        atomic_write_bytes(out / f"{stem}.json", json.dumps(summary, indent=2).encode())
+        atomic_write_bytes(json_path, json.dumps(summary, indent=2).encode())
     env.close()
     return trace
 

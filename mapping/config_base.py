@@ -125,6 +125,8 @@ def read_yaml(path: str | os.PathLike, what: str = "config") -> dict:
         data = yaml.safe_load(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: cannot read {what}: not UTF-8 text ({exc.reason})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: cannot read {what}: nested too deeply") from None
     except yaml.YAMLError as exc:
         where = getattr(exc, "problem_mark", None)
         at = f" at line {where.line + 1}, column {where.column + 1}" if where else ""
@@ -144,6 +146,8 @@ def validate_mapping(cls: type[BaseModel], data: Any, source: str, prefix: tuple
         return cls.model_validate(data)
     except ValidationError as exc:
         raise ValueError(f"{source}: {format_validation_error(exc, prefix)}") from None
+    except RecursionError:
+        raise ValueError(f"{source}: nested too deeply") from None
 
 
 def load_yaml(cls: type[BaseModel], path: str | os.PathLike, what: str | None = None):

@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 
 from offroad.mapping.grid import GridSpec
+from offroad.mapping.serial import Serialized, serialized
 from offroad.planning.costs import validate_cost_min
 from offroad.planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
 from offroad.planning.jps import jps_kernel
@@ -436,7 +437,7 @@ def _astar_uniform(cells, ny, start, goal, diag_step, corner_cutting, gpq):
     return 1, gpq[2 * goal], gpq[2 * goal + 1], expansions, _path_from_moves(cells, w, ny, goal)
 
 
-class AStarPlanner:
+class AStarPlanner(Serialized):
     """Optimal grid planner (A*) on a float costmap; a
     :class:`~offroad.planning.planner.GridPlanner` (``stats["planner"]`` is ``"astar"``).
 
@@ -477,6 +478,7 @@ class AStarPlanner:
         """Length of a diagonal step, cells."""
         return 1.0 if self.unit_diagonal else SQRT2
 
+    @serialized
     def plan(self, spec: GridSpec, cost: np.ndarray, start_world, goal_world) -> PlanResult:
         """Plan between two world points ``(x, y)`` (metres, world frame).
 
@@ -495,6 +497,7 @@ class AStarPlanner:
         goal = world_to_cell(spec, goal_world, "goal")
         return self._plan(spec, cost, lo, hi, passable, start, goal)
 
+    @serialized
     def plan_cells(self, spec: GridSpec, cost: np.ndarray, start_cell, goal_cell) -> PlanResult:
         """Plan between two grid cells ``(ix, iy)``; see :meth:`plan`."""
         cost, lo, hi, passable = self._prepare(cost, spec)
@@ -551,6 +554,7 @@ class AStarPlanner:
         hi_f = float(np.int64(hi).view(np.float64)) if hi >= 0 else -math.inf
         return arr, lo_f, hi_f, passable
 
+    @serialized
     def reset(self) -> None:
         """Nothing to forget: A* keeps only scratch buffers between queries."""
 

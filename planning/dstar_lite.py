@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from offroad.mapping.grid import GridSpec
+from offroad.mapping.serial import Serialized, serialized
 from offroad.planning.astar import SQRT2, AStarPlanner
 from offroad.planning.costs import validate_cost
 from offroad.planning.endpoints import cells_to_world, check_cell, resolve_endpoint, world_to_cell
@@ -588,7 +589,7 @@ def _extract_path(ce, w, g, start, goal, diag_step, cc):
 
 
 # ---------------------------------------------------------------- public class
-class DStarLite:
+class DStarLite(Serialized):
     """Incremental shortest paths to a fixed goal on a changing costmap.
 
     Args:
@@ -687,6 +688,7 @@ class DStarLite:
         return view
 
     # ------------------------------------------------------------ updates
+    @serialized
     def move_start(self, start_cell) -> None:
         """Move the robot to ``start_cell`` ``(ix, iy)``: ``km += h(last, start)``."""
         s = self._pad(check_cell(self.spec.shape, start_cell, "start"))
@@ -705,6 +707,7 @@ class DStarLite:
             self._last = s
             self._start = s
 
+    @serialized
     def update_costs(self, cells: np.ndarray, new_costs: np.ndarray) -> int:
         """Set the cost of ``cells`` ``[M, 2]`` to ``new_costs`` ``[M]`` (e.g. every cell
         one scan observed; those whose cost stays the same are skipped).
@@ -749,6 +752,7 @@ class DStarLite:
             return 0
         return self._apply(self._diff_buf[:count], self._diff_val[:count])
 
+    @serialized
     def update_cost_array(self, new_cost: np.ndarray) -> int:
         """Replace the whole cost array; only the cells that differ are processed.
 
@@ -805,10 +809,12 @@ class DStarLite:
         )
 
     # ------------------------------------------------------------ planning
+    @serialized
     def plan(self, start_world) -> PlanResult:
         """Shortest path from a world start ``(x, y[, yaw])`` to the goal."""
         return self._plan(world_to_cell(self.spec, start_world, "start"))
 
+    @serialized
     def plan_cell(self, start_cell) -> PlanResult:
         """Shortest path from start cell ``(ix, iy)`` to the goal."""
         return self._plan(check_cell(self.spec.shape, start_cell, "start"))
@@ -867,7 +873,7 @@ class DStarLite:
         )
 
 
-class DStarLitePlanner:
+class DStarLitePlanner(Serialized):
     """Incremental replanning as a :class:`~offroad.planning.planner.GridPlanner`: the
     first query on a grid geometry and goal is answered by A*, later ones by a D* Lite
     search that is repaired from the cost difference.
@@ -907,11 +913,13 @@ class DStarLitePlanner:
         """Metres."""
         return self._astar.snap_radius
 
+    @serialized
     def reset(self) -> None:
         """Drop the D* Lite search; the next query is answered by A*."""
         self._dstar: DStarLite | None = None
         self._key: tuple[GridSpec, tuple[int, int]] | None = None
 
+    @serialized
     def plan(self, spec: GridSpec, cost: np.ndarray, start_world, goal_world) -> PlanResult:
         """Plan between two world points ``(x, y)`` (metres); see :class:`AStarPlanner`."""
         world_to_cell(spec, start_world, "start")

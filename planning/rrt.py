@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from offroad.mapping.grid import GridSpec
+from offroad.mapping.serial import Serialized, serialized
 from offroad.planning.costs import validate_cost
 from offroad.planning.endpoints import resolve_endpoint, world_to_cell
 from offroad.planning.result import PlanResult
@@ -199,7 +200,7 @@ def _rrt_star(cost, start, goal, samples, step, goal_bias, goal_tol, gamma, w, r
     return True, path, best_total, n
 
 
-class RRTStarPlanner:
+class RRTStarPlanner(Serialized):
     """Sampling-based planner (RRT*) with the same interface and result as A*; a
     :class:`~offroad.planning.planner.GridPlanner` (``stats["planner"]`` is ``"rrt_star"``).
 
@@ -248,10 +249,12 @@ class RRTStarPlanner:
         self.seed = int(seed)
         self.reset()
 
+    @serialized
     def reset(self) -> None:
         """Restart the generator from the seed."""
         self._rng = np.random.default_rng(self.seed)
 
+    @serialized
     def plan(self, spec: GridSpec, cost: np.ndarray, start_world, goal_world) -> PlanResult:
         """Plan between world points ``(x, y)`` (metres); see :class:`AStarPlanner`."""
         cost = validate_cost(cost, spec)

@@ -3,9 +3,11 @@
 import hashlib
 import json
 import os
+import stat
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -187,3 +189,38 @@ def test_map_file_writes_are_atomic(tmp_path, monkeypatch):
     loaded = load_npz(path)
     assert hashlib.sha256(before).hexdigest() == hashlib.sha256(path.read_bytes()).hexdigest()
     assert loaded is not None
+
+
+# ---------------------------------------------------------------------- file permissions
+def test_written_files_get_plain_open_permissions(tmp_path):
+    old = os.umask(0o027)
+    try:
+        new = atomic_write_bytes(tmp_path / "new.bin", b"x")
+        assert stat.S_IMODE(new.stat().st_mode) == 0o640
+    finally:
+        os.umask(old)
+    replaced = tmp_path / "replaced.bin"
+    replaced.write_bytes(b"old")
+    replaced.chmod(0o604)
+    atomic_write_bytes(replaced, b"new")
+    assert stat.S_IMODE(replaced.stat().st_mode) == 0o604 and replaced.read_bytes() == b"new"
+
+
+def test_only_stale_temporaries_are_cleaned_up(tmp_path):
+    import socket
+
+    host = "".join(c if c.isalnum() or c == "-" else "_" for c in socket.gethostname())[:64]
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    dead = tmp_path / f".map.npz.{host}.{gone.pid}.abc123.tmp"
+    live = tmp_path / f".map.npz.{host}.{os.getpid()}.def456.tmp"
+    other_host = tmp_path / f".map.npz.elsewhere.{gone.pid}.ghi789.tmp"
+    old = tmp_path / ".map.npz.elsewhere.1.jkl012.tmp"
+    unrelated = tmp_path / ".other.npz.x.1.abc.tmp"
+    for p in (dead, live, other_host, old, unrelated):
+        p.write_bytes(b"partial")
+    two_days = time.time() - 2 * 24 * 3600
+    os.utime(old, (two_days, two_days))
+    atomic_write_bytes(tmp_path / "map.npz", b"data")
+    assert not dead.exists() and not old.exists()
+    assert live.exists() and other_host.exists() and unrelated.exists()

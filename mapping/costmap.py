@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from numba import njit
 from scipy import ndimage
 
 from offroad.mapping.atomic import atomic_write_bytes
-from offroad.mapping.config_base import read_yaml
+from offroad.mapping.config_base import read_yaml, short_repr
 from offroad.mapping.grid import GridSpec
 
 # Nav2 cost values (nav2_costmap_2d/cost_values.hpp).
@@ -347,6 +348,11 @@ def occupancy_to_pgm_pixels(state: np.ndarray) -> np.ndarray:
     return np.flipud(pix.T)
 
 
+MAX_PGM_PIXELS = 8192 * 8192
+"""Largest map image read, pixels (a 1.6 km square at 0.2 m)."""
+_PGM_HEADER_BYTES = 4096  # room for the magic, size, maxval and comment lines
+
+
 def save_map_server(
     path_yaml: str | os.PathLike,
     state: np.ndarray,
@@ -356,15 +362,24 @@ def save_map_server(
     """Write a ROS map_server map: a trinary PGM (P5) and its YAML.
 
     Args:
-        path_yaml: Output ``.yaml`` path; the image goes next to it as ``<stem>.pgm``.
+        path_yaml: Output ``.yaml`` (or ``.yml``) path; the image goes next to it as
+            ``<stem>.pgm``.
         state: ``[nx, ny]`` int8 occupancy state (-1 unknown, 0 free, 1 occupied).
         grid: 2D geometry of ``state``; ``origin`` becomes the YAML ``origin [x, y, yaw]``.
         yaw: Map yaw, radians.
+
+    Raises:
+        ValueError: for a path that does not end in ``.yaml``/``.yml`` (the YAML would
+            overwrite its own image), or a state that does not match ``grid``.
     """
     path_yaml = Path(path_yaml)
+    if path_yaml.suffix.lower() not in (".yaml", ".yml"):
+        raise ValueError(f"path_yaml must end in .yaml or .yml, got {str(path_yaml)!r}")
     st = np.asarray(state)
     if grid.ndim != 2 or st.shape != grid.shape:
         raise ValueError(f"state shape {st.shape} does not match grid shape {grid.shape}")
+    if not math.isfinite(float(yaw)):
+        raise ValueError(f"yaw must be finite, got {yaw!r}")
     pix = occupancy_to_pgm_pixels(st)
     rows, cols = pix.shape
     pgm = f"P5\n{cols} {rows}\n255\n".encode("ascii") + pix.tobytes()
@@ -382,83 +397,145 @@ def save_map_server(
     atomic_write_bytes(path_yaml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
 
 
-def _read_pgm(path: Path) -> np.ndarray:
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read image: {exc}") from exc
+def _pgm_header(head: bytes, path: Path) -> tuple[int, int, int, int]:
+    """``(cols, rows, maxval, offset of the pixels)`` from the start of a P5 file."""
+    if not (head[:2] == b"P5" and head[2:3].isspace()):
+        raise ValueError(f"{path}: not a binary PGM (its magic is not P5)")
     tokens: list[bytes] = []
     pos = 0
     while len(tokens) < 4:
-        while pos < len(raw) and raw[pos : pos + 1].isspace():
+        while pos < len(head) and head[pos : pos + 1].isspace():
             pos += 1
-        if pos < len(raw) and raw[pos : pos + 1] == b"#":
-            while pos < len(raw) and raw[pos : pos + 1] not in (b"\n", b"\r"):
+        if pos < len(head) and head[pos : pos + 1] == b"#":
+            while pos < len(head) and head[pos : pos + 1] not in (b"\n", b"\r"):
                 pos += 1
             continue
         start = pos
-        while pos < len(raw) and not raw[pos : pos + 1].isspace():
+        while pos < len(head) and not head[pos : pos + 1].isspace():
             pos += 1
-        if start == pos:
+        if start == pos or pos >= len(head):
             raise ValueError(f"{path}: truncated PGM header")
-        tokens.append(raw[start:pos])
+        tokens.append(head[start:pos])
     if tokens[0] != b"P5":
-        raise ValueError(f"{path}: not a binary PGM (magic {tokens[0]!r}, expected b'P5')")
+        raise ValueError(f"{path}: not a binary PGM (its magic is not P5)")
+    if not all(t.isdigit() and len(t) <= 9 for t in tokens[1:]):
+        raise ValueError(f"{path}: bad PGM header: width, height and maxval must be integers")
+    cols, rows, maxval = (int(t) for t in tokens[1:])
+    if cols <= 0 or rows <= 0:
+        raise ValueError(f"{path}: bad PGM size {cols} x {rows}")
+    if cols * rows > MAX_PGM_PIXELS:
+        raise ValueError(f"{path}: PGM of {cols} x {rows} pixels, at most {MAX_PGM_PIXELS}")
+    if not 0 < maxval < 65536:
+        raise ValueError(f"{path}: PGM maxval {maxval} is not in 1..65535")
+    return cols, rows, maxval, pos + 1  # one whitespace byte ends the header
+
+
+def _read_pgm(path: Path) -> tuple[np.ndarray, int]:
+    """Pixels ``[rows, cols]`` (uint8 or uint16) and maxval of a binary PGM (P5).
+
+    Only a regular file is opened, and only the pixels its header declares are read.
+    Errors name the file and never quote its content.
+    """
     try:
-        cols, rows, maxval = (int(t) for t in tokens[1:])
-    except ValueError as exc:
-        raise ValueError(f"{path}: bad PGM header {tokens!r}") from exc
-    if cols <= 0 or rows <= 0 or not 0 < maxval < 256:
-        raise ValueError(f"{path}: bad PGM size/maxval {cols}x{rows}, {maxval}")
-    pos += 1
-    data = raw[pos:]
-    if len(data) < rows * cols:
+        st = path.stat()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read image: {exc.strerror}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{path}: cannot read image: not a regular file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(_PGM_HEADER_BYTES)
+            cols, rows, maxval, offset = _pgm_header(head, path)
+            width = 1 if maxval < 256 else 2
+            need = rows * cols * width
+            if st.st_size - offset < need:
+                raise ValueError(
+                    f"{path}: truncated PGM pixel data ({max(st.st_size - offset, 0)} bytes, "
+                    f"expected {need})"
+                )
+            f.seek(offset)
+            data = f.read(need)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read image: {exc.strerror}") from None
+    if len(data) < need:
+        raise ValueError(f"{path}: truncated PGM pixel data ({len(data)} bytes, expected {need})")
+    dtype = np.uint8 if width == 1 else np.dtype(">u2")
+    pix = np.frombuffer(data, dtype=dtype).reshape(rows, cols)
+    if width == 2:
+        pix = pix.astype(np.uint16)
+    if int(pix.max(initial=0)) > maxval:
+        raise ValueError(f"{path}: PGM pixel values exceed maxval {maxval}")
+    return pix, maxval
+
+
+def _map_number(path: Path, meta: dict, key: str, lo=-math.inf, hi=math.inf) -> float:
+    value = meta[key]
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{path}: {key}: must be a number (got {short_repr(value)})") from None
+    if not (math.isfinite(x) and lo <= x <= hi):
         raise ValueError(
-            f"{path}: truncated PGM pixel data ({len(data)} bytes, expected {rows * cols})"
+            f"{path}: {key}: must be finite, in [{lo}, {hi}] (got {short_repr(value)})"
         )
-    return np.frombuffer(data[: rows * cols], dtype=np.uint8).reshape(rows, cols)
+    return x
 
 
 def load_map_server(path_yaml: str | os.PathLike) -> tuple[np.ndarray, GridSpec, float]:
     """Read a ROS map_server map (YAML + PGM) written by :func:`save_map_server` or ROS.
 
-    Pixels are thresholded like map_server's trinary mode: occupancy ``p = (255 - v) /
-    255`` (``v / 255`` with ``negate: 1``); ``p > occupied_thresh`` occupied, ``p <
-    free_thresh`` free, else unknown.
+    Pixels are thresholded like map_server's trinary mode, with the PGM's own maxval
+    ``m``: occupancy ``p = (m - v) / m`` (``v / m`` with ``negate: 1``); ``p >
+    occupied_thresh`` occupied, ``p < free_thresh`` free, else unknown. ``image`` is
+    resolved relative to the YAML file, as map_server does.
 
     Returns:
         ``(state [nx, ny] int8, grid, yaw)``.
 
     Raises:
-        ValueError: naming the file and the field for a missing or malformed entry.
+        ValueError: ``FILE: field: message (got value)`` for a missing or malformed entry
+            or image; never quoting the content of a file that is not a map.
     """
     path_yaml = Path(path_yaml)
     meta = read_yaml(path_yaml, "map YAML")
     for key in ("image", "resolution", "origin", "occupied_thresh", "free_thresh"):
         if key not in meta:
-            raise ValueError(f"{path_yaml}: missing field {key!r}")
-    try:
-        res = float(meta["resolution"])
-        origin = [float(v) for v in meta["origin"]]
-        occ_t = float(meta["occupied_thresh"])
-        free_t = float(meta["free_thresh"])
-        negate = int(meta.get("negate", 0))
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{path_yaml}: malformed numeric field: {exc}") from exc
-    if len(origin) != 3:
-        raise ValueError(f"{path_yaml}: field 'origin' must be [x, y, yaw], got {meta['origin']!r}")
+            raise ValueError(f"{path_yaml}: {key}: missing")
+    res = _map_number(path_yaml, meta, "resolution", lo=1e-6)
+    occ_t = _map_number(path_yaml, meta, "occupied_thresh", 0.0, 1.0)
+    free_t = _map_number(path_yaml, meta, "free_thresh", 0.0, 1.0)
+    if not free_t < occ_t:
+        raise ValueError(
+            f"{path_yaml}: free_thresh: must be below occupied_thresh ({occ_t}) (got {free_t})"
+        )
+    origin_in = meta["origin"]
+    if not isinstance(origin_in, (list, tuple)) or len(origin_in) != 3:
+        raise ValueError(f"{path_yaml}: origin: must be [x, y, yaw] (got {short_repr(origin_in)})")
+    origin = [
+        _map_number(path_yaml, {f"origin[{i}]": v}, f"origin[{i}]") for i, v in enumerate(origin_in)
+    ]
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1) or isinstance(negate, float):
+        raise ValueError(f"{path_yaml}: negate: must be 0 or 1 (got {short_repr(negate)})")
     mode = meta.get("mode", "trinary")
     if mode not in ("trinary", "scale", "raw"):
-        raise ValueError(f"{path_yaml}: field 'mode' must be trinary/scale/raw, got {mode!r}")
-    pix = _read_pgm(path_yaml.parent / str(meta["image"]))
+        raise ValueError(
+            f"{path_yaml}: mode: must be trinary, scale or raw (got {short_repr(mode)})"
+        )
+    image = meta["image"]
+    if not isinstance(image, str) or not image or "\0" in image:
+        raise ValueError(f"{path_yaml}: image: must be a file name (got {short_repr(image)})")
+    pix, maxval = _read_pgm(path_yaml.parent / image)
     img = pix.T[:, ::-1]  # back to [ix, iy] with iy growing upwards
     v = img.astype(np.float64)
-    p = v / 255.0 if negate else (255.0 - v) / 255.0
+    p = v / maxval if negate else (maxval - v) / maxval
     state = np.full(img.shape, -1, dtype=np.int8)
     state[p > occ_t] = 1
     state[p < free_t] = 0
     try:
         grid = GridSpec((origin[0], origin[1]), res, img.shape)
     except ValueError as exc:
-        raise ValueError(f"{path_yaml}: field 'resolution'/'origin': {exc}") from exc
+        raise ValueError(f"{path_yaml}: resolution/origin: {exc}") from None
     return state, grid, origin[2]

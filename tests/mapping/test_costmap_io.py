@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
 import yaml
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from offroad.mapping.costmap import (
@@ -191,3 +192,110 @@ def test_npz_round_trip_and_errors(tmp_path):
     with pytest.raises(ValueError, match="shape"):
         save_npz(path, GRID, {"bad": np.zeros((3, 3))})
     assert not list(tmp_path.glob("*.tmp"))
+
+
+# ---------------------------------------------------------------------- untrusted map files
+def _map_yaml(tmp_path, **fields):
+    meta = {
+        "image": "m.pgm",
+        "resolution": 0.5,
+        "origin": [0.0, 0.0, 0.0],
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+        **fields,
+    }
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(meta))
+    return path
+
+
+def test_pgm_maxval_is_honoured(tmp_path):
+    # maxval 100: 100 is white (free), 0 black (occupied), 50 grey (unknown)
+    (tmp_path / "m.pgm").write_bytes(b"P5\n3 1\n100\n" + bytes([100, 0, 50]))
+    state, grid, _ = load_map_server(_map_yaml(tmp_path))
+    assert state[:, 0].tolist() == [0, 1, -1] and grid.shape == (3, 1)
+    # 16-bit PGMs: two big-endian bytes per pixel
+    (tmp_path / "m.pgm").write_bytes(b"P5\n2 1\n1000\n" + (1000).to_bytes(2, "big") + bytes(2))
+    state, _, _ = load_map_server(_map_yaml(tmp_path))
+    assert state[:, 0].tolist() == [0, 1]
+
+
+def test_saving_to_a_pgm_name_never_overwrites_the_image(tmp_path):
+    state = np.zeros(GRID.shape, np.int8)
+    with pytest.raises(ValueError, match=r"\.yaml or \.yml"):
+        save_map_server(tmp_path / "x.pgm", state, GRID)
+    assert not (tmp_path / "x.pgm").exists()
+
+
+@pytest.mark.parametrize(
+    ("fields", "field"),
+    [
+        ({"free_thresh": 0.7}, "free_thresh"),
+        ({"occupied_thresh": 1.5}, "occupied_thresh"),
+        ({"free_thresh": float("nan")}, "free_thresh"),
+        ({"occupied_thresh": "high"}, "occupied_thresh"),
+        ({"origin": [0.0, float("inf"), 0.0]}, r"origin\[1\]"),
+        ({"origin": [0.0, 1.0]}, "origin"),
+        ({"origin": "here"}, "origin"),
+        ({"resolution": -1}, "resolution"),
+        ({"resolution": 1e400}, "resolution"),
+        ({"negate": 2}, "negate"),
+        ({"image": 5}, "image"),
+        ({"image": ["a"]}, "image"),
+        ({"mode": "fancy"}, "mode"),
+    ],
+)
+def test_map_yaml_fields_are_validated(tmp_path, fields, field):
+    (tmp_path / "m.pgm").write_bytes(b"P5\n1 1\n255\n\xff")
+    with pytest.raises(ValueError, match=rf"m\.yaml: {field}: "):
+        load_map_server(_map_yaml(tmp_path, **fields))
+
+
+def test_foreign_images_are_refused_without_quoting_them(tmp_path):
+    secret = tmp_path / "secret.txt"
+    secret.write_text("root:x:0:0:root:/root:/bin/bash\n")
+    with pytest.raises(ValueError) as info:
+        load_map_server(_map_yaml(tmp_path, image="secret.txt"))
+    assert "root:x" not in str(info.value) and "P5" in str(info.value)
+    fifo = tmp_path / "fifo.pgm"
+    os.mkfifo(fifo)  # reading it would block forever
+    with pytest.raises(ValueError, match="not a regular file"):
+        load_map_server(_map_yaml(tmp_path, image="fifo.pgm"))
+    with pytest.raises(ValueError, match="not a regular file"):
+        load_map_server(_map_yaml(tmp_path, image="."))
+    # a header that declares far more pixels than the file holds is not read
+    (tmp_path / "huge.pgm").write_bytes(b"P5\n8000 8000\n255\n" + bytes(10))
+    with pytest.raises(ValueError, match="truncated"):
+        load_map_server(_map_yaml(tmp_path, image="huge.pgm"))
+    (tmp_path / "wide.pgm").write_bytes(b"P5\n99999999 99999999\n255\n")
+    with pytest.raises(ValueError, match="at most"):
+        load_map_server(_map_yaml(tmp_path, image="wide.pgm"))
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    header=st.binary(max_size=40),
+    body=st.binary(max_size=64),
+    meta=st.dictionaries(
+        st.sampled_from(
+            ["image", "resolution", "origin", "occupied_thresh", "free_thresh", "negate", "mode"]
+        ),
+        st.one_of(
+            st.none(),
+            st.booleans(),
+            st.integers(),
+            st.floats(),
+            st.text(max_size=8),
+            st.lists(st.floats(), max_size=4),
+        ),
+    ),
+)
+def test_fuzzed_map_files_only_raise_value_errors(tmp_path, header, body, meta):
+    (tmp_path / "m.pgm").write_bytes(header + body)
+    path = _map_yaml(tmp_path, **meta)
+    try:
+        load_map_server(path)
+    except ValueError as exc:
+        assert str(tmp_path) in str(exc)

@@ -15,14 +15,17 @@ _EXPORTS = {
     "Costmap2D": "offroad.mapping.costmap",
     "ElevationMap": "offroad.mapping.elevation",
     "LogOddsModel": "offroad.mapping.occupancy",
+    "MapLayer": "offroad.mapping.layer",
     "Mapper": "offroad.mapping.mapper",
     "MapperConfig": "offroad.mapping.config",
     "MapperStats": "offroad.mapping.mapper",
     "OccupancyGrid2D": "offroad.mapping.occupancy",
+    "ScanContext": "offroad.mapping.layer",
     "SemanticGrid2D": "offroad.mapping.semantic",
     "TraversabilityMap": "offroad.mapping.traversability",
     "UpdateStats": "offroad.mapping.scan",
     "VoxelGrid3D": "offroad.mapping.occupancy",
+    "register_layer": "offroad.mapping.layer",
 }
 
 __all__ = ["GridSpec", *sorted(_EXPORTS)]

@@ -2,6 +2,8 @@
 
 Angles in the configuration are in degrees (``*_deg``) for readability; everything else
 is SI. Unknown keys are rejected and every value is range-checked; errors name the field.
+Besides the built-in sections, ``MapperConfig`` takes the section of every layer
+registered with :func:`offroad.mapping.layer.register_layer`.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from typing import Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic_core import InitErrorDetails
 
 from offroad.mapping.labels import (
     DEFAULT_COST,
@@ -22,6 +25,7 @@ from offroad.mapping.labels import (
     DEFAULT_TRAVERSABLE,
     NUM_LABELS,
 )
+from offroad.mapping.layer import layer_sections
 
 
 class _Section(BaseModel):
@@ -157,7 +161,14 @@ class CostmapConfig(_Section):
 
 
 class MapperConfig(_Section):
-    """All mapping layers. Label tables are indexed by label id (``num_labels`` entries)."""
+    """All mapping layers. Label tables are indexed by label id (``num_labels`` entries).
+
+    The sections of registered layers (:func:`offroad.mapping.layer.register_layer`) are
+    accepted besides the built-in ones, validated by their own model (defaults when
+    absent) and read like them (``cfg.<section>``); any other key is an error naming it.
+    """
+
+    model_config = ConfigDict(extra="allow")  # registered layer sections only, see below
 
     num_labels: int = Field(NUM_LABELS, ge=1, le=256)
     drop_labels: tuple[bool, ...] = DEFAULT_DROP
@@ -169,6 +180,36 @@ class MapperConfig(_Section):
     elevation: ElevationConfig = ElevationConfig()
     traversability: TraversabilityConfig = TraversabilityConfig()
     costmap: CostmapConfig = CostmapConfig()
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _layer_sections(cls, data, handler):
+        if not isinstance(data, dict):
+            return handler(data)
+        sections = layer_sections()
+        known, errors = {}, []
+        for key, value in data.items():
+            if key in cls.model_fields:
+                known[key] = value
+            elif key in sections:
+                try:
+                    known[key] = sections[key].model_validate(value)
+                except ValidationError as exc:
+                    errors += _line_errors(exc, (key,))
+            else:
+                errors.append(InitErrorDetails(type="extra_forbidden", loc=(key,), input=value))
+        for key, model in sections.items():
+            if key not in cls.model_fields and key not in known:
+                known[key] = model()
+        try:
+            out = handler(known)
+        except ValidationError as exc:
+            if not errors:
+                raise
+            errors = _line_errors(exc, ()) + errors
+        if errors:
+            raise ValidationError.from_exception_data(cls.__name__, errors)
+        return out
 
     @model_validator(mode="after")
     def _check(self) -> MapperConfig:
@@ -210,3 +251,14 @@ class MapperConfig(_Section):
                 for e in exc.errors()
             )
             raise ValueError(f"{path}: invalid mapper config: {fields}") from exc
+
+
+def _line_errors(exc: ValidationError, prefix: tuple) -> list[InitErrorDetails]:
+    """The errors of ``exc``, their locations under ``prefix``."""
+    out = []
+    for e in exc.errors(include_url=False):
+        d = InitErrorDetails(type=e["type"], loc=prefix + tuple(e["loc"]), input=e["input"])
+        if "ctx" in e:
+            d["ctx"] = e["ctx"]
+        out.append(d)
+    return out

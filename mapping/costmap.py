@@ -16,7 +16,9 @@ from numba import njit
 from scipy import ndimage
 
 from offroad.mapping.atomic import atomic_write_bytes
+from offroad.mapping.config import CostmapConfig
 from offroad.mapping.grid import GridSpec
+from offroad.mapping.layer import ScanContext, register_layer
 
 # Nav2 cost values (nav2_costmap_2d/cost_values.hpp).
 FREE_SPACE = 0
@@ -182,6 +184,7 @@ def _update_kernel(
             costmap[q] = b if b >= f else f
 
 
+@register_layer("costmap", section="costmap", config=CostmapConfig)
 class Costmap2D:
     """Nav2 costmap maintained incrementally from traversability.
 
@@ -199,7 +202,11 @@ class Costmap2D:
             circumscribed radius is 0.61 m.
         inflation_radius: Metres (Nav2 default 0.55).
         cost_scaling_factor: 1/metre (Nav2 default 10).
+        deferred: As a Mapper layer reading a deferred traversability layer: the cells
+            it changes are flagged and regraded when the costmap is read (:meth:`flush`).
     """
+
+    inputs = ("traversability",)
 
     def __init__(
         self,
@@ -207,6 +214,7 @@ class Costmap2D:
         inscribed_radius: float = 0.35,
         inflation_radius: float = 0.55,
         cost_scaling_factor: float = 10.0,
+        deferred: bool = False,
     ):
         if grid.ndim != 2:
             raise ValueError(f"grid must be 2D, got shape {grid.shape}")
@@ -244,6 +252,59 @@ class Costmap2D:
         self._off_j = np.ascontiguousarray(dj.ravel()[order], dtype=np.int64)
         self._off_cost = np.ascontiguousarray(cost[order], dtype=np.uint8)
         self._mark = np.zeros(grid.size, dtype=np.bool_)
+        self.deferred = bool(deferred)
+        # deferred: cells to regrade when read, and whether there is any
+        self._stale = np.zeros(grid.size if self.deferred else 0, dtype=np.bool_)
+        self._dirty = False
+
+    @classmethod
+    def from_config(cls, section: CostmapConfig, cfg, grid2d: GridSpec):
+        """The layer of ``MapperConfig.costmap`` (None when disabled), deferred with the
+        traversability."""
+        if not section.enabled:
+            return None
+        return cls(
+            grid2d,
+            section.inscribed_radius,
+            section.inflation_radius,
+            section.cost_scaling_factor,
+            deferred=cfg.traversability.deferred,
+        )
+
+    # ------------------------------------------------------------------ layer
+    def integrate(self, ctx: ScanContext) -> None:
+        """Regrade the cells whose traversability changed (deferred: flag them)."""
+        changed = ctx.changed("traversability")
+        if changed is None:
+            return None
+        if self.deferred:
+            if changed.size:
+                self._stale[changed] = True  # regraded when the costmap is read
+                self._dirty = True
+            return None
+        tr = ctx.outputs("traversability")
+        self.update(changed, tr["cost"], tr["lethal"], tr["unknown"])
+        return None
+
+    def flush(self, ctx: ScanContext, window=None, box=None) -> None:
+        """Regrade every flagged cell (deferred layer; windows are not used)."""
+        if not self._dirty:
+            return None
+        changed = np.flatnonzero(self._stale)
+        self._stale[changed] = False
+        self._dirty = False
+        tr = ctx.outputs("traversability")
+        self.update(changed, tr["cost"], tr["lethal"], tr["unknown"])
+        return None
+
+    @property
+    def pending(self) -> int:
+        """Cells flagged and not yet regraded (deferred layer)."""
+        return int(np.count_nonzero(self._stale)) if self._dirty else 0
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """``costmap``: see :attr:`costmap`."""
+        return {"costmap": self.costmap}
 
     @property
     def costmap(self) -> np.ndarray:
@@ -280,11 +341,17 @@ class Costmap2D:
         self._base[:] = NO_INFORMATION
         self._inflation[:] = 0
         self._costmap[:] = NO_INFORMATION
+        self._stale[:] = False
+        self._dirty = False
 
     @property
     def nbytes(self) -> int:
+        """Bytes held by the costmap arrays (with the regrade flags when deferred)."""
         return int(
-            self._base.nbytes + self._inflation.nbytes + self._costmap.nbytes + self._mark.nbytes
+            sum(
+                a.nbytes
+                for a in (self._base, self._inflation, self._costmap, self._mark, self._stale)
+            )
         )
 
 

@@ -27,7 +27,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from offroad.mapping.config import ElevationConfig
 from offroad.mapping.grid import GridSpec
+from offroad.mapping.layer import ScanContext, register_layer
 from offroad.mapping.scan import finite_row
 
 #: Returns higher or lower than this (metres, world z) are not fused.
@@ -118,8 +120,12 @@ def _fuse_kernel(
     return touched[:n_changed].copy(), n_fused, -1
 
 
+@register_layer("elevation", section="elevation", config=ElevationConfig)
 class ElevationMap:
     """World-fixed 2.5D elevation map on a 2D :class:`GridSpec`.
+
+    As a Mapper layer it fuses the scan's supporting-surface returns
+    (:attr:`offroad.mapping.layer.ScanReturns.elevation_points`).
 
     Args:
         grid: 2D grid geometry (world frame).
@@ -132,6 +138,8 @@ class ElevationMap:
             it last counted as changed (or when it first gains data), metres; moves
             below it cannot add up unseen.
     """
+
+    needs_ground = True
 
     def __init__(
         self,
@@ -169,6 +177,37 @@ class ElevationMap:
         self._stamp = np.zeros(n, dtype=np.uint32)
         self._reported = np.full(n, np.nan)  # the mean when the cell was last reported
         self._scan_id = 0
+
+    @classmethod
+    def from_config(cls, section: ElevationConfig, cfg, grid2d: GridSpec):
+        """The layer of ``MapperConfig.elevation`` (None when disabled)."""
+        if not section.enabled:
+            return None
+        return cls(
+            grid2d,
+            section.sigma0,
+            section.sigma_per_metre,
+            section.mahalanobis_threshold,
+            section.multi_height_noise,
+            section.change_epsilon,
+        )
+
+    def integrate(self, ctx: ScanContext) -> np.ndarray:
+        """Fuse the scan's supporting-surface returns; returns the changed cells (see
+        :meth:`insert`)."""
+        points = ctx.returns.elevation_points
+        ctx.stats.elevation_points = int(points.shape[0])
+        return self.insert(points, ctx.scan.origin_world)
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """``mean``, ``variance``, ``min``, ``max``, ``count`` (see the properties)."""
+        return {
+            "mean": self.mean,
+            "variance": self.variance,
+            "min": self.min,
+            "max": self.max,
+            "count": self.count,
+        }
 
     def insert(self, points_world: np.ndarray, origin_world: np.ndarray) -> np.ndarray:
         """Fuse height measurements.

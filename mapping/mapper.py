@@ -3,23 +3,26 @@
 Per scan (:meth:`Mapper.update`):
 
 1. validate the scan, drop NaN/inf rows and rows whose label is in the drop table;
-2. 3D voxels: scroll the robot-centric window to the robot, insert the scan (with
-   ``threads=2``, on a second thread while steps 3-8 run; its result is in before
-   :meth:`Mapper.update` returns);
-3. ground segmentation: height of each return above the local ground;
-4. 2D occupancy: obstacle returns occupied, ground returns free, beams free only where
-   they run through the free band near the ground (see :mod:`offroad.mapping.occupancy`);
-5. elevation: fuse the supporting-surface returns (no vegetation, nothing overhead);
-6. 2D semantics: majority label per cell;
-7. traversability: recompute the cells whose inputs changed (around elevation changes,
-   the cell itself for occupancy and label changes);
-8. costmap: regrade and re-inflate the changed cells.
+2. concurrent layers (the 3D voxels: scroll the robot-centric window to the robot, insert
+   the scan): with ``threads=2`` on a second thread while steps 3-4 run (their results
+   are in before :meth:`Mapper.update` returns), else first;
+3. if a layer needs it, ground segmentation (height of each return above the local
+   ground) and the split of the returns (supporting surface for the elevation, labelled
+   and not overhead for the semantics);
+4. every other layer, each after the layers it reads (see :mod:`offroad.mapping.layer`).
+   The built-in ones, in that order: elevation (fuse the supporting-surface returns),
+   2D occupancy (obstacle returns occupied, ground returns free, beams free only where
+   they run through the free band near the ground, see :mod:`offroad.mapping.occupancy`),
+   2D semantics (majority label per cell), traversability (recompute the cells whose
+   inputs changed: around elevation changes, the cell itself for occupancy and label
+   changes), costmap (regrade and re-inflate the changed cells).
 
-With deferred traversability (``traversability.deferred``) steps 7 and 8 only flag the
-cells; they are computed when read (the whole map, or the cells a window or an oriented
-square reaches), from the inputs current then: the values eager updates give
-(bit-identical when the elevation's ``change_epsilon`` is 0; with it, eager cells may
-lag up to that much height behind, deferred ones are computed from the latest).
+With deferred traversability (``traversability.deferred``) the traversability layer only
+flags the cells and the costmap is not updated per scan; they are computed when read
+(the whole map, or the cells a window or an oriented square reaches), from the inputs
+current then: the values eager updates give (bit-identical when the elevation's
+``change_epsilon`` is 0; with it, eager cells may lag up to that much height behind,
+deferred ones are computed from the latest).
 
 All 2D layers share one world-fixed :class:`GridSpec` given by the user.
 """
@@ -28,22 +31,28 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 from numba import njit
 
 from offroad.mapping.config import MapperConfig
-from offroad.mapping.costmap import Costmap2D
-from offroad.mapping.elevation import ElevationMap
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.ground import OVERHEAD, segment_ground
 from offroad.mapping.labels import as_lut
-from offroad.mapping.occupancy import LogOddsModel, OccupancyGrid2D, VoxelGrid3D
+from offroad.mapping.layer import (
+    LayerNode,
+    MapLayer,
+    ScanContext,
+    ScanReturns,
+    build_layers,
+    is_registered,
+    order_layers,
+)
 from offroad.mapping.scan import UpdateStats, validate_scan
-from offroad.mapping.semantic import SemanticGrid2D
-from offroad.mapping.traversability import TraversabilityMap
 
 
 @njit(cache=True, nogil=True)
@@ -106,70 +115,6 @@ def _select_returns(
     return elev[:ne], sem[:ns], sem_lab[:ns], counts
 
 
-@njit(cache=True, nogil=True)
-def _pend_add(cells, bit, mark):
-    """Flag ``cells`` pending (``mark |= bit``); returns how many were not pending."""
-    fresh = 0
-    for q in range(cells.shape[0]):
-        k = cells[q]
-        if mark[k] == 0:
-            fresh += 1
-        mark[k] |= bit
-    return fresh
-
-
-@njit(cache=True, nogil=True)
-def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd, box):
-    """Take the pending cells that reach cells ``[i0, i1) x [j0, j1)``: elevation changes
-    (bit 1) within ``rd`` cells of it, occupancy/label changes (bit 2) in it; their bits
-    are cleared. Returns ``(elevation cells, other cells, cells no longer pending)``.
-
-    ``box`` (empty: unused) narrows the window to an oriented square, ``(x0, y0, res,
-    cx, cy, cos, sin, reach_elevation, reach_other)``: a cell qualifies only if its
-    centre (grid origin ``x0, y0``, cell size ``res``) lies within the reach (metres,
-    per axis of the square's frame) of the square's centre ``cx, cy``.
-    """
-    a0 = max(i0 - rd, 0)
-    a1 = min(i1 + rd, nx)
-    b0 = max(j0 - rd, 0)
-    b1 = min(j1 + rd, ny)
-    n = (a1 - a0) * (b1 - b0) if a1 > a0 and b1 > b0 else 0
-    elev = np.empty(n, np.int64)
-    other = np.empty(n, np.int64)
-    ne = 0
-    no = 0
-    cleared = 0
-    oriented = box.shape[0] > 0
-    for i in range(a0, a1):
-        inner_i = i0 <= i < i1
-        for j in range(b0, b1):
-            k = i * ny + j
-            m = mark[k]
-            if m == 0:
-                continue
-            near_e = True
-            near_o = inner_i and j0 <= j < j1
-            if oriented:
-                dx = box[0] + (i + 0.5) * box[2] - box[3]
-                dy = box[1] + (j + 0.5) * box[2] - box[4]
-                f = abs(box[5] * dx + box[6] * dy)
-                lt = abs(box[5] * dy - box[6] * dx)
-                near_e = f <= box[7] and lt <= box[7]
-                near_o = near_o and f <= box[8] and lt <= box[8]
-            if m & 1 and near_e:
-                elev[ne] = k
-                ne += 1
-                m &= ~np.uint8(1)
-            if m & 2 and near_o:
-                other[no] = k
-                no += 1
-                m &= ~np.uint8(2)
-            mark[k] = m
-            if m == 0:
-                cleared += 1
-    return elev[:ne], other[:no], cleared
-
-
 @dataclass
 class MapperStats:
     """What one :meth:`Mapper.update` did.
@@ -197,38 +142,39 @@ class MapperStats:
 
 
 class Mapper:
-    """Holds every mapping layer and updates them from one scan.
+    """Holds the mapping layers and updates them from one scan.
 
-    Build it with :meth:`from_config`; layers that are switched off are ``None``.
+    Build it with :meth:`from_config`. Each layer is an attribute by its name
+    (``mapper.occupancy2d``, ``mapper.voxels``, ``mapper.elevation``,
+    ``mapper.semantics2d``, ``mapper.traversability``; None for a registered layer that
+    is switched off) and an entry of :attr:`layers`; deferred layers read as attributes
+    (or through :meth:`layer`) are computed first.
 
     Args:
-        grid2d: World-fixed 2D grid shared by occupancy, elevation, traversability and
-            the costmap.
-        occupancy2d, voxels, elevation, traversability, costmap, semantics2d: The layers
-            (or None).
+        grid2d: World-fixed 2D grid shared by every 2D layer.
+        layers: Layer name -> layer (:class:`offroad.mapping.layer.MapLayer`; None
+            entries are left out), updated in the order their declared inputs give.
         num_labels: Size of the label tables.
         drop_labels: label -> drop the return (e.g. self-hits).
         surface_labels: label -> return is fused into the elevation map.
         exclude_overhead: Keep returns above the clearance out of the elevation map.
-        ground_params: Ground segmentation parameters, used when the 2D occupancy layer
-            is off (otherwise its own are used).
-        max_range, min_range: Range limits, metres.
-        threads: 1, or 2 to update the voxel layer on a second thread, concurrently
-            with the 2D layers (same results either way).
-        deferred_traversability: Compute traversability and the costmap when read (see
-            :attr:`traversability`, :meth:`traversability_window`, :meth:`costmap`)
-            instead of at every scan (see the module docstring).
+        ground_params: Ground segmentation parameters (``cell_size``, metres;
+            ``max_ground_slope``, radians; ``obstacle_height``, ``clearance_height``,
+            metres), for every layer that reads the ground classes.
+        max_range, min_range: Range limits of the returns split for the layers, metres.
+        threads: 1, or 2 to update the concurrent layers (the voxels) on a second thread,
+            beside the other layers (same results either way).
+
+    Raises:
+        ValueError: for a bad grid or thread count, or layers that cannot be ordered
+            (see :func:`offroad.mapping.layer.order_layers`).
     """
 
     def __init__(
         self,
         grid2d: GridSpec,
-        occupancy2d: OccupancyGrid2D | None,
-        voxels: VoxelGrid3D | None,
-        elevation: ElevationMap | None,
-        traversability: TraversabilityMap | None,
-        costmap: Costmap2D | None,
-        semantics2d: SemanticGrid2D | None,
+        layers: Mapping[str, MapLayer | None],
+        *,
         num_labels: int,
         drop_labels: np.ndarray,
         surface_labels: np.ndarray,
@@ -237,23 +183,22 @@ class Mapper:
         max_range: float,
         min_range: float,
         threads: int = 1,
-        deferred_traversability: bool = False,
     ):
         if threads not in (1, 2):
             raise ValueError(f"threads must be 1 or 2, got {threads!r}")
         if grid2d.ndim != 2:
             raise ValueError(f"grid2d must be 2D, got shape {grid2d.shape}")
-        if traversability is not None and elevation is None:
-            raise ValueError("traversability needs an elevation layer")
-        if costmap is not None and traversability is None:
-            raise ValueError("costmap needs a traversability layer")
+        nodes = order_layers({k: v for k, v in layers.items() if v is not None})
         self.grid2d = grid2d
-        self.occupancy2d = occupancy2d
-        self.voxels = voxels
-        self.elevation = elevation
-        self._trav = traversability
-        self._costmap = costmap
-        self.semantics2d = semantics2d
+        self._nodes = {n.name: n for n in nodes}
+        self._layers = {n.name: n.layer for n in nodes}
+        self._concurrent = tuple(n for n in nodes if n.concurrent)
+        self._per_scan = tuple(n for n in nodes if n.per_scan and not n.concurrent)
+        self._needs_ground = any(n.needs_ground for n in self._per_scan)
+        # the deferred layers that scans feed (flush()), and per layer the deferred
+        # layers to compute before it is read (those it reads, directly or not, and itself)
+        self._scan_fed = tuple(n for n in nodes if n.deferred and n.per_scan)
+        self._read_chain = {n.name: self._upstream_deferred(n.name) for n in nodes}
         self.num_labels = int(num_labels)
         self.drop_labels = as_lut(drop_labels, "drop_labels", bool, self.num_labels)
         self.drop_labels.flags.writeable = False
@@ -263,94 +208,116 @@ class Mapper:
         self.ground_params = dict(ground_params)
         self.max_range = float(max_range)
         self.min_range = float(min_range)
-        self._occ_prev = np.full(grid2d.size, -1, dtype=np.int8)
         self._no_labels = np.zeros(0, np.int64)
         self.threads = int(threads)
         self._pool: ThreadPoolExecutor | None = None
-        self.deferred_traversability = bool(deferred_traversability) and traversability is not None
-        # deferred traversability: cells whose inputs changed since they were computed
-        # (mark bit 1: elevation, bit 2: occupancy or label), and costmap cells to regrade
-        self._pend_mark = np.zeros(grid2d.size if self.deferred_traversability else 0, np.uint8)
-        self._pend_count = 0  # cells with a pending bit
-        self._costmap_stale = np.zeros(grid2d.size if self.deferred_traversability else 0, bool)
-        self._costmap_dirty = False
+
+    def _upstream_deferred(self, name: str) -> tuple[LayerNode, ...]:
+        seen = set()
+        stack = [name]
+        while stack:
+            n = stack.pop()
+            if n not in seen:
+                seen.add(n)
+                stack.extend(self._nodes[n].reads)
+        return tuple(n for n in self._nodes.values() if n.name in seen and n.deferred)
+
+    # ------------------------------------------------------------------ layers
+    @property
+    def layers(self) -> Mapping[str, MapLayer]:
+        """Layer name -> layer, in update order (read-only; deferred layers as they are,
+        possibly behind: read those through :meth:`layer`)."""
+        return MappingProxyType(self._layers)
+
+    def layer(self, name: str) -> MapLayer:
+        """The layer ``name``, current (the deferred layers it reads, and itself, are
+        computed first).
+
+        Raises:
+            KeyError: if this Mapper has no such layer.
+        """
+        if name not in self._layers:
+            raise KeyError(f"this Mapper has no layer {name!r} (layers: {list(self._layers)})")
+        self._bring_current(name)
+        return self._layers[name]
+
+    def __getattr__(self, name: str):
+        # only called for names that are not attributes: the layers, by name
+        if name.startswith("_"):
+            raise AttributeError(name)
+        layers = self.__dict__.get("_layers")
+        if layers is not None and name in layers:
+            return self.layer(name)
+        if layers is not None and is_registered(name):
+            return None  # a registered layer that this Mapper does not have
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute or layer {name!r}")
+
+    def is_deferred(self, name: str) -> bool:
+        """Whether layer ``name`` is computed when read (False if absent)."""
+        node = self._nodes.get(name)
+        return node is not None and node.deferred
+
+    def pending(self, name: str) -> int:
+        """Cells of layer ``name`` waiting to be computed (0 unless it is deferred)."""
+        node = self._nodes.get(name)
+        return int(getattr(node.layer, "pending", 0)) if node is not None and node.deferred else 0
 
     @property
-    def traversability(self) -> TraversabilityMap | None:
-        """The traversability layer (None if disabled); with deferred traversability,
-        every pending change is computed first."""
-        if self.deferred_traversability:
-            self.flush()
-        return self._trav
+    def deferred_traversability(self) -> bool:
+        """Whether the traversability layer (and so the costmap) is computed when read."""
+        return self.is_deferred("traversability")
 
-    def traversability_window(self, i0: int, i1: int, j0: int, j1: int) -> TraversabilityMap:
+    def traversability_window(self, i0: int, i1: int, j0: int, j1: int):
         """The traversability layer, current on cells ``[i0, i1) x [j0, j1)`` of
         :attr:`grid2d` (with deferred traversability, cells outside may lag behind)."""
-        if self._trav is None:
-            raise RuntimeError("the traversability layer is disabled in this Mapper")
-        if self.deferred_traversability:
-            self.flush((i0, i1, j0, j1))
-        return self._trav
+        tr = self._require("traversability")
+        self._bring_current("traversability", (i0, i1, j0, j1))
+        return tr
 
-    def traversability_near(self, center_xy, yaw: float, half_size: float) -> TraversabilityMap:
+    def traversability_near(self, center_xy, yaw: float, half_size: float):
         """The traversability layer, current on the cells under a square of half-size
         ``half_size`` (metres) centred at world ``center_xy`` and turned by ``yaw``
         (radians); with deferred traversability, cells farther away may lag behind."""
-        if self._trav is None:
-            raise RuntimeError("the traversability layer is disabled in this Mapper")
-        if not self.deferred_traversability:
-            return self._trav
-        g = self.grid2d
-        c, s = math.cos(yaw), math.sin(yaw)
-        # the square's bounding box, and how far a qualifying cell centre may lie: a cell
-        # under the square is within half a cell diagonal of it; one whose elevation
-        # reaches such a cell, within (rd + 1/2) cell diagonals
-        rd = max(self._trav.slope_radius_cells, self._trav.step_radius_cells)
-        diag = g.resolution * math.sqrt(2.0)
-        reach_o = half_size + 0.5 * diag
-        reach_e = half_size + (rd + 0.5) * diag
-        half_box = reach_o * (abs(c) + abs(s))
-        window = []
-        for a in (0, 1):
-            lo = math.floor((float(center_xy[a]) - half_box - g.origin[a]) / g.resolution)
-            hi = math.floor((float(center_xy[a]) + half_box - g.origin[a]) / g.resolution) + 1
-            window += [min(max(lo, 0), g.shape[a]), min(max(hi, 0), g.shape[a])]
-        box = np.array(
-            [g.origin[0], g.origin[1], g.resolution, *center_xy[:2], c, s, reach_e, reach_o],
-            dtype=np.float64,
-        )
-        self.flush((window[0], window[1], window[2], window[3]), box)
-        return self._trav
+        tr = self._require("traversability")
+        if not self.is_deferred("traversability"):
+            return tr
+        window, box = tr.near_window(center_xy, yaw, half_size)
+        self._bring_current("traversability", window, box)
+        return tr
+
+    def _require(self, name: str) -> MapLayer:
+        if name not in self._layers:
+            raise RuntimeError(f"the {name} layer is disabled in this Mapper")
+        return self._layers[name]
 
     def flush(self, window: tuple[int, int, int, int] | None = None, box=None) -> None:
-        """Compute the pending traversability changes (all, or those that reach the cell
-        window ``(i0, i1, j0, j1)``, narrowed by an oriented ``box`` as in
-        :meth:`traversability_near`); a no-op unless traversability is deferred."""
-        if not self.deferred_traversability or self._pend_count == 0:
-            return
-        nx, ny = self.grid2d.shape
-        i0, i1, j0, j1 = (0, nx, 0, ny) if window is None else (int(v) for v in window)
-        tr = self._trav
-        rd = max(tr.slope_radius_cells, tr.step_radius_cells)
-        box = np.zeros(0) if box is None else box
-        elev, other, cleared = _pend_take(self._pend_mark, nx, ny, i0, i1, j0, j1, rd, box)
-        self._pend_count -= cleared
-        if elev.size == 0 and other.size == 0:
-            return
-        changed = self._compute_traversability(elev, other)
-        if self._costmap is not None and changed.size:
-            self._costmap_stale[changed] = True  # regraded when the costmap is read
-            self._costmap_dirty = True
+        """Compute the pending changes of the deferred layers that scans feed (the
+        traversability): all, or those that reach the cell window ``(i0, i1, j0, j1)``,
+        narrowed by an oriented ``box`` as in :meth:`traversability_near`. The layers that
+        read them (the costmap) take the changes as pending, computed when read. A no-op
+        without deferred layers."""
+        for node in self._scan_fed:
+            self._flush(node, window, box)
 
-    def _compute_traversability(self, cells: np.ndarray, other: np.ndarray | None):
-        return self._trav.update(
-            cells,
-            self.elevation.mean,
-            self.elevation.count,
-            None if self.occupancy2d is None else self._occ_prev.reshape(self.grid2d.shape),
-            None if self.semantics2d is None else self.semantics2d.label,
-            touched_cells=other,
-        )
+    def _bring_current(self, name: str, window=None, box=None) -> None:
+        for node in self._read_chain[name]:
+            # windows narrow the layers that scans feed; the others are computed whole
+            if node.per_scan:
+                self._flush(node, window, box)
+            else:
+                self._flush(node, None, None)
+
+    def _flush(self, node: LayerNode, window, box) -> None:
+        """Compute ``node``'s pending cells and pass the changed ones to its readers."""
+        ctx = ScanContext(None, None, None, self._layers)
+        ctx._reader = node
+        changed = node.layer.flush(ctx, window, box)
+        if changed is None or not node.readers:
+            return
+        ctx._changed[node.name] = changed
+        for name in node.readers:  # deferred too: they flag the cells
+            ctx._reader = self._nodes[name]
+            self._layers[name].integrate(ctx)
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -363,99 +330,27 @@ class Mapper:
             self._pool.shutdown(wait=True)
             self._pool = None
 
-    def _insert_voxels(self, scan, pose) -> tuple[UpdateStats, float]:
-        t = time.perf_counter()
-        stats = self.voxels.insert_scan(scan, scan.origin_world, center_world=pose[:3])
-        return stats, time.perf_counter() - t
-
     # ------------------------------------------------------------------ factory
     @classmethod
-    def from_config(cls, cfg: MapperConfig, grid2d: GridSpec) -> Mapper:
-        """Build every enabled layer from the configuration sections."""
+    def from_config(
+        cls,
+        cfg: MapperConfig,
+        grid2d: GridSpec,
+        layers: Mapping[str, MapLayer | None] | None = None,
+    ) -> Mapper:
+        """Build every registered layer that ``cfg`` enables (or take ``layers``; ``cfg``
+        then sets the scan handling only: labels, ground segmentation, range limits)."""
         occ = cfg.occupancy
-        model = LogOddsModel(
-            occ.p_hit, occ.p_miss, occ.clamp_min, occ.clamp_max, occ.occupied_threshold
-        )
+        el = cfg.elevation
         ground = {
             "cell_size": occ.ground_cell_size,
             "max_ground_slope": math.radians(occ.max_ground_slope_deg),
             "obstacle_height": occ.obstacle_height,
             "clearance_height": occ.clearance_height,
         }
-        occupancy2d = None
-        if occ.enabled:
-            occupancy2d = OccupancyGrid2D(
-                grid2d,
-                model,
-                max_range=occ.max_range,
-                min_range=occ.min_range,
-                ground_cell_size=occ.ground_cell_size,
-                max_ground_slope=ground["max_ground_slope"],
-                obstacle_height=occ.obstacle_height,
-                clearance_height=occ.clearance_height,
-                discretize=occ.discretize,
-                clearing=occ.clearing,
-                free_height=occ.free_height,
-                base_height=occ.base_height,
-            )
-        vox = cfg.voxels
-        voxels = None
-        if vox.enabled:
-            voxels = VoxelGrid3D(
-                resolution=vox.resolution,
-                shape=vox.shape,
-                z_below=vox.z_below,
-                model=model,
-                max_range=occ.max_range,
-                min_range=occ.min_range,
-                num_labels=cfg.num_labels,
-                discretize=vox.discretize,
-                traversable=vox.traversable,
-                scroll_threshold=vox.scroll_threshold,
-            )
-        el = cfg.elevation
-        elevation = None
-        if el.enabled:
-            elevation = ElevationMap(
-                grid2d,
-                el.sigma0,
-                el.sigma_per_metre,
-                el.mahalanobis_threshold,
-                el.multi_height_noise,
-                el.change_epsilon,
-            )
-        tr = cfg.traversability
-        traversability = None
-        semantics2d = None
-        if tr.enabled:
-            traversability = TraversabilityMap(
-                grid2d,
-                slope_window_radius=tr.slope_window_radius,
-                step_window_radius=tr.step_window_radius,
-                slope_critical=math.radians(tr.slope_critical_deg),
-                step_critical=tr.step_critical,
-                roughness_critical=tr.roughness_critical,
-                weights=tr.weights,
-                min_cells=tr.min_cells,
-                semantic_cost=tr.semantic_cost,
-                semantic_lethal=tr.semantic_lethal,
-                semantic_passable=tr.semantic_passable,
-            )
-            semantics2d = SemanticGrid2D(grid2d, cfg.num_labels)
-        cm = cfg.costmap
-        costmap = None
-        if cm.enabled:
-            costmap = Costmap2D(
-                grid2d, cm.inscribed_radius, cm.inflation_radius, cm.cost_scaling_factor
-            )
         return cls(
             grid2d,
-            occupancy2d,
-            voxels,
-            elevation,
-            traversability,
-            costmap,
-            semantics2d,
+            build_layers(cfg, grid2d) if layers is None else layers,
             num_labels=cfg.num_labels,
             drop_labels=cfg.drop_labels,
             surface_labels=el.surface_labels,
@@ -464,7 +359,6 @@ class Mapper:
             max_range=occ.max_range,
             min_range=occ.min_range,
             threads=cfg.threads,
-            deferred_traversability=tr.deferred,
         )
 
     # ------------------------------------------------------------------ update
@@ -476,7 +370,7 @@ class Mapper:
         hit: np.ndarray | None = None,
         robot_pose: np.ndarray | None = None,
     ) -> MapperStats:
-        """Update every enabled layer from one scan.
+        """Update every layer from one scan.
 
         Args:
             points_world: ``[N, 3]`` endpoints, metres, world frame.
@@ -515,31 +409,43 @@ class Mapper:
                 scan = scan.select(~drop)
         timings["validate"] = time.perf_counter() - t
 
-        if self.voxels is None:
-            self._update_2d(scan, pose, stats, timings)
-        elif self.threads == 1 or (self.occupancy2d is None and self.elevation is None):
-            stats.voxels, timings["voxels"] = self._insert_voxels(scan, pose)
-            self._update_2d(scan, pose, stats, timings)
+        ctx = ScanContext(scan, pose, stats, self._layers)
+        if not self._concurrent:
+            self._update_layers(ctx, timings)
+        elif self.threads == 1 or not self._per_scan:
+            timings.update(self._integrate_concurrent(ctx))
+            self._update_layers(ctx, timings)
         else:
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(1, thread_name_prefix="mapper-voxels")
-            job = self._pool.submit(self._insert_voxels, scan, pose)
+            job = self._pool.submit(
+                self._integrate_concurrent, ScanContext(scan, pose, stats, self._layers)
+            )
             try:
-                self._update_2d(scan, pose, stats, timings)
+                self._update_layers(ctx, timings)
             finally:
-                stats.voxels, timings["voxels"] = job.result()
+                timings.update(job.result())
         stats.timings_s = timings
         return stats
 
-    def _update_2d(self, scan, pose, stats: MapperStats, timings: dict[str, float]) -> None:
-        """Steps 3-8 of :meth:`update` (every 2D layer), filling ``stats``/``timings``."""
-        if self.occupancy2d is None and self.elevation is None:
-            return
+    def _integrate_concurrent(self, ctx: ScanContext) -> dict[str, float]:
+        """Step 2 of :meth:`update`; returns the timings."""
+        timings = {}
+        for node in self._concurrent:
+            t = time.perf_counter()
+            ctx._reader = node
+            node.layer.integrate(ctx)
+            timings[node.name] = time.perf_counter() - t
+        return timings
 
-        t = time.perf_counter()
-        if self.occupancy2d is not None:
-            classes, heights = self.occupancy2d.classify(scan)
-        else:
+    def _update_layers(self, ctx: ScanContext, timings: dict[str, float]) -> None:
+        """Steps 3-4 of :meth:`update`, filling ``ctx.stats``/``timings``."""
+        if not self._per_scan:
+            return
+        scan = ctx.scan
+        has_labels = scan.labels is not None
+        if self._needs_ground:
+            t = time.perf_counter()
             gp = self.ground_params
             classes, heights = segment_ground(
                 scan.points_world,
@@ -551,123 +457,54 @@ class Mapper:
                 gp["clearance_height"],
                 scan.hit,
             )
-        timings["ground"] = time.perf_counter() - t
-
-        touched = []  # cells whose elevation changed (windowed input)
-        touched_cells = []  # cells whose occupancy state or label changed
-        if self.occupancy2d is not None:
-            t = time.perf_counter()
-            stats.occupancy2d = self.occupancy2d.insert_scan(
-                scan, scan.origin_world, robot_z=pose[2], classes=classes, heights=heights
+            timings["ground"] = time.perf_counter() - t
+            # returns that measure something at their end point
+            elev_pts, sem_pts, sem_lab, counts = _select_returns(
+                scan.points_world,
+                scan.origin_world,
+                scan.hit,
+                classes,
+                scan.labels if has_labels else self._no_labels,
+                has_labels,
+                self.min_range,
+                self.max_range,
+                self.surface_labels,
+                self.exclude_overhead,
             )
-            touched_cells.append(self.occupancy2d.state_changes(self._occ_prev, latest_only=True))
-            timings["occupancy2d"] = time.perf_counter() - t
-
-        # returns that measure something at their end point
-        has_labels = scan.labels is not None
-        elev_pts, sem_pts, sem_lab, counts = _select_returns(
-            scan.points_world,
-            scan.origin_world,
-            scan.hit,
-            classes,
-            scan.labels if has_labels else self._no_labels,
-            has_labels,
-            self.min_range,
-            self.max_range,
-            self.surface_labels,
-            self.exclude_overhead,
-        )
-        stats.ground = {
-            "ground": int(counts[0]),
-            "obstacle": int(counts[1]),
-            "overhead": int(counts[2]),
-        }
-
-        if self.elevation is not None:
+            ctx.classes, ctx.heights = classes, heights
+            ctx.returns = ScanReturns(elev_pts, sem_pts, sem_lab)
+            ctx.stats.ground = {
+                "ground": int(counts[0]),
+                "obstacle": int(counts[1]),
+                "overhead": int(counts[2]),
+            }
+        changed = ctx._changed
+        for node in self._per_scan:
+            if node.needs_labels and not has_labels:
+                continue
             t = time.perf_counter()
-            stats.elevation_points = int(elev_pts.shape[0])
-            touched.append(self.elevation.insert(elev_pts, scan.origin_world))
-            timings["elevation"] = time.perf_counter() - t
-
-        if self.semantics2d is not None and has_labels:
-            t = time.perf_counter()
-            touched_cells.append(self.semantics2d.insert(sem_pts, sem_lab))
-            timings["semantics2d"] = time.perf_counter() - t
-
-        if self._trav is not None:
-            t = time.perf_counter()
-            cells = np.concatenate(touched) if touched else np.zeros(0, np.int64)
-            other = np.concatenate(touched_cells) if touched_cells else None
-            if self.deferred_traversability:
-                # noted for the next read; see flush()
-                mark = self._pend_mark
-                self._pend_count += _pend_add(np.asarray(cells, np.int64), np.uint8(1), mark)
-                if other is not None:
-                    self._pend_count += _pend_add(np.asarray(other, np.int64), np.uint8(2), mark)
-                timings["traversability"] = time.perf_counter() - t
-                return
-            changed = self._compute_traversability(cells, other)
-            stats.traversability_recomputed = self._trav.last_recomputed
-            stats.costmap_changed = int(changed.size)
-            timings["traversability"] = time.perf_counter() - t
-            if self._costmap is not None:
-                t = time.perf_counter()
-                tr = self._trav
-                self._costmap.update(changed, tr.cost, tr.lethal, tr.unknown)
-                timings["costmap"] = time.perf_counter() - t
+            ctx._reader = node
+            changed[node.name] = node.layer.integrate(ctx)
+            timings[node.name] = time.perf_counter() - t
 
     # ------------------------------------------------------------------ read-out
     def costmap(self) -> np.ndarray:
         """``[nx, ny]`` uint8 Nav2 costmap on :attr:`grid2d` (read-only view)."""
-        if self._costmap is None:
+        if "costmap" not in self._layers:
             raise RuntimeError("the costmap layer is disabled in this Mapper's configuration")
-        self.flush()
-        if self._costmap_dirty:
-            changed = np.flatnonzero(self._costmap_stale)
-            self._costmap_stale[changed] = False
-            self._costmap_dirty = False
-            tr = self._trav
-            self._costmap.update(changed, tr.cost, tr.lethal, tr.unknown)
-        return self._costmap.costmap
+        return self.layer("costmap").costmap
 
     @property
-    def costmap_layer(self) -> Costmap2D | None:
-        """The :class:`Costmap2D` object (None if disabled), current."""
-        if self._costmap is not None:
-            self.costmap()
-        return self._costmap
+    def costmap_layer(self):
+        """The :class:`offroad.mapping.costmap.Costmap2D` object (None if disabled),
+        current."""
+        return self.layer("costmap") if "costmap" in self._layers else None
 
     def reset(self) -> None:
         """Forget everything in every layer."""
-        for layer in (
-            self.occupancy2d,
-            self.voxels,
-            self.elevation,
-            self._trav,
-            self._costmap,
-            self.semantics2d,
-        ):
-            if layer is not None:
-                layer.reset()
-        self._occ_prev[:] = -1
-        self._pend_mark[:] = 0
-        self._pend_count = 0
-        self._costmap_stale[:] = False
-        self._costmap_dirty = False
+        for layer in self._layers.values():
+            layer.reset()
 
     def nbytes(self) -> dict[str, int]:
         """Bytes held by each layer."""
-        out = {}
-        for name, layer in (
-            ("occupancy2d", self.occupancy2d),
-            ("voxels", self.voxels),
-            ("elevation", self.elevation),
-            ("traversability", self._trav),
-            ("semantics2d", self.semantics2d),
-            ("costmap", self._costmap),
-        ):
-            if layer is not None:
-                out[name] = int(layer.nbytes)
-        if "traversability" in out:  # with its pending flags (deferred)
-            out["traversability"] += self._pend_mark.nbytes + self._costmap_stale.nbytes
-        return out
+        return {name: int(layer.nbytes) for name, layer in self._layers.items()}

@@ -51,9 +51,11 @@ import numpy as np
 from numba import njit
 
 from offroad.mapping import raycast
+from offroad.mapping.config import OccupancyConfig, VoxelConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.ground import segment_ground
 from offroad.mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
+from offroad.mapping.layer import ScanContext, register_layer
 from offroad.mapping.scan import Scan, UpdateStats, validate_range, validate_scan
 from offroad.mapping.semantic import (
     bev_from_volume,
@@ -121,6 +123,12 @@ class LogOddsModel:
                 "need clamp_min < occupied_threshold < clamp_max, got "
                 f"{self.clamp_min!r}, {self.occupied_threshold!r}, {self.clamp_max!r}"
             )
+
+    @classmethod
+    def from_config(cls, occupancy: OccupancyConfig) -> LogOddsModel:
+        """The sensor model of ``MapperConfig.occupancy``."""
+        o = occupancy
+        return cls(o.p_hit, o.p_miss, o.clamp_min, o.clamp_max, o.occupied_threshold)
 
     @property
     def l_hit(self) -> float:
@@ -283,6 +291,7 @@ class _LogOddsGrid:
         )
 
 
+@register_layer("occupancy2d", section="occupancy", config=OccupancyConfig)
 class OccupancyGrid2D(_LogOddsGrid):
     """World-fixed 2D occupancy grid from 3D scans, with ground segmentation.
 
@@ -311,9 +320,35 @@ class OccupancyGrid2D(_LogOddsGrid):
         free_height: Half-width of the free band, metres (default ``obstacle_height``).
         base_height: Height of the robot base (``robot_z``) above the ground it stands
             on, metres (Husky-sized robot: the wheel axle, 0.165 m).
+
+    As a Mapper layer it takes the Mapper's ground classes, and keeps the int8 state of
+    every cell for the layers that read it (output ``state``; the cells whose state a
+    scan flips are what :meth:`integrate` returns).
     """
 
     CLEARING_MODES = ("band", "ceiling")
+    needs_ground = True
+    _tracked_state: np.ndarray | None = None  # made by the first integrate()
+
+    @classmethod
+    def from_config(cls, section: OccupancyConfig, cfg, grid2d: GridSpec):
+        """The layer of ``MapperConfig.occupancy`` (None when disabled)."""
+        if not section.enabled:
+            return None
+        return cls(
+            grid2d,
+            LogOddsModel.from_config(section),
+            max_range=section.max_range,
+            min_range=section.min_range,
+            ground_cell_size=section.ground_cell_size,
+            max_ground_slope=math.radians(section.max_ground_slope_deg),
+            obstacle_height=section.obstacle_height,
+            clearance_height=section.clearance_height,
+            discretize=section.discretize,
+            clearing=section.clearing,
+            free_height=section.free_height,
+            base_height=section.base_height,
+        )
 
     def __init__(
         self,
@@ -374,6 +409,42 @@ class OccupancyGrid2D(_LogOddsGrid):
     def grid(self) -> GridSpec:
         """The 2D grid geometry."""
         return self._spec
+
+    # ------------------------------------------------------------------ layer
+    def integrate(self, ctx: ScanContext) -> np.ndarray:
+        """Update from the scan with the Mapper's ground classes (``robot_z`` from the
+        pose); returns the flat cells whose state (-1/0/1) the scan flipped."""
+        scan = ctx.scan
+        ctx.stats.occupancy2d = self.insert_scan(
+            scan, scan.origin_world, robot_z=ctx.pose[2], classes=ctx.classes, heights=ctx.heights
+        )
+        return self.state_changes(self._state_for_readers(), latest_only=True)
+
+    def _state_for_readers(self) -> np.ndarray:
+        if self._tracked_state is None:
+            self._tracked_state = np.full(self._spec.size, -1, dtype=np.int8)
+        return self._tracked_state
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """``logodds``, ``observed`` (:attr:`observed_flags`) and ``state``: the int8
+        state per cell (-1 unknown, 0 free, 1 occupied) as of the latest
+        :meth:`integrate` (read-only views)."""
+        state = self._state_for_readers().reshape(self._spec.shape).view()
+        state.flags.writeable = False
+        return {"logodds": self.logodds, "observed": self.observed_flags, "state": state}
+
+    def reset(self) -> None:
+        """Forget everything (all cells unknown)."""
+        super().reset()
+        if self._tracked_state is not None:
+            self._tracked_state[:] = -1
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the map arrays, the per-scan scratch arrays and the state kept
+        for the Mapper's other layers."""
+        tracked = 0 if self._tracked_state is None else self._tracked_state.nbytes
+        return int(super().nbytes + tracked)
 
     def classify(self, scan: Scan) -> tuple[np.ndarray, np.ndarray]:
         """Ground segmentation of a validated scan: ``(classes int8 [M], height [M])``."""
@@ -465,6 +536,7 @@ class OccupancyGrid2D(_LogOddsGrid):
         return self._stats(scan, raw)
 
 
+@register_layer("voxels", section="voxels", config=VoxelConfig)
 class VoxelGrid3D(_LogOddsGrid):
     """Dense robot-centric 3D log-odds voxel window with semantic label counts.
 
@@ -489,7 +561,32 @@ class VoxelGrid3D(_LogOddsGrid):
             moved to the voxel centre, and one beam is cast per such point (faster; free
             space then follows the voxel centres, and ``rays``/``hits`` in the stats count
             the distinct voxels). Default: exact, one beam per return.
+
+    As a Mapper layer it is concurrent (it reads only the scan and the pose): with
+    ``threads=2`` it updates on the Mapper's second thread.
     """
+
+    concurrent = True
+
+    @classmethod
+    def from_config(cls, section: VoxelConfig, cfg, grid2d: GridSpec):
+        """The layer of ``MapperConfig.voxels`` (None when disabled), with the sensor
+        model and range limits of ``MapperConfig.occupancy``."""
+        if not section.enabled:
+            return None
+        occ = cfg.occupancy
+        return cls(
+            resolution=section.resolution,
+            shape=section.shape,
+            z_below=section.z_below,
+            model=LogOddsModel.from_config(occ),
+            max_range=occ.max_range,
+            min_range=occ.min_range,
+            num_labels=cfg.num_labels,
+            discretize=section.discretize,
+            traversable=section.traversable,
+            scroll_threshold=section.scroll_threshold,
+        )
 
     def __init__(
         self,
@@ -768,6 +865,21 @@ class VoxelGrid3D(_LogOddsGrid):
     def nbytes(self) -> int:
         """Bytes held by the map arrays (log-odds, stamps, label counts)."""
         return int(super().nbytes + self._counts.nbytes)
+
+    # ------------------------------------------------------------------ layer
+    def integrate(self, ctx: ScanContext) -> None:
+        """Scroll the window to the robot (the pose's position) and insert the scan."""
+        scan = ctx.scan
+        ctx.stats.voxels = self.insert_scan(scan, scan.origin_world, center_world=ctx.pose[:3])
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """``logodds``, ``observed`` (:attr:`observed_flags`) and ``class_counts``, on the
+        robot-centric window (:attr:`spec`, which moves with the robot)."""
+        return {
+            "logodds": self.logodds,
+            "observed": self.observed_flags,
+            "class_counts": self.class_counts,
+        }
 
 
 def _shift_inplace(arr: np.ndarray, shift: tuple[int, ...]) -> None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from offroad.mapping.layer import ScanContext, register_layer
+
 #: Bird's-eye colours, RGB uint8.
 BEV_DRIVABLE = (30, 200, 80)
 BEV_NON_DRIVABLE = (140, 140, 140)
@@ -183,13 +185,36 @@ def bev_from_volume(label_volume: np.ndarray, traversable: np.ndarray) -> np.nda
     return img
 
 
+@register_layer("semantics2d")
 class SemanticGrid2D:
     """Per-cell label counts on a 2D grid, with the majority label kept up to date.
+
+    As a Mapper layer (built with the traversability layer, which reads it) it counts
+    the labels of the scan's labelled returns that are not overhead
+    (:attr:`offroad.mapping.layer.ScanReturns.semantic_points`).
 
     Args:
         grid: 2D grid geometry.
         num_labels: Number of label ids.
     """
+
+    needs_ground = True
+    needs_labels = True
+
+    @classmethod
+    def from_config(cls, section, cfg, grid2d):
+        """The layer of a ``MapperConfig`` whose traversability is enabled, else None."""
+        return cls(grid2d, cfg.num_labels) if cfg.traversability.enabled else None
+
+    def integrate(self, ctx: ScanContext) -> np.ndarray:
+        """Count the labels of the scan's semantic returns; returns the cells whose
+        majority label changed."""
+        returns = ctx.returns
+        return self.insert(returns.semantic_points, returns.semantic_labels)
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """``label``, ``counts`` (see the properties)."""
+        return {"label": self.label, "counts": self.counts}
 
     def __init__(self, grid, num_labels: int):
         if grid.ndim != 2:

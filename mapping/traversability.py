@@ -52,8 +52,10 @@ import math
 import numpy as np
 from numba import njit
 
+from offroad.mapping.config import TraversabilityConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
+from offroad.mapping.layer import ScanContext, register_layer
 
 
 @njit(cache=True, nogil=True)
@@ -327,8 +329,78 @@ def _recompute_kernel(
     return n_changed, n_grade, -1
 
 
+@njit(cache=True, nogil=True)
+def _pend_add(cells, bit, mark):
+    """Flag ``cells`` pending (``mark |= bit``); returns how many were not pending."""
+    fresh = 0
+    for q in range(cells.shape[0]):
+        k = cells[q]
+        if mark[k] == 0:
+            fresh += 1
+        mark[k] |= bit
+    return fresh
+
+
+@njit(cache=True, nogil=True)
+def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd, box):
+    """Take the pending cells that reach cells ``[i0, i1) x [j0, j1)``: elevation changes
+    (bit 1) within ``rd`` cells of it, occupancy/label changes (bit 2) in it; their bits
+    are cleared. Returns ``(elevation cells, other cells, cells no longer pending)``.
+
+    ``box`` (empty: unused) narrows the window to an oriented square, ``(x0, y0, res,
+    cx, cy, cos, sin, reach_elevation, reach_other)``: a cell qualifies only if its
+    centre (grid origin ``x0, y0``, cell size ``res``) lies within the reach (metres,
+    per axis of the square's frame) of the square's centre ``cx, cy``.
+    """
+    a0 = max(i0 - rd, 0)
+    a1 = min(i1 + rd, nx)
+    b0 = max(j0 - rd, 0)
+    b1 = min(j1 + rd, ny)
+    n = (a1 - a0) * (b1 - b0) if a1 > a0 and b1 > b0 else 0
+    elev = np.empty(n, np.int64)
+    other = np.empty(n, np.int64)
+    ne = 0
+    no = 0
+    cleared = 0
+    oriented = box.shape[0] > 0
+    for i in range(a0, a1):
+        inner_i = i0 <= i < i1
+        for j in range(b0, b1):
+            k = i * ny + j
+            m = mark[k]
+            if m == 0:
+                continue
+            near_e = True
+            near_o = inner_i and j0 <= j < j1
+            if oriented:
+                dx = box[0] + (i + 0.5) * box[2] - box[3]
+                dy = box[1] + (j + 0.5) * box[2] - box[4]
+                f = abs(box[5] * dx + box[6] * dy)
+                lt = abs(box[5] * dy - box[6] * dx)
+                near_e = f <= box[7] and lt <= box[7]
+                near_o = near_o and f <= box[8] and lt <= box[8]
+            if m & 1 and near_e:
+                elev[ne] = k
+                ne += 1
+                m &= ~np.uint8(1)
+            if m & 2 and near_o:
+                other[no] = k
+                no += 1
+                m &= ~np.uint8(2)
+            mark[k] = m
+            if m == 0:
+                cleared += 1
+    return elev[:ne], other[:no], cleared
+
+
+@register_layer("traversability", section="traversability", config=TraversabilityConfig)
 class TraversabilityMap:
     """Traversability layers on a 2D :class:`GridSpec`.
+
+    As a Mapper layer it reads the elevation (required), the 2D occupancy state and the
+    2D semantic labels (when present), and can be deferred: each scan then only flags
+    the cells whose inputs changed (elevation changes: every cell whose window holds one;
+    occupancy and label changes: the cell), and :meth:`flush` computes them when read.
 
     Args:
         grid: 2D grid geometry.
@@ -342,7 +414,11 @@ class TraversabilityMap:
         semantic_cost: label -> cost in [0, 1].
         semantic_lethal: label -> lethal.
         semantic_passable: label -> porous vegetation (steps/occupancy ignored).
+        deferred: As a Mapper layer, computed when read (see :meth:`flush`).
     """
+
+    inputs = ("elevation",)
+    optional_inputs = ("occupancy2d", "semantics2d")
 
     def __init__(
         self,
@@ -357,6 +433,7 @@ class TraversabilityMap:
         semantic_cost=DEFAULT_COST,
         semantic_lethal=DEFAULT_LETHAL,
         semantic_passable=DEFAULT_PASSABLE,
+        deferred: bool = False,
     ):
         if grid.ndim != 2:
             raise ValueError(f"grid must be 2D, got shape {grid.shape}")
@@ -407,6 +484,133 @@ class TraversabilityMap:
         self._grade = np.empty(n, dtype=np.int64)
         self._done_id = 0
         self.last_recomputed = 0
+        self.deferred = bool(deferred)
+        # deferred: cells whose inputs changed since they were computed (mark bit 1:
+        # elevation, bit 2: occupancy or label), and how many cells have a bit
+        self._pend_mark = np.zeros(n if self.deferred else 0, np.uint8)
+        self._pend_count = 0
+
+    @classmethod
+    def from_config(cls, section: TraversabilityConfig, cfg, grid2d: GridSpec):
+        """The layer of ``MapperConfig.traversability`` (None when disabled)."""
+        if not section.enabled:
+            return None
+        return cls(
+            grid2d,
+            slope_window_radius=section.slope_window_radius,
+            step_window_radius=section.step_window_radius,
+            slope_critical=math.radians(section.slope_critical_deg),
+            step_critical=section.step_critical,
+            roughness_critical=section.roughness_critical,
+            weights=section.weights,
+            min_cells=section.min_cells,
+            semantic_cost=section.semantic_cost,
+            semantic_lethal=section.semantic_lethal,
+            semantic_passable=section.semantic_passable,
+            deferred=section.deferred,
+        )
+
+    # ------------------------------------------------------------------ layer
+    def integrate(self, ctx: ScanContext) -> np.ndarray | None:
+        """Recompute the cells whose inputs this scan changed (deferred: flag them).
+
+        Returns:
+            Flat indices of the cells whose graded output changed (see :meth:`update`);
+            None when deferred.
+        """
+        elev = ctx.changed("elevation")
+        cells = np.zeros(0, np.int64) if elev is None else elev
+        # occupancy and label changes: only the cell itself
+        parts = [ctx.changed("occupancy2d"), ctx.changed("semantics2d")]
+        parts = [c for c in parts if c is not None]
+        other = np.concatenate(parts) if parts else None
+        if self.deferred:
+            # noted for the next read; see flush()
+            mark = self._pend_mark
+            self._pend_count += _pend_add(np.asarray(cells, np.int64), np.uint8(1), mark)
+            if other is not None:
+                self._pend_count += _pend_add(np.asarray(other, np.int64), np.uint8(2), mark)
+            return None
+        changed = self._recompute(ctx, cells, other)
+        ctx.stats.traversability_recomputed = self.last_recomputed
+        ctx.stats.costmap_changed = int(changed.size)
+        return changed
+
+    def flush(self, ctx: ScanContext, window=None, box=None) -> np.ndarray | None:
+        """Compute the pending cells (deferred layer): all, or those that reach cells
+        ``window = (i0, i1, j0, j1)``, narrowed by an oriented square ``box`` (see
+        :meth:`near_window`).
+
+        Returns:
+            Flat indices of the cells whose graded output changed, or None if nothing
+            was computed.
+        """
+        if not self.deferred or self._pend_count == 0:
+            return None
+        nx, ny = self.grid.shape
+        i0, i1, j0, j1 = (0, nx, 0, ny) if window is None else (int(v) for v in window)
+        rd = max(self.slope_radius_cells, self.step_radius_cells)
+        box = np.zeros(0) if box is None else box
+        elev, other, cleared = _pend_take(self._pend_mark, nx, ny, i0, i1, j0, j1, rd, box)
+        self._pend_count -= cleared
+        if elev.size == 0 and other.size == 0:
+            return None
+        return self._recompute(ctx, elev, other)
+
+    def _recompute(self, ctx: ScanContext, cells: np.ndarray, other: np.ndarray | None):
+        elevation = ctx.outputs("elevation")
+        occupancy = ctx.outputs("occupancy2d")
+        semantics = ctx.outputs("semantics2d")
+        return self.update(
+            cells,
+            elevation["mean"],
+            elevation["count"],
+            None if occupancy is None else occupancy["state"],
+            None if semantics is None else semantics["label"],
+            touched_cells=other,
+        )
+
+    @property
+    def pending(self) -> int:
+        """Cells flagged and not yet computed (deferred layer)."""
+        return self._pend_count
+
+    def near_window(self, center_xy, yaw: float, half_size: float):
+        """The ``(window, box)`` for :meth:`flush` that takes the pending cells reaching
+        the cells under a square of half-size ``half_size`` (metres) centred at world
+        ``center_xy`` and turned by ``yaw`` (radians)."""
+        g = self.grid
+        c, s = math.cos(yaw), math.sin(yaw)
+        # the square's bounding box, and how far a qualifying cell centre may lie: a cell
+        # under the square is within half a cell diagonal of it; one whose elevation
+        # reaches such a cell, within (rd + 1/2) cell diagonals
+        rd = max(self.slope_radius_cells, self.step_radius_cells)
+        diag = g.resolution * math.sqrt(2.0)
+        reach_o = half_size + 0.5 * diag
+        reach_e = half_size + (rd + 0.5) * diag
+        half_box = reach_o * (abs(c) + abs(s))
+        window = []
+        for a in (0, 1):
+            lo = math.floor((float(center_xy[a]) - half_box - g.origin[a]) / g.resolution)
+            hi = math.floor((float(center_xy[a]) + half_box - g.origin[a]) / g.resolution) + 1
+            window += [min(max(lo, 0), g.shape[a]), min(max(hi, 0), g.shape[a])]
+        box = np.array(
+            [g.origin[0], g.origin[1], g.resolution, *center_xy[:2], c, s, reach_e, reach_o],
+            dtype=np.float64,
+        )
+        return (window[0], window[1], window[2], window[3]), box
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """``slope``, ``roughness``, ``step``, ``cost``, ``lethal``, ``unknown`` (see the
+        properties; deferred: as last computed)."""
+        return {
+            "slope": self.slope,
+            "roughness": self.roughness,
+            "step": self.step,
+            "cost": self.cost,
+            "lethal": self.lethal,
+            "unknown": self.unknown,
+        }
 
     def update(
         self,
@@ -550,10 +754,12 @@ class TraversabilityMap:
         self._lethal[:] = False
         self._unknown[:] = True
         self._fitted[:] = False
+        self._pend_mark[:] = 0
+        self._pend_count = 0
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the layer arrays."""
+        """Bytes held by the layer arrays (with the pending flags when deferred)."""
         return int(
             sum(
                 a.nbytes
@@ -568,6 +774,7 @@ class TraversabilityMap:
                     self._done,
                     self._changed,
                     self._grade,
+                    self._pend_mark,
                 )
             )
         )

@@ -172,5 +172,6 @@ def test_deferred_traversability_gives_the_eager_observations():
         np.testing.assert_array_equal(obs_l["grid"], obs_e["grid"])
         obs_l, *_ = lazy.step(a)
         obs_e, *_ = eager.step(a)
-    assert lazy.maps.mapper._pend_count > 0  # cells away from the crop were not computed
+    # cells away from the crop were not computed
+    assert lazy.maps.mapper.pending("traversability") > 0
     np.testing.assert_array_equal(lazy.costmap()[1], eager.costmap()[1])

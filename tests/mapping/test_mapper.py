@@ -319,7 +319,7 @@ def test_deferred_traversability_reads_the_same_maps(lidar):
             # a window read makes that window current, and only it
             i0, i1, j0, j1 = 60, 100, 50, 90
             tr = lazy.traversability_window(i0, i1, j0, j1)
-            assert lazy._pend_count > 0
+            assert lazy.pending("traversability") > 0
             ref = eager.traversability
             for name in names:
                 np.testing.assert_array_equal(
@@ -329,7 +329,7 @@ def test_deferred_traversability_reads_the_same_maps(lidar):
             # an oriented square: every cell under it is current
             center, yaw, half = np.array([4.0, 0.5]), 0.6, 3.0
             tr = lazy.traversability_near(center, yaw, half)
-            assert lazy._pend_count > 0
+            assert lazy.pending("traversability") > 0
             u = np.linspace(-half, half, 61)
             f, lt = np.meshgrid(u, u, indexing="ij")
             xy = center + np.stack(
@@ -346,8 +346,8 @@ def test_deferred_traversability_reads_the_same_maps(lidar):
         np.testing.assert_array_equal(
             getattr(lazy.traversability, name), getattr(eager.traversability, name), name
         )
-    assert lazy._pend_count == 0
+    assert lazy.pending("traversability") == 0
     np.testing.assert_array_equal(lazy.costmap(), eager.costmap())
     assert (lazy.costmap() != 255).sum() > 1000
     lazy.reset()
-    assert lazy._pend_count == 0 and (lazy.costmap() == 255).all()
+    assert lazy.pending("traversability") == 0 and (lazy.costmap() == 255).all()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from offroad.envs.observations import CropLayers
 from offroad.mapping.config import MapperConfig
 from offroad.mapping.costmap import grade_cost, inflate
 from offroad.mapping.grid import GridSpec
@@ -100,6 +101,16 @@ class GroundTruthMaps(_Costmaps):
         self._unknown = np.array(trav.unknown, dtype=bool)
         self._costmap = np.array(costmap.costmap)
         self.labels = labels
+        self._crop_layers = CropLayers(
+            logodds=self._logodds,
+            occupancy_known=self._known,
+            elevation_known=self._known,
+            cost=self._cost,
+            lethal=self._lethal,
+            cost_unknown=self._unknown,
+            elevation=self._elevation,
+            elevation_valid=self._known,
+        )
         self._init_costmaps(config)
 
     def update(self, world) -> None:
@@ -120,17 +131,8 @@ class GroundTruthMaps(_Costmaps):
     def _traversability_costmap(self) -> np.ndarray:
         return self._costmap
 
-    def observation_layers(self, pose2d=None, half_size=None) -> tuple[np.ndarray, ...]:
-        return (
-            self._logodds,
-            self._known,
-            self._known,
-            self._cost,
-            self._lethal,
-            self._unknown,
-            self._elevation,
-            self._known,
-        )
+    def observation_layers(self, pose2d=None, half_size=None) -> CropLayers:
+        return self._crop_layers
 
     def _occupied_known(self):
         return self._occupancy > 0.5, self._known
@@ -179,22 +181,24 @@ class OnlineMaps(_Costmaps):
     def _traversability_costmap(self) -> np.ndarray:
         return self.mapper.costmap()
 
-    def observation_layers(self, pose2d=None, half_size=None) -> tuple[np.ndarray, ...]:
+    def observation_layers(self, pose2d=None, half_size=None) -> CropLayers:
         m = self.mapper
         if pose2d is None:
             t = m.traversability
         else:  # only the cells under the crop have to be current
             t = m.traversability_near(pose2d[:2], float(pose2d[2]), half_size)
-        count = m.elevation.count  # > 0: has data (no full-grid masks per step)
-        return (
-            m.occupancy2d.logodds,
-            m.occupancy2d.observed_flags,
-            count,
-            t.cost,
-            t.lethal,
-            t.unknown,
-            m.elevation.mean,
-            count,
+        occ = m.occupancy2d
+        elev = m.elevation
+        count = elev.count  # > 0: has data (no full-grid masks per step)
+        return CropLayers(
+            logodds=occ.logodds,
+            occupancy_known=occ.observed_flags,
+            elevation_known=count,
+            cost=t.cost,
+            lethal=t.lethal,
+            cost_unknown=t.unknown,
+            elevation=elev.mean,
+            elevation_valid=count,
         )
 
     def _occupied_known(self):

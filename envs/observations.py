@@ -20,7 +20,7 @@ The robot sits at the centre of the crop. Channels, all in [0, 255]:
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numba
 import numpy as np
@@ -32,17 +32,41 @@ GRID_CHANNELS = ("occupancy", "cost", "elevation", "known")
 UNKNOWN_U8 = 128
 
 
+class CropLayers(NamedTuple):
+    """The map layers the egocentric crop samples, each ``[nx, ny]`` on the source's grid
+    (views, not copies). Masks read nonzero as true; a cell is known where
+    ``occupancy_known`` or ``elevation_known`` is.
+
+    Attributes:
+        logodds: Occupancy log-odds (0: p = 0.5).
+        occupancy_known: Observed by the occupancy layer.
+        elevation_known: Observed by the elevation layer.
+        cost: Traversability cost in [0, 1].
+        lethal: Lethal cells.
+        cost_unknown: Cells whose cost is unknown.
+        elevation: Heights, metres, world z.
+        elevation_valid: Cells whose height is valid.
+    """
+
+    logodds: np.ndarray
+    occupancy_known: np.ndarray
+    elevation_known: np.ndarray
+    cost: np.ndarray
+    lethal: np.ndarray
+    cost_unknown: np.ndarray
+    elevation: np.ndarray
+    elevation_valid: np.ndarray
+
+
 class MapLayers(Protocol):
     """What the observation reads from a map source (all on one 2D world grid)."""
 
     grid: GridSpec
 
-    # (occupancy log-odds, known_a, known_b, cost, lethal, cost unknown, elevation,
-    # elevation valid), each [nx, ny]: the arrays the egocentric crop samples (views, not
-    # copies). Masks read nonzero as true; a cell is known where known_a or known_b is.
-    # The layers must be current under the square of half-size ``half_size`` (metres) at
-    # ``pose2d`` (world x, y, yaw), or everywhere when these are None.
-    def observation_layers(self, pose2d=None, half_size=None) -> tuple[np.ndarray, ...]: ...
+    # The layers the egocentric crop samples; they must be current under the square of
+    # half-size ``half_size`` (metres) at ``pose2d`` (world x, y, yaw), or everywhere when
+    # these are None.
+    def observation_layers(self, pose2d=None, half_size=None) -> CropLayers: ...
 
     def occupancy(self) -> np.ndarray: ...  # [nx, ny] float probability, 0.5 unknown
     def traversability(
@@ -106,7 +130,7 @@ class EgoGridObservation:
             g.origin[0],
             g.origin[1],
             g.resolution,
-            *layers.observation_layers(pose2d, self.reach),
+            layers.observation_layers(pose2d, self.reach),
             float(z_robot),
             self.elevation_range,
             out,
@@ -124,19 +148,22 @@ def _ego_crop(
     x0,
     y0,
     res,
-    logodds,
-    known_a,
-    known_b,
-    cost,
-    lethal,
-    cost_unknown,
-    elevation,
-    elevation_valid,
+    layers,
     z_robot,
     elevation_range,
     out,
 ):
-    """Nearest-cell sampling of the map layers into the [4, H, W] uint8 crop."""
+    """Nearest-cell sampling of the map layers (:class:`CropLayers`) into the [4, H, W]
+    uint8 crop: robot pose ``x, y, yaw`` (world, m and rad), crop cell offsets ``fwd,
+    left`` ([H, W], m, robot frame), grid origin ``x0, y0`` and cell size ``res`` (m)."""
+    logodds = layers.logodds
+    known_a = layers.occupancy_known
+    known_b = layers.elevation_known
+    cost = layers.cost
+    lethal = layers.lethal
+    cost_unknown = layers.cost_unknown
+    elevation = layers.elevation
+    elevation_valid = layers.elevation_valid
     c = np.cos(yaw)
     s = np.sin(yaw)
     nx, ny = logodds.shape

@@ -18,7 +18,7 @@ from scipy import ndimage
 from offroad.mapping.atomic import atomic_write_bytes
 from offroad.mapping.config import CostmapConfig
 from offroad.mapping.grid import GridSpec
-from offroad.mapping.layer import ScanContext, register_layer
+from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 
 # Nav2 cost values (nav2_costmap_2d/cost_values.hpp).
 FREE_SPACE = 0
@@ -207,6 +207,7 @@ class Costmap2D:
     """
 
     inputs = ("traversability",)
+    _OUTPUTS = {"costmap": "costmap"}
 
     def __init__(
         self,
@@ -302,9 +303,9 @@ class Costmap2D:
         """Cells flagged and not yet regraded (deferred layer)."""
         return int(np.count_nonzero(self._stale)) if self._dirty else 0
 
-    def outputs(self) -> dict[str, np.ndarray]:
+    def outputs(self) -> LayerOutputs:
         """``costmap``: see :attr:`costmap`."""
-        return {"costmap": self.costmap}
+        return LayerOutputs(self, self._OUTPUTS)
 
     @property
     def costmap(self) -> np.ndarray:

@@ -29,7 +29,7 @@ from numba import njit
 
 from offroad.mapping.config import ElevationConfig
 from offroad.mapping.grid import GridSpec
-from offroad.mapping.layer import ScanContext, register_layer
+from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 from offroad.mapping.scan import finite_row
 
 #: Returns higher or lower than this (metres, world z) are not fused.
@@ -140,6 +140,7 @@ class ElevationMap:
     """
 
     needs_ground = True
+    _OUTPUTS = {n: n for n in ("mean", "variance", "min", "max", "count")}
 
     def __init__(
         self,
@@ -199,15 +200,9 @@ class ElevationMap:
         ctx.stats.elevation_points = int(points.shape[0])
         return self.insert(points, ctx.scan.origin_world)
 
-    def outputs(self) -> dict[str, np.ndarray]:
+    def outputs(self) -> LayerOutputs:
         """``mean``, ``variance``, ``min``, ``max``, ``count`` (see the properties)."""
-        return {
-            "mean": self.mean,
-            "variance": self.variance,
-            "min": self.min,
-            "max": self.max,
-            "count": self.count,
-        }
+        return LayerOutputs(self, self._OUTPUTS)
 
     def insert(self, points_world: np.ndarray, origin_world: np.ndarray) -> np.ndarray:
         """Fuse height measurements.

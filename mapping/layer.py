@@ -11,7 +11,8 @@ The protocol (:class:`MapLayer`):
 * ``integrate(ctx)``: update from one :class:`ScanContext`; returns the flat indices (C
   order on the Mapper's 2D grid) of the cells whose outputs changed, for the layers that
   read this one, or None;
-* ``outputs()``: the layer's arrays by name (views, not copies);
+* ``outputs()``: the layer's arrays by name (views, not copies; :class:`LayerOutputs`
+  makes each view only when it is looked up);
 * ``reset()`` and ``nbytes``;
 * ``from_config(section, cfg, grid2d)`` (classmethod, for registered layers): the layer
   built from its own section of ``cfg`` (None without a section), or None when disabled.
@@ -39,7 +40,7 @@ from __future__ import annotations
 
 import heapq
 import importlib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
@@ -76,6 +77,38 @@ class ScanReturns(NamedTuple):
     elevation_points: np.ndarray
     semantic_points: np.ndarray
     semantic_labels: np.ndarray
+
+
+class LayerOutputs(Mapping):
+    """A layer's outputs by name, each read from a layer attribute when looked up.
+
+    Args:
+        layer: The layer.
+        attributes: Output name -> name of the layer attribute that gives it (an array,
+            usually a read-only view).
+    """
+
+    __slots__ = ("_layer", "_attributes")
+
+    def __init__(self, layer: object, attributes: Mapping[str, str]):
+        self._layer = layer
+        self._attributes = attributes
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            attribute = self._attributes[name]
+        except KeyError:
+            raise KeyError(
+                f"{type(self._layer).__name__} has no output {name!r} "
+                f"(outputs: {list(self._attributes)})"
+            ) from None
+        return getattr(self._layer, attribute)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._attributes)
+
+    def __len__(self) -> int:
+        return len(self._attributes)
 
 
 class ScanContext:
@@ -123,7 +156,7 @@ class ScanContext:
         self._changed: dict[str, np.ndarray | None] = {}
         self._reader: LayerNode | None = None
 
-    def outputs(self, name: str) -> dict[str, np.ndarray] | None:
+    def outputs(self, name: str) -> Mapping[str, np.ndarray] | None:
         """The outputs of input layer ``name`` (None for an optional input that is absent).
 
         Raises:
@@ -155,7 +188,7 @@ class MapLayer(Protocol):
         """Update from one scan (or from the flushed changes of deferred inputs)."""
         ...
 
-    def outputs(self) -> dict[str, np.ndarray]:
+    def outputs(self) -> Mapping[str, np.ndarray]:
         """The layer's arrays by name (views)."""
         ...
 

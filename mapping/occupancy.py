@@ -55,7 +55,7 @@ from offroad.mapping.config import OccupancyConfig, VoxelConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.ground import segment_ground
 from offroad.mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
-from offroad.mapping.layer import ScanContext, register_layer
+from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 from offroad.mapping.scan import Scan, UpdateStats, validate_range, validate_scan
 from offroad.mapping.semantic import (
     bev_from_volume,
@@ -328,6 +328,7 @@ class OccupancyGrid2D(_LogOddsGrid):
 
     CLEARING_MODES = ("band", "ceiling")
     needs_ground = True
+    _OUTPUTS = {"logodds": "logodds", "observed": "observed_flags", "state": "tracked_state"}
     _tracked_state: np.ndarray | None = None  # made by the first integrate()
 
     @classmethod
@@ -425,13 +426,18 @@ class OccupancyGrid2D(_LogOddsGrid):
             self._tracked_state = np.full(self._spec.size, -1, dtype=np.int8)
         return self._tracked_state
 
-    def outputs(self) -> dict[str, np.ndarray]:
-        """``logodds``, ``observed`` (:attr:`observed_flags`) and ``state``: the int8
-        state per cell (-1 unknown, 0 free, 1 occupied) as of the latest
-        :meth:`integrate` (read-only views)."""
-        state = self._state_for_readers().reshape(self._spec.shape).view()
-        state.flags.writeable = False
-        return {"logodds": self.logodds, "observed": self.observed_flags, "state": state}
+    @property
+    def tracked_state(self) -> np.ndarray:
+        """int8 state per cell (-1 unknown, 0 free, 1 occupied) as of the latest
+        :meth:`integrate` (read-only view; :meth:`state` computes it afresh)."""
+        v = self._state_for_readers().reshape(self._spec.shape).view()
+        v.flags.writeable = False
+        return v
+
+    def outputs(self) -> LayerOutputs:
+        """``logodds``, ``observed`` (:attr:`observed_flags`), ``state``
+        (:attr:`tracked_state`)."""
+        return LayerOutputs(self, self._OUTPUTS)
 
     def reset(self) -> None:
         """Forget everything (all cells unknown)."""
@@ -567,6 +573,7 @@ class VoxelGrid3D(_LogOddsGrid):
     """
 
     concurrent = True
+    _OUTPUTS = {"logodds": "logodds", "observed": "observed_flags", "class_counts": "class_counts"}
 
     @classmethod
     def from_config(cls, section: VoxelConfig, cfg, grid2d: GridSpec):
@@ -872,14 +879,10 @@ class VoxelGrid3D(_LogOddsGrid):
         scan = ctx.scan
         ctx.stats.voxels = self.insert_scan(scan, scan.origin_world, center_world=ctx.pose[:3])
 
-    def outputs(self) -> dict[str, np.ndarray]:
+    def outputs(self) -> LayerOutputs:
         """``logodds``, ``observed`` (:attr:`observed_flags`) and ``class_counts``, on the
         robot-centric window (:attr:`spec`, which moves with the robot)."""
-        return {
-            "logodds": self.logodds,
-            "observed": self.observed_flags,
-            "class_counts": self.class_counts,
-        }
+        return LayerOutputs(self, self._OUTPUTS)
 
 
 def _shift_inplace(arr: np.ndarray, shift: tuple[int, ...]) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from offroad.mapping.layer import ScanContext, register_layer
+from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 
 #: Bird's-eye colours, RGB uint8.
 BEV_DRIVABLE = (30, 200, 80)
@@ -200,6 +200,7 @@ class SemanticGrid2D:
 
     needs_ground = True
     needs_labels = True
+    _OUTPUTS = {"label": "label", "counts": "counts"}
 
     @classmethod
     def from_config(cls, section, cfg, grid2d):
@@ -212,9 +213,9 @@ class SemanticGrid2D:
         returns = ctx.returns
         return self.insert(returns.semantic_points, returns.semantic_labels)
 
-    def outputs(self) -> dict[str, np.ndarray]:
+    def outputs(self) -> LayerOutputs:
         """``label``, ``counts`` (see the properties)."""
-        return {"label": self.label, "counts": self.counts}
+        return LayerOutputs(self, self._OUTPUTS)
 
     def __init__(self, grid, num_labels: int):
         if grid.ndim != 2:

@@ -55,7 +55,7 @@ from numba import njit
 from offroad.mapping.config import TraversabilityConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
-from offroad.mapping.layer import ScanContext, register_layer
+from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 
 
 @njit(cache=True, nogil=True)
@@ -419,6 +419,7 @@ class TraversabilityMap:
 
     inputs = ("elevation",)
     optional_inputs = ("occupancy2d", "semantics2d")
+    _OUTPUTS = {n: n for n in ("slope", "roughness", "step", "cost", "lethal", "unknown")}
 
     def __init__(
         self,
@@ -600,17 +601,10 @@ class TraversabilityMap:
         )
         return (window[0], window[1], window[2], window[3]), box
 
-    def outputs(self) -> dict[str, np.ndarray]:
+    def outputs(self) -> LayerOutputs:
         """``slope``, ``roughness``, ``step``, ``cost``, ``lethal``, ``unknown`` (see the
         properties; deferred: as last computed)."""
-        return {
-            "slope": self.slope,
-            "roughness": self.roughness,
-            "step": self.step,
-            "cost": self.cost,
-            "lethal": self.lethal,
-            "unknown": self.unknown,
-        }
+        return LayerOutputs(self, self._OUTPUTS)
 
     def update(
         self,

@@ -120,6 +120,14 @@ def test_a_registered_layer_is_configured_updated_reset_and_counted(lidar):
     assert want.max() == 40 and (want > 0).sum() > 100
     np.testing.assert_array_equal(m.hits.outputs()["hits"], want)
     assert m.nbytes()["hits"] == GRID.size * 2
+    # the built-in layers' outputs: named views, the occupancy state kept for its readers
+    occ = m.occupancy2d.outputs()
+    assert list(occ) == ["logodds", "observed", "state"] and (occ["state"] == 1).any()
+    np.testing.assert_array_equal(occ["state"], m.occupancy2d.state())
+    np.testing.assert_array_equal(m.elevation.outputs()["count"], m.elevation.count)
+    assert all(len(layer.outputs()) for layer in m.layers.values())
+    with pytest.raises(KeyError, match="no output 'height'"):
+        m.elevation.outputs()["height"]
     m.reset()
     assert not m.hits.outputs()["hits"].any() and not m.occupancy2d.known().any()
 

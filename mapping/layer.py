@@ -235,7 +235,7 @@ def register_layer(name: str, *, section: str | None = None, config: type | None
     Raises:
         ValueError: for a bad name, a name or section taken by another layer, a section
             that clashes with a ``MapperConfig`` field of another type, or a class
-            without ``from_config``.
+            without ``from_config``, ``integrate``, ``outputs`` or ``reset``.
     """
     from pydantic import BaseModel
 
@@ -261,7 +261,7 @@ def register_layer(name: str, *, section: str | None = None, config: type | None
     def decorate(cls: type) -> type:
         if not callable(getattr(cls, "from_config", None)):
             raise ValueError(f"layer {name!r}: {cls.__qualname__} has no from_config classmethod")
-        missing = [m for m in _PROTOCOL if not hasattr(cls, m)]
+        missing = [m for m in ("integrate", "outputs", "reset") if not hasattr(cls, m)]
         if missing:
             raise ValueError(f"layer {name!r}: {cls.__qualname__} lacks {missing}")
         for other in _REGISTRY.values():

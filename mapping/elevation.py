@@ -139,7 +139,7 @@ class ElevationMap:
             below it cannot add up unseen.
     """
 
-    needs_ground = True
+    needs_returns = True
     _OUTPUTS = {n: n for n in ("mean", "variance", "min", "max", "count")}
 
     def __init__(

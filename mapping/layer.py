@@ -20,8 +20,10 @@ The protocol (:class:`MapLayer`):
 Declarations, class or instance attributes (defaults in brackets):
 
 * ``inputs`` [()]: layers read, required; ``optional_inputs`` [()]: read when present;
-* ``needs_ground`` [False]: reads the ground classes and the split of the returns
-  (:attr:`ScanContext.classes`, :attr:`ScanContext.returns`);
+* ``needs_ground`` [False]: reads the ground classes (:attr:`ScanContext.classes`,
+  :attr:`ScanContext.heights`);
+* ``needs_returns`` [False]: reads the split of the returns (:attr:`ScanContext.returns`;
+  implies ``needs_ground``);
 * ``needs_labels`` [False]: not called for scans without labels;
 * ``concurrent`` [False]: may update on the Mapper's second thread while the others
   update: reads only the scan and the pose, and no layer reads it;
@@ -54,7 +56,8 @@ if TYPE_CHECKING:
     from offroad.mapping.mapper import MapperStats
     from offroad.mapping.scan import Scan
 
-#: Modules whose classes register the built-in layers.
+#: Modules whose classes register the built-in layers, in the order the layers are built
+#: (and, where their inputs leave it open, updated).
 BUILTIN_MODULES = (
     "offroad.mapping.occupancy",
     "offroad.mapping.elevation",
@@ -124,7 +127,8 @@ class ScanContext:
         classes: ``[M]`` int8 ground class per scan row (``offroad.mapping.ground``), None
             unless a layer needs the ground.
         heights: ``[M]`` height of each row above the local ground, metres, or None.
-        returns: The :class:`ScanReturns` split, or None unless a layer needs the ground.
+        returns: The :class:`ScanReturns` split, or None unless a layer needs the returns
+            (made before the first layer that does).
     """
 
     __slots__ = (
@@ -151,7 +155,7 @@ class ScanContext:
         self.stats = stats
         self.classes = None
         self.heights = None
-        self.returns = None
+        self.returns: ScanReturns | None = None
         self._layers = layers
         self._changed: dict[str, np.ndarray | None] = {}
         self._reader: LayerNode | None = None
@@ -294,9 +298,14 @@ def _load_builtins() -> None:
 
 
 def registered_layers() -> tuple[LayerSpec, ...]:
-    """Every registered layer, the built-in ones included, in registration order."""
+    """Every registered layer: the built-in ones in the order of :data:`BUILTIN_MODULES`
+    (and of their classes there), then the others in registration order."""
     _load_builtins()
-    return tuple(_REGISTRY.values())
+    specs = list(_REGISTRY.values())
+    rank = {m: k for k, m in enumerate(BUILTIN_MODULES)}
+    return tuple(
+        sorted(specs, key=lambda s: rank.get(s.cls.__module__, len(rank)))  # stable
+    )
 
 
 def is_registered(name: str) -> bool:
@@ -347,6 +356,7 @@ class LayerNode:
     declared: frozenset[str]
     readers: tuple[str, ...]
     needs_ground: bool
+    needs_returns: bool
     needs_labels: bool
     concurrent: bool
     deferred: bool
@@ -354,7 +364,8 @@ class LayerNode:
 
 
 def order_layers(layers: Mapping[str, MapLayer]) -> tuple[LayerNode, ...]:
-    """The layers in update order: every layer after the layers it reads (ties by name).
+    """The layers in update order: every layer after the layers it reads, the order of
+    ``layers`` where that leaves it open.
 
     Raises:
         ValueError: for a layer that lacks a protocol member, a missing input, a cycle, a
@@ -379,22 +390,23 @@ def order_layers(layers: Mapping[str, MapLayer]) -> tuple[LayerNode, ...]:
         reads = tuple(n for n in inputs + optional if n in layers)
         decl[name] = (inputs, optional, reads)
 
-    # Kahn's algorithm, ready layers by name
+    # Kahn's algorithm, the ready layers in the order of ``layers``
+    position = {name: k for k, name in enumerate(decl)}
     waiting = {name: set(d[2]) for name, d in decl.items()}
     readers: dict[str, list[str]] = {name: [] for name in decl}
     for name, (_, _, reads) in decl.items():
         for inp in reads:
             readers[inp].append(name)
-    ready = [name for name, w in waiting.items() if not w]
+    ready = [(position[name], name) for name, w in waiting.items() if not w]
     heapq.heapify(ready)
     order = []
     while ready:
-        name = heapq.heappop(ready)
+        _, name = heapq.heappop(ready)
         order.append(name)
         for r in readers[name]:
             waiting[r].discard(name)
             if not waiting[r]:
-                heapq.heappush(ready, r)
+                heapq.heappush(ready, (position[r], r))
     if len(order) < len(decl):
         raise ValueError(
             f"map layers read each other in a cycle (each reads the next): {_cycle(waiting)}"
@@ -407,7 +419,8 @@ def order_layers(layers: Mapping[str, MapLayer]) -> tuple[LayerNode, ...]:
         inputs, optional, reads = decl[name]
         deferred = bool(getattr(layer, "deferred", False))
         concurrent = bool(getattr(layer, "concurrent", False))
-        needs_ground = bool(getattr(layer, "needs_ground", False))
+        needs_returns = bool(getattr(layer, "needs_returns", False))
+        needs_ground = needs_returns or bool(getattr(layer, "needs_ground", False))
         for inp in reads:
             if getattr(layers[inp], "deferred", False) and not deferred:
                 raise ValueError(
@@ -429,6 +442,7 @@ def order_layers(layers: Mapping[str, MapLayer]) -> tuple[LayerNode, ...]:
                 declared=frozenset(inputs + optional),
                 readers=tuple(sorted(readers[name], key=rank.__getitem__)),
                 needs_ground=needs_ground,
+                needs_returns=needs_returns,
                 needs_labels=bool(getattr(layer, "needs_labels", False)),
                 concurrent=concurrent,
                 deferred=deferred,

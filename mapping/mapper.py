@@ -7,8 +7,8 @@ Per scan (:meth:`Mapper.update`):
    the scan): with ``threads=2`` on a second thread while steps 3-4 run (their results
    are in before :meth:`Mapper.update` returns), else first;
 3. if a layer needs it, ground segmentation (height of each return above the local
-   ground) and the split of the returns (supporting surface for the elevation, labelled
-   and not overhead for the semantics);
+   ground), and before the first layer that reads it, the split of the returns
+   (supporting surface for the elevation, labelled and not overhead for the semantics);
 4. every other layer, each after the layers it reads (see :mod:`offroad.mapping.layer`).
    The built-in ones, in that order: elevation (fuse the supporting-surface returns),
    2D occupancy (obstacle returns occupied, ground returns free, beams free only where
@@ -458,34 +458,50 @@ class Mapper:
                 scan.hit,
             )
             timings["ground"] = time.perf_counter() - t
-            # returns that measure something at their end point
-            elev_pts, sem_pts, sem_lab, counts = _select_returns(
-                scan.points_world,
-                scan.origin_world,
-                scan.hit,
-                classes,
-                scan.labels if has_labels else self._no_labels,
-                has_labels,
-                self.min_range,
-                self.max_range,
-                self.surface_labels,
-                self.exclude_overhead,
-            )
             ctx.classes, ctx.heights = classes, heights
-            ctx.returns = ScanReturns(elev_pts, sem_pts, sem_lab)
-            ctx.stats.ground = {
-                "ground": int(counts[0]),
-                "obstacle": int(counts[1]),
-                "overhead": int(counts[2]),
-            }
         changed = ctx._changed
         for node in self._per_scan:
             if node.needs_labels and not has_labels:
                 continue
+            if node.needs_returns and ctx.returns is None:
+                # made before the first layer that reads them, after those that do not
+                # (the occupancy): the order in which the big arrays were always made
+                # (another order, on glibc, trims the heap and faults in its pages again
+                # every scan)
+                self._split_returns(ctx, timings)
             t = time.perf_counter()
             ctx._reader = node
             changed[node.name] = node.layer.integrate(ctx)
             timings[node.name] = time.perf_counter() - t
+        if self._needs_ground and ctx.returns is None:
+            self._split_returns(ctx, timings)  # the ground counts
+
+    def _split_returns(self, ctx: ScanContext, timings: dict[str, float]) -> None:
+        """Fill ``ctx.returns`` (the returns that measure something at their end point,
+        split for the layers) and the ground counts of ``ctx.stats``; its time counts as
+        ``ground``."""
+        t = time.perf_counter()
+        scan = ctx.scan
+        has_labels = scan.labels is not None
+        elev_pts, sem_pts, sem_lab, counts = _select_returns(
+            scan.points_world,
+            scan.origin_world,
+            scan.hit,
+            ctx.classes,
+            scan.labels if has_labels else self._no_labels,
+            has_labels,
+            self.min_range,
+            self.max_range,
+            self.surface_labels,
+            self.exclude_overhead,
+        )
+        ctx.returns = ScanReturns(elev_pts, sem_pts, sem_lab)
+        ctx.stats.ground = {
+            "ground": int(counts[0]),
+            "obstacle": int(counts[1]),
+            "overhead": int(counts[2]),
+        }
+        timings["ground"] += time.perf_counter() - t
 
     # ------------------------------------------------------------------ read-out
     def costmap(self) -> np.ndarray:

@@ -198,7 +198,7 @@ class SemanticGrid2D:
         num_labels: Number of label ids.
     """
 
-    needs_ground = True
+    needs_returns = True
     needs_labels = True
     _OUTPUTS = {"label": "label", "counts": "counts"}
 

@@ -1,3 +1,4 @@
+import argparse
 import csv
 import io
 import json
@@ -116,7 +117,7 @@ def test_cli_help_documents_every_option():
                 continue
             where = f"offroad {name} {'/'.join(action.option_strings) or action.dest}"
             assert action.help, where
-            if action.option_strings and action.default not in (None, False):
+            if action.option_strings and action.default not in (None, False, argparse.SUPPRESS):
                 assert "%(default)" in formatter._get_help_string(action), where
     driver = next(a for a in commands["run"]._actions if a.dest == "driver")
     assert "astar-occupancy" in driver.help

@@ -393,6 +393,17 @@ def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd, box):
     return elev[:ne], other[:no], cleared
 
 
+def _read_only(a, dtype) -> np.ndarray:
+    """``a`` as a flat, C-contiguous, read-only array of ``dtype`` (a view where it can
+    be): every caller then passes the kernel the same argument types, so it compiles
+    once instead of once per caller's dtypes and flags."""
+    flat = np.ascontiguousarray(a, dtype=dtype).ravel()
+    if flat.flags.writeable:
+        flat = flat.view()
+        flat.flags.writeable = False
+    return flat
+
+
 @register_layer("traversability", section="traversability", config=TraversabilityConfig)
 class TraversabilityMap:
     """Traversability layers on a 2D :class:`GridSpec`.
@@ -646,15 +657,12 @@ class TraversabilityMap:
             touched = np.concatenate(
                 [touched, np.ascontiguousarray(touched_cells, dtype=np.int64).ravel()]
             )
-        occ = (
-            np.zeros(self.grid.size, np.int8)
-            if occupancy_state is None
-            else np.ascontiguousarray(occupancy_state, dtype=np.int8).ravel()
+        occ = _read_only(
+            np.zeros(self.grid.size, np.int8) if occupancy_state is None else occupancy_state,
+            np.int8,
         )
-        lab = (
-            np.full(self.grid.size, -1, np.int16)
-            if labels is None
-            else np.ascontiguousarray(labels, dtype=np.int16).ravel()
+        lab = _read_only(
+            np.full(self.grid.size, -1, np.int16) if labels is None else labels, np.int16
         )
         self._done_id += 1
         if self._done_id >= 2**32 - 1:
@@ -666,8 +674,8 @@ class TraversabilityMap:
             n_window,
             shape[0],
             shape[1],
-            np.ascontiguousarray(elevation_mean, dtype=np.float64).ravel(),
-            np.ascontiguousarray(elevation_count).ravel(),
+            _read_only(elevation_mean, np.float64),
+            _read_only(elevation_count, np.uint32),
             occ,
             lab,
             self.semantic_cost,

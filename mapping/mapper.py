@@ -53,6 +53,7 @@ from offroad.mapping.layer import (
     order_layers,
 )
 from offroad.mapping.scan import UpdateStats, validate_scan
+from offroad.mapping.serial import drop_lock, serialized
 
 
 @njit(cache=True, nogil=True)
@@ -150,6 +151,9 @@ class Mapper:
     is switched off) and an entry of :attr:`layers`; deferred layers read as attributes
     (or through :meth:`layer`) are computed first.
 
+    Safe to share between threads: updates and reads take turns under a per-instance
+    lock (:mod:`offroad.mapping.serial`).
+
     Args:
         grid2d: World-fixed 2D grid shared by every 2D layer.
         layers: Layer name -> layer (:class:`offroad.mapping.layer.MapLayer`; None
@@ -229,6 +233,7 @@ class Mapper:
         possibly behind: read those through :meth:`layer`)."""
         return MappingProxyType(self._layers)
 
+    @serialized
     def layer(self, name: str) -> MapLayer:
         """The layer ``name``, current (the deferred layers it reads, and itself, are
         computed first).
@@ -267,6 +272,7 @@ class Mapper:
         """Whether the traversability layer (and so the costmap) is computed when read."""
         return self.is_deferred("traversability")
 
+    @serialized
     def traversability_window(self, i0: int, i1: int, j0: int, j1: int):
         """The traversability layer, current on cells ``[i0, i1) x [j0, j1)`` of
         :attr:`grid2d` (with deferred traversability, cells outside may lag behind)."""
@@ -274,6 +280,7 @@ class Mapper:
         self._bring_current("traversability", (i0, i1, j0, j1))
         return tr
 
+    @serialized
     def traversability_near(self, center_xy, yaw: float, half_size: float):
         """The traversability layer, current on the cells under a square of half-size
         ``half_size`` (metres) centred at world ``center_xy`` and turned by ``yaw``
@@ -290,6 +297,7 @@ class Mapper:
             raise RuntimeError(f"the {name} layer is disabled in this Mapper")
         return self._layers[name]
 
+    @serialized
     def flush(self, window: tuple[int, int, int, int] | None = None, box=None) -> None:
         """Compute the pending changes of the deferred layers that scans feed (the
         traversability): all, or those that reach the cell window ``(i0, i1, j0, j1)``,
@@ -320,10 +328,11 @@ class Mapper:
             self._layers[name].integrate(ctx)
 
     def __getstate__(self) -> dict:
-        state = self.__dict__.copy()
+        state = dict(drop_lock(self.__dict__))
         state["_pool"] = None  # threads are not copied or pickled; made again on use
         return state
 
+    @serialized
     def close(self) -> None:
         """Stop the worker thread (if any); the mapper stays usable."""
         if self._pool is not None:
@@ -362,6 +371,7 @@ class Mapper:
         )
 
     # ------------------------------------------------------------------ update
+    @serialized
     def update(
         self,
         points_world: np.ndarray,
@@ -504,6 +514,7 @@ class Mapper:
         timings["ground"] += time.perf_counter() - t
 
     # ------------------------------------------------------------------ read-out
+    @serialized
     def costmap(self) -> np.ndarray:
         """``[nx, ny]`` uint8 Nav2 costmap on :attr:`grid2d` (read-only view)."""
         if "costmap" not in self._layers:
@@ -516,6 +527,7 @@ class Mapper:
         current."""
         return self.layer("costmap") if "costmap" in self._layers else None
 
+    @serialized
     def reset(self) -> None:
         """Forget everything in every layer."""
         for layer in self._layers.values():

@@ -351,3 +351,44 @@ def test_deferred_traversability_reads_the_same_maps(lidar):
     assert (lazy.costmap() != 255).sum() > 1000
     lazy.reset()
     assert lazy.pending("traversability") == 0 and (lazy.costmap() == 255).all()
+
+
+def test_a_shared_mapper_takes_turns():
+    """Scans fed from two threads give the map that the same scans give fed in turn."""
+    import sys
+    import threading
+
+    rng = np.random.default_rng(7)
+    scans = []
+    for _ in range(12):
+        pts = rng.uniform(-8.0, 8.0, (3000, 3))
+        pts[:, 2] = rng.uniform(-0.2, 1.5, 3000)
+        scans.append(pts)
+    origin = np.array([0.0, 0.0, 1.0])
+    cfg = MapperConfig()
+    shared = Mapper.from_config(cfg, GRID)
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    order: list[int] = []
+
+    def feed(ids):
+        for i in ids:
+            shared.update(scans[i], origin)
+            order.append(i)  # under the GIL, right after the update took its turn
+
+    threads = [threading.Thread(target=feed, args=(range(k, 12, 2),)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    sys.setswitchinterval(old)
+    # log-odds updates commute only approximately (clamping): replay in the same order
+    serial = Mapper.from_config(cfg, GRID)
+    for i in order:
+        serial.update(scans[i], origin)
+    np.testing.assert_array_equal(shared.occupancy2d.logodds, serial.occupancy2d.logodds)
+    np.testing.assert_array_equal(shared.elevation.mean, serial.elevation.mean)
+    np.testing.assert_array_equal(shared.costmap(), serial.costmap())
+    import pickle
+
+    assert pickle.loads(pickle.dumps(shared)).nbytes() == shared.nbytes()

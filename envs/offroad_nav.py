@@ -22,6 +22,7 @@ from offroad.envs.observations import (
     StateObservation,
 )
 from offroad.envs.rewards import RewardConfig, StepOutcome, reward_keys
+from offroad.mapping import limits
 from offroad.mapping.config import MapperConfig
 from offroad.sim.config import LidarConfig, WorldConfig
 
@@ -190,8 +191,30 @@ class OffRoadNavEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r} is not one of ['rgb_array']")
         if not (math.isfinite(control_dt) and control_dt > 0):
             raise ValueError(f"control_dt must be > 0, got {control_dt}")
-        if goal_tolerance <= 0:
+        if not (math.isfinite(goal_tolerance) and goal_tolerance > 0):
             raise ValueError(f"goal_tolerance must be > 0, got {goal_tolerance}")
+        for name, value in (
+            ("map_resolution", map_resolution),
+            ("grid_resolution", grid_resolution),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        for name, value, hi in (
+            ("grid_size", grid_size, 1024),
+            ("lidar_downsample", lidar_downsample, 64),
+        ):
+            if not (isinstance(value, int) and 1 <= value <= hi):
+                raise ValueError(f"{name} must be an integer in [1, {hi}], got {value!r}")
+        world = world_config if world_config is not None else default_env_world()
+        cells = math.ceil(world.terrain.size / map_resolution) ** 2
+        if cells > limits.MAX_GRID_CELLS:
+            raise limits.over_budget(
+                "map_resolution",
+                map_resolution,
+                cells,
+                limits.MAX_GRID_CELLS,
+                "map cells per layer",
+            )
         self.world_config = world_config if world_config is not None else default_env_world()
         self.observation_mode = observation_mode
         self.map_resolution = float(map_resolution)

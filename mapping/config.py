@@ -13,6 +13,7 @@ from typing import Literal
 from pydantic import ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails
 
+from offroad.mapping import limits
 from offroad.mapping.config_base import Section as _Section
 from offroad.mapping.labels import (
     DEFAULT_COST,
@@ -84,6 +85,9 @@ class VoxelConfig(_Section):
     def _shape(cls, v: tuple[int, int, int]) -> tuple[int, int, int]:
         if any(n <= 0 for n in v):
             raise ValueError(f"all entries must be positive, got {v}")
+        n = v[0] * v[1] * v[2]
+        if n > limits.MAX_VOXELS:
+            raise limits.over_budget("shape", v, n, limits.MAX_VOXELS, "voxels")
         return v
 
 

@@ -12,6 +12,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
+from offroad.mapping import limits
 from offroad.mapping.config_base import Section
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -131,8 +132,14 @@ class TerrainConfig(Section):
                 f"terrain.size ({self.size}) must be a whole multiple of "
                 f"terrain.resolution ({self.resolution})"
             )
-        if round(n) + 1 > 4097:
-            raise ValueError(f"terrain.size/resolution gives {round(n) + 1} samples (max 4097)")
+        if round(n) + 1 > limits.MAX_TERRAIN_SAMPLES:
+            raise limits.over_budget(
+                "terrain.size/resolution",
+                (self.size, self.resolution),
+                round(n) + 1,
+                limits.MAX_TERRAIN_SAMPLES,
+                "samples along an edge",
+            )
         half = self.size / 2
         for name in ("ramps", "steps", "rough", "patches", "hill_list"):
             for i, feat in enumerate(getattr(self, name)):
@@ -157,7 +164,7 @@ class _ScatterConfig(Section):
     Diameters are drawn log-uniformly in ``[size_min, size_max]``, metres.
     """
 
-    count: Annotated[int, Field(ge=0, le=5000)]
+    count: Annotated[int, Field(ge=0, le=limits.MAX_OBJECTS)]
     size_min: PositiveFloat
     size_max: PositiveFloat
 
@@ -169,19 +176,19 @@ class _ScatterConfig(Section):
 
 
 class RockFieldConfig(_ScatterConfig):
-    count: Annotated[int, Field(ge=0, le=5000)] = 120
+    count: Annotated[int, Field(ge=0, le=limits.MAX_OBJECTS)] = 120
     size_min: PositiveFloat = 0.2
     size_max: PositiveFloat = 2.0
 
 
 class BushFieldConfig(_ScatterConfig):
-    count: Annotated[int, Field(ge=0, le=5000)] = 80
+    count: Annotated[int, Field(ge=0, le=limits.MAX_OBJECTS)] = 80
     size_min: PositiveFloat = 0.6
     size_max: PositiveFloat = 1.8
 
 
 class TreeFieldConfig(Section):
-    count: Annotated[int, Field(ge=0, le=2000)] = 30
+    count: Annotated[int, Field(ge=0, le=limits.MAX_OBJECTS)] = 30
     trunk_radius_min: PositiveFloat = 0.12
     trunk_radius_max: PositiveFloat = 0.3
     canopy_base: PositiveFloat = 2.2
@@ -212,6 +219,18 @@ class ObjectRowConfig(Section):
     gaps: list[tuple[Finite, PositiveFloat]] = []
     """Stretches left empty: ``(distance along the row from start [m], width [m])``."""
 
+    @model_validator(mode="after")
+    def _bounded(self) -> ObjectRowConfig:
+        n = self.slots()
+        if n > limits.MAX_OBJECTS:
+            raise limits.over_budget("spacing", self.spacing, n, limits.MAX_OBJECTS, "objects")
+        return self
+
+    def slots(self) -> int:
+        """Objects along the row before the gaps are left out."""
+        (x0, y0), (x1, y1) = self.start, self.end
+        return int(math.hypot(x1 - x0, y1 - y0) // self.spacing) + 1
+
     def positions(self) -> list[tuple[float, float]]:
         """Object centres along the row, with the gaps left out (metres, world)."""
         (x0, y0), (x1, y1) = self.start, self.end
@@ -233,7 +252,7 @@ class ObjectFieldConfig(Section):
     kind: Literal["rock", "bush", "tree"]
     region: tuple[Finite, Finite, Finite, Finite]
     """``(xmin, ymin, xmax, ymax)``, metres."""
-    density: Annotated[float, Field(gt=0.0, le=100.0)]
+    density: Annotated[float, Field(gt=0.0, le=limits.MAX_SCATTER_DENSITY)]
     """Objects per 100 m^2."""
     size_min: PositiveFloat = 0.5
     size_max: PositiveFloat = 1.5
@@ -309,7 +328,8 @@ class MissionConfig(Section):
 
 
 class PhysicsConfig(Section):
-    timestep: Annotated[float, Field(gt=0.0, le=0.02)] = 0.005
+    timestep: Annotated[float, Field(ge=limits.MIN_PHYSICS_TIMESTEP, le=0.02)] = 0.005
+    """Physics timestep, seconds (at least ``limits.MIN_PHYSICS_TIMESTEP``)."""
 
 
 class WorldConfig(Section):
@@ -343,9 +363,49 @@ class WorldConfig(Section):
     @model_validator(mode="after")
     def _check(self) -> WorldConfig:
         half = self.terrain.size / 2 - 1.0
+        self._check_object_budget()
         for name, pt in (("mission.start", self.start), ("mission.goal", self.goal)):
             if max(abs(pt[0]), abs(pt[1])) > half:
                 raise ValueError(
                     f"{name} ({pt[0]}, {pt[1]}) is off the map: it must lie within ±{half} m"
                 )
         return self
+
+    def object_counts(self) -> dict[str, int]:
+        """Objects this config asks for, by source (an upper bound: random objects that
+        find no room are left out)."""
+        o = self.objects
+        return {
+            "rocks": o.rocks.count,
+            "bushes": o.bushes.count,
+            "trees": o.trees.count,
+            "placed": len(o.placed),
+            "rows": sum(row.slots() for row in o.rows),
+            "fields": sum(
+                round(f.density * (f.region[2] - f.region[0]) * (f.region[3] - f.region[1]) / 100)
+                for f in o.fields
+            ),
+        }
+
+    def _check_object_budget(self) -> None:
+        counts = self.object_counts()
+        n = sum(counts.values())
+        if n > limits.MAX_OBJECTS:
+            parts = " + ".join(f"{k} {v}" for k, v in counts.items() if v)
+            raise limits.over_budget("objects", parts, n, limits.MAX_OBJECTS, "objects")
+        o = self.objects
+        x0, y0 = -self.terrain.size / 2 + 2.0, -self.terrain.size / 2 + 2.0
+        x1, y1 = -x0, -y0
+        if o.region is not None:
+            x0, y0 = max(x0 - 2.0, o.region[0]), max(y0 - 2.0, o.region[1])
+            x1, y1 = min(x1 + 2.0, o.region[2]), min(y1 + 2.0, o.region[3])
+        area = max(x1 - x0, 0.0) * max(y1 - y0, 0.0)
+        scattered = o.rocks.count + o.bushes.count + o.trees.count
+        if scattered and scattered * 100.0 > limits.MAX_SCATTER_DENSITY * area:
+            raise limits.over_budget(
+                "objects.rocks/bushes/trees.count",
+                (o.rocks.count, o.bushes.count, o.trees.count),
+                scattered,
+                limits.MAX_SCATTER_DENSITY * area / 100.0,
+                f"objects on {area:.0f} m^2 (at most {limits.MAX_SCATTER_DENSITY:g} per 100 m^2)",
+            )

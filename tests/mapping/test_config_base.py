@@ -9,6 +9,7 @@ import pytest
 from offroad.envs.scenario import load_scenario
 from offroad.mapping.config import MapperConfig
 from offroad.mapping.config_base import MAX_VALUE_CHARS, read_yaml, short_repr
+from offroad.mapping.costmap import load_map_server
 from offroad.planning.config import PlanningConfig
 from offroad.sim.config import WorldConfig
 
@@ -17,6 +18,7 @@ LOADERS = {
     "mapper": MapperConfig.from_yaml,
     "planning": PlanningConfig.from_yaml,
     "scenario": load_scenario,
+    "map": load_map_server,
 }
 
 
@@ -50,7 +52,12 @@ def test_a_yaml_alias_bomb_gives_a_short_message(tmp_path, loader):
     bomb = "\n".join(lines) + "\n"
     path = tmp_path / "bomb.yaml"
     # as an unknown key and as the value of a real one
-    for text in (bomb, bomb.replace("a9: &a9", "seed: &a9")):
+    for text in (
+        bomb,
+        bomb.replace("a9: &a9", "seed: &a9"),
+        bomb.replace("a9: &a9", "resolution: &a9"),
+        bomb.replace("a9: &a9", "occupancy: &a9"),
+    ):
         path.write_text(text)
         with pytest.raises(ValueError) as info:
             LOADERS[loader](path)

@@ -6,18 +6,13 @@ import pytest
 
 from offroad.assets import asset_path
 from offroad.mapping import limits
-from offroad.sim.config import (
-    BushFieldConfig,
-    MissionConfig,
-    ObjectsConfig,
-    RockFieldConfig,
-    TerrainConfig,
-    TreeFieldConfig,
-    WorldConfig,
-)
+from offroad.sim import config as wc
+from offroad.sim.config import MissionConfig, TerrainConfig, WorldConfig
 
-NO_OBJECTS = ObjectsConfig(
-    rocks=RockFieldConfig(count=0), bushes=BushFieldConfig(count=0), trees=TreeFieldConfig(count=0)
+NO_OBJECTS = wc.ObjectsConfig(
+    rocks=wc.RockFieldConfig(count=0),
+    bushes=wc.BushFieldConfig(count=0),
+    trees=wc.TreeFieldConfig(count=0),
 )
 
 
@@ -95,10 +90,8 @@ def test_the_declared_maxima_fit_the_budget():
     """The largest config that passes asks for no more than the budget allows."""
     cfg = WorldConfig(
         terrain=TerrainConfig(size=128.0),
-        objects=ObjectsConfig(
-            rocks=RockFieldConfig(count=0),
-            bushes=BushFieldConfig(count=limits.MAX_OBJECTS),
-            trees=TreeFieldConfig(count=0),
+        objects=NO_OBJECTS.model_copy(
+            update={"bushes": wc.BushFieldConfig(count=limits.MAX_OBJECTS)}
         ),
     )
     assert sum(cfg.object_counts().values()) == limits.MAX_OBJECTS

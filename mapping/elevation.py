@@ -58,6 +58,21 @@ def _fuse_kernel(
     epsilon,
     reported,
 ):
+    """Fuse the height of each point into its cell's Kalman estimate, in place.
+
+    ``points`` ``[N, 3]`` (metres, world frame) seen from the sensor at ``origin``; the
+    grid has ``nx x ny`` cells of ``resolution`` metres from corner ``lower``. A return's
+    height variance grows with range, ``(sigma0 + sigma_r * range)^2``; a height more than
+    ``gate`` standard deviations from the estimate replaces it when higher (a new top
+    surface) and inflates the variance by ``multi_noise`` when lower. Updates ``mean``,
+    ``var``, ``zmin``, ``zmax``, ``count`` and, via ``stamp``/``scan_id``, notes each
+    cell once per scan; a cell counts as changed when its mean moved more than
+    ``epsilon`` (m) from the value last ``reported``.
+
+    Returns:
+        ``(changed cells, points fused, first non-finite row or -1)``; a scan with a
+        non-finite row fuses nothing.
+    """
     n = points.shape[0]
     for i in range(n):  # nothing is fused from a scan with a non-finite row
         if not finite_row(points, i):

@@ -77,6 +77,14 @@ def _chamfer_pass(zeff, px, py, ny, x0, x1, y0, y1, tan_slope, s):
 def _segment_kernel(
     points, hit, lower, cell, nx, ny, tan_slope, obstacle_height, clearance_height, cls, height
 ):
+    """The work of :func:`segment_ground`, writing ``cls`` and ``height`` in place.
+
+    The lowest hit per coarse cell (``nx x ny`` cells of ``cell`` metres from ``lower``)
+    is a ground candidate; the local ground under a return is the highest cone
+    ``z_min + tan_slope * distance`` that the 3x3 neighbouring candidates give, and the
+    return's height above it (metres) classifies it: ground below ``obstacle_height``,
+    overhead above ``clearance_height``, an obstacle between.
+    """
     n = points.shape[0]
     # the coarse grid with a ring of empty cells around it: the 3x3 search below never
     # leaves it (empty cells are inf, their cones too)

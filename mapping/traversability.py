@@ -89,6 +89,25 @@ def _recompute_kernel(
     changed,
     grade,
 ):
+    """Recompute the traversability of the cells that ``touched`` reaches, in place.
+
+    The first ``n_window`` flat indices of ``touched`` are cells whose elevation changed:
+    every cell within ``max(rs, rh)`` cells of them is recomputed (slope, roughness and
+    step read a window); the rest are cells whose occupancy or label changed, recomputed
+    alone. Inputs (flat, ``nx * ny``): elevation ``mean`` (m), fused return ``count``,
+    occupancy ``occ`` (-1/0/1), majority ``label`` (-1 none); per-label tables
+    ``cost_lut``, ``lethal_lut``, ``passable_lut``; cell size ``res`` (m); window radii
+    ``rs`` (slope/roughness) and ``rh`` (step), cells; ``min_cells`` known cells a plane
+    fit needs; ``crit`` the critical slope (rad), step (m) and roughness (m); ``weights``
+    of the factors. Outputs (flat, written): ``slope``, ``rough``, ``step``, ``cost``
+    in [0, 1], ``lethal``, ``unknown``, ``fitted``; ``done``/``done_id`` mark the cells
+    computed in this call. ``changed`` receives the cells whose lethal/unknown state or
+    Nav2 grade ``round(252 * cost)`` (kept in ``grade``) changed.
+
+    Returns:
+        ``(cells changed, cells recomputed, index of the first out-of-range touched
+        cell or -1)``; nothing is written when an index is out of range.
+    """
     for t in range(touched.shape[0]):  # nothing is written for a bad index
         if touched[t] < 0 or touched[t] >= nx * ny:
             return 0, 0, t

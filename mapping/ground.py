@@ -80,10 +80,11 @@ def _segment_kernel(
     """The work of :func:`segment_ground`, writing ``cls`` and ``height`` in place.
 
     The lowest hit per coarse cell (``nx x ny`` cells of ``cell`` metres from ``lower``)
-    is a ground candidate; the local ground under a return is the highest cone
-    ``z_min + tan_slope * distance`` that the 3x3 neighbouring candidates give, and the
-    return's height above it (metres) classifies it: ground below ``obstacle_height``,
-    overhead above ``clearance_height``, an obstacle between.
+    is a ground candidate. The local ground under a return is the lowest of the cones
+    ``z + tan_slope * distance`` rising from the candidates (spread over the grid by a
+    two-pass chamfer, read from the return's 3x3 cells): its height above that (metres)
+    makes it an obstacle above ``obstacle_height``, ground otherwise; a return more than
+    ``clearance_height`` above the lowest candidate of its 3x3 cells is overhead.
     """
     n = points.shape[0]
     # the coarse grid with a ring of empty cells around it: the 3x3 search below never

@@ -363,12 +363,12 @@ class WorldConfig(Section):
     @model_validator(mode="after")
     def _check(self) -> WorldConfig:
         half = self.terrain.size / 2 - 1.0
-        self._check_object_budget()
         for name, pt in (("mission.start", self.start), ("mission.goal", self.goal)):
             if max(abs(pt[0]), abs(pt[1])) > half:
                 raise ValueError(
                     f"{name} ({pt[0]}, {pt[1]}) is off the map: it must lie within ±{half} m"
                 )
+        self._check_object_budget()
         return self
 
     def object_counts(self) -> dict[str, int]:

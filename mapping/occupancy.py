@@ -7,8 +7,9 @@ per scan and an occupied update wins over a free one. A return past ``max_range`
 no-return row (``hit=False``) clear the beam up to ``max_range`` and mark nothing
 occupied. As in OctoMap, the last cell of a truncated beam is not cleared.
 
-Beams are traversed exactly (Amanatides-Woo, see :mod:`offroad.mapping.raycast`). The 3D voxel
-grid follows OctoMap exactly; the 2D grid projects beams on x-y, as follows.
+Beams are traversed exactly (Amanatides-Woo, see :mod:`offroad.mapping.traversal`). The 3D
+voxel grid follows OctoMap exactly (:mod:`offroad.mapping.insert3d`); the 2D grid projects
+beams on x-y (:mod:`offroad.mapping.insert2d`), as follows.
 
 2D: what a free cell means
 --------------------------
@@ -50,9 +51,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from offroad.mapping import raycast
+from offroad.mapping import records
+from offroad.mapping.blocks import BLOCK
+from offroad.mapping.discretize import discretize_scan_3d
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.ground import segment_ground
+from offroad.mapping.insert2d import insert_scan_2d
+from offroad.mapping.insert3d import insert_scan_3d
 from offroad.mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
 from offroad.mapping.scan import Scan, UpdateStats, validate_range, validate_scan
 from offroad.mapping.semantic import (
@@ -178,28 +183,30 @@ class _LogOddsGrid:
         self._scan_id += 1
         return self._scan_id
 
-    def _model_args(self):
-        """``(l_hit, l_miss, l_min, l_max)`` as float32 (cached per model: it is frozen)."""
-        m = self.model
-        cached = getattr(self, "_model_cache", None)
-        if cached is None or cached[0] is not m:
-            args = tuple(np.float32(v) for v in (m.l_hit, m.l_miss, m.l_min, m.l_max))
-            cached = self._model_cache = (m, args)
-        return cached[1]
+    def _kernel_records(self) -> tuple[records.GridArrays, records.LogOddsParams]:
+        """The kernels' grid and sensor-model records, built again only when the window
+        moves or the model is replaced (a model is frozen)."""
+        spec, m = self._spec, self.model
+        cached = getattr(self, "_records_cache", None)
+        if cached is None or cached[0] is not spec or cached[1] is not m:
+            grid = records.grid_arrays(spec.lower, spec.resolution, spec.shape, self._strides)
+            model = records.log_odds_params(m.l_hit, m.l_miss, m.l_min, m.l_max, m.l_occ)
+            cached = self._records_cache = (spec, m, (grid, model))
+        return cached[2]
 
     @staticmethod
     def _stats(scan: Scan, raw: np.ndarray) -> UpdateStats:
         return UpdateStats(
             points_in=scan.points_in,
             nonfinite_dropped=scan.nonfinite_dropped,
-            too_close=int(raw[raycast.STAT_TOO_CLOSE]),
-            rays=int(raw[raycast.STAT_VALID]),
-            hits=int(raw[raycast.STAT_HITS]),
-            no_returns=int(raw[raycast.STAT_NO_RETURN]),
-            beyond_range=int(raw[raycast.STAT_BEYOND]),
-            endpoint_outside=int(raw[raycast.STAT_ENDPOINT_OUTSIDE]),
-            occupied_updates=int(raw[raycast.STAT_OCC_CELLS]),
-            free_updates=int(raw[raycast.STAT_FREE_CELLS]),
+            too_close=int(raw[records.STAT_TOO_CLOSE]),
+            rays=int(raw[records.STAT_VALID]),
+            hits=int(raw[records.STAT_HITS]),
+            no_returns=int(raw[records.STAT_NO_RETURN]),
+            beyond_range=int(raw[records.STAT_BEYOND]),
+            endpoint_outside=int(raw[records.STAT_ENDPOINT_OUTSIDE]),
+            occupied_updates=int(raw[records.STAT_OCC_CELLS]),
+            free_updates=int(raw[records.STAT_FREE_CELLS]),
         )
 
     # ------------------------------------------------------------------ read-out
@@ -364,11 +371,18 @@ class OccupancyGrid2D(_LogOddsGrid):
             self._mark = np.zeros(2 * grid.size, dtype=np.uint8)
         self._occ_stamp = np.zeros(grid.size, dtype=np.uint8)
         self._occ_zmax = np.zeros(grid.size, dtype=np.float64)
-        nb = [-(-n // raycast.BLOCK) for n in grid.shape]
+        nb = [-(-n // BLOCK) for n in grid.shape]
         self._blk_stamp = np.zeros(nb[0] * nb[1], dtype=np.uint8)
         self._changed = np.zeros(grid.size + 1, dtype=np.int64)
-        self._shape = np.asarray(grid.shape, dtype=np.int64)
-        self._lower = np.asarray(grid.lower, dtype=np.float64)
+        self._arrays = records.Occupancy2DArrays(
+            self._logodds,
+            self._stamp,
+            self._changed,
+            self._mark,
+            self._occ_stamp,
+            self._occ_zmax,
+            self._blk_stamp,
+        )
 
     @property
     def grid(self) -> GridSpec:
@@ -431,36 +445,26 @@ class OccupancyGrid2D(_LogOddsGrid):
         if classes is None:
             classes, heights = self.classify(scan)
         z_ref = scan.origin_world[2] if robot_z is None else float(robot_z)
-        lh, lm, lmin, lmax = self._model_args()
-        raw = raycast.insert_scan_2d_kernel(
-            self._logodds,
-            self._stamp,
+        grid, model = self._kernel_records()
+        clearing = records.clearing_2d(
+            self.min_range,
+            max_r,
+            self.clearing == "band",
+            z_ref - self.base_height,
+            self.free_height,
+            z_ref + self.clearance_height,
+        )
+        raw = insert_scan_2d(
+            self._arrays,
             np.uint8(self._next_scan_id()),
             scan.points_world,
             scan.hit,
             classes,
             heights,
             scan.origin_world,
-            self._lower,
-            self._spec.resolution,
-            self._shape,
-            self._strides,
-            max_r,
-            self.min_range,
-            lh,
-            lm,
-            lmin,
-            lmax,
-            self.clearing == "band",
-            z_ref - self.base_height,
-            self.free_height,
-            z_ref + self.clearance_height,
-            self._mark,
-            self._occ_stamp,
-            self._occ_zmax,
-            self._blk_stamp,
-            self._changed,
-            np.float32(self.model.l_occ),
+            grid,
+            model,
+            clearing,
         )
         return self._stats(scan, raw)
 
@@ -526,6 +530,7 @@ class VoxelGrid3D(_LogOddsGrid):
         self._counts = np.zeros((spec.size, self.num_labels), dtype=np.uint8)
         self._no_counts = np.zeros((0, max(self.num_labels, 1)), dtype=np.uint8)
         self._no_labels = np.zeros(0, dtype=np.int64)
+        self._cells = records.LogOddsArrays(self._logodds, self._stamp)
 
     # ------------------------------------------------------------------ window
     def _window_origin(self, center_world: np.ndarray) -> tuple[float, float, float]:
@@ -609,48 +614,34 @@ class VoxelGrid3D(_LogOddsGrid):
                     f"labels must lie in [0, {self.num_labels}), got max {scan.labels.max()}"
                 )
             counts = self._counts
-        shape = np.asarray(self._spec.shape, dtype=np.int64)
-        lower = np.asarray(self._spec.lower, dtype=np.float64)
+        grid, model = self._kernel_records()
+        limits = records.beam_limits(self.min_range, max_r)
         scan_id = np.uint8(self._next_scan_id())
         pts, hit_a = scan.points_world, scan.hit
         if self.discretize and pts.shape[0]:
             if self._mark.shape[0] != self._spec.size:
                 self._mark = np.zeros(self._spec.size, dtype=np.uint8)
-            pts, hit_a = raycast.discretize_scan_3d(
+            pts, hit_a = discretize_scan_3d(
                 pts,
                 hit_a,
                 self._no_labels if counts is None else scan.labels,
-                counts is not None,
                 scan.origin_world,
-                self.min_range,
-                max_r,
-                lower,
-                self._spec.resolution,
-                shape,
-                self._strides,
+                grid,
+                limits,
                 self._mark,
                 scan_id,
                 self._no_counts if counts is None else counts,
             )
             counts = None
-        lh, lm, lmin, lmax = self._model_args()
-        raw = raycast.insert_scan_kernel(
-            self._logodds,
-            self._stamp,
+        raw = insert_scan_3d(
+            self._cells,
             scan_id,
             pts,
             hit_a,
             scan.origin_world,
-            lower,
-            self._spec.resolution,
-            shape,
-            self._strides,
-            max_r,
-            self.min_range,
-            lh,
-            lm,
-            lmin,
-            lmax,
+            grid,
+            model,
+            limits,
             self._no_counts if counts is None else counts,
             self._no_labels if scan.labels is None else scan.labels,
         )

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from offroad.mapping.label_counts import add_label
+
 #: Bird's-eye colours, RGB uint8.
 BEV_DRIVABLE = (30, 200, 80)
 BEV_NON_DRIVABLE = (140, 140, 140)
@@ -27,16 +29,11 @@ ORAD_Z_MIN = -3.0
 def accumulate_labels(counts, flat_index, labels):
     """Add one return per row to ``counts[flat_index[i], labels[i]]`` (rows with index < 0
     are skipped), halving a cell's counts before one would overflow."""
-    nc = counts.shape[1]
     for i in range(flat_index.shape[0]):
         k = flat_index[i]
         if k < 0:
             continue
-        lab = labels[i]
-        if counts[k, lab] == 255:
-            for c in range(nc):
-                counts[k, c] = counts[k, c] >> 1
-        counts[k, lab] += 1
+        add_label(counts, k, labels[i])
 
 
 @njit(cache=True, nogil=True)
@@ -57,11 +54,7 @@ def _insert_2d_kernel(points, labels, lower, resolution, nx, ny, counts, label, 
         if not (gx >= 0 and gx < nx and gy >= 0 and gy < ny):
             continue
         k = int(gx) * ny + int(gy)
-        lab = labels[i]
-        if counts[k, lab] == 255:
-            for c in range(nc):
-                counts[k, c] = counts[k, c] >> 1
-        counts[k, lab] += 1
+        add_label(counts, k, labels[i])
         if stamp[k] != scan_id:
             stamp[k] = scan_id
             cells[n_cells] = k

@@ -201,7 +201,7 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
     """The per-direction nearest obstacle distance that lets beams skip their walk to the
     band: every point of a listed cell, seen from the sensor, lies at least that far in
     its direction bin (cells all around, across the -x branch cut, at 0.5-60 cells)."""
-    from offroad.mapping.raycast import _horizon, direction_bin
+    from offroad.mapping.horizon import direction_bin, obstacle_horizon
 
     rng = np.random.default_rng(5)
     ny = 1000
@@ -212,7 +212,7 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
     ix = np.floor(gx + dist * np.cos(ang)).astype(np.int64)
     iy = np.floor(gy + dist * np.sin(ang)).astype(np.int64)
     cells = np.unique(ix * ny + iy)
-    near = _horizon(cells, ny, gx, gy)
+    near = obstacle_horizon(cells, ny, gx, gy)
     for c in cells:
         px = c // ny + rng.random(200)
         py = c % ny + rng.random(200)
@@ -221,7 +221,7 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
         for x, y in zip(px - gx, py - gy, strict=True):
             assert near[direction_bin(x, y)] <= math.hypot(x, y) + 1e-12
     assert 0.0 < near.min() < near.max()
-    one = _horizon(cells[-1:], ny, gx, gy)  # one cell covers a few bins only
+    one = obstacle_horizon(cells[-1:], ny, gx, gy)  # one cell covers a few bins only
     assert 2 <= np.isfinite(one).sum() < 60
-    inside = _horizon(np.array([int(gx) * ny + int(gy)]), ny, gx, gy)
+    inside = obstacle_horizon(np.array([int(gx) * ny + int(gy)]), ny, gx, gy)
     assert (inside == 0.0).all()

@@ -1,0 +1,203 @@
+"""OctoMap-style discretisation: one beam per distinct end cell, cast to the cell centre.
+
+OctoMap's ``insertPointCloud(..., discretize=True)`` keeps one point per distinct cell
+of the scan and moves it to the cell centre: fewer beams to cast, and free space then
+follows the cell centres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from offroad.mapping.beams import beam_length, truncated_end
+from offroad.mapping.hash_table import first_slot, next_slot, table_slots
+from offroad.mapping.label_counts import add_label
+
+#: Lattice cells farther out than this (per axis) have no integer key: their rows are kept
+#: as they are (the float-to-int64 cast stays exact far below 2**63).
+KEY_LIMIT = 2.0**40
+
+#: Multipliers of the spatial hash of a lattice cell (Teschner et al., 2003, "Optimized
+#: spatial hashing for collision detection of deformable objects"): large primes, one per
+#: axis, combined with xor.
+_PRIME_X = np.int64(73856093)
+_PRIME_Y = np.int64(19349663)
+_PRIME_Z = np.int64(83492791)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def lattice_cell(points, i, lower, inv):
+    """Lattice cell ``(gx, gy, gz)`` (floats, floored) of row ``i`` of ``[N, 3]``
+    ``points`` (metres) on the lattice of minimum corner ``lower`` and ``1 / inv``
+    metres per cell."""
+    return (
+        np.floor((points[i, 0] - lower[0]) * inv),
+        np.floor((points[i, 1] - lower[1]) * inv),
+        np.floor((points[i, 2] - lower[2]) * inv),
+    )
+
+
+@njit(cache=True, nogil=True, inline="always")
+def cell_centre(v, lower, inv, resolution):
+    """Centre (metres) of the lattice cell holding coordinate ``v`` along one axis."""
+    return lower + (np.floor((v - lower) * inv) + 0.5) * resolution
+
+
+@njit(cache=True, nogil=True, inline="always")
+def take_mark(mark, k, scan_id):
+    """Whether this scan takes slot ``k`` of ``mark`` first (then it is marked with
+    ``scan_id``), so that one beam per slot is cast."""
+    if mark[k] == scan_id:
+        return False
+    mark[k] = scan_id
+    return True
+
+
+@njit(cache=True, nogil=True)
+def discretize_points(points, hit, lower, resolution):
+    """OctoMap's ``discretize``: one point per distinct cell, moved to the cell centre.
+
+    Cells are keyed on the infinite lattice of ``lower`` and ``resolution`` (so points
+    outside the grid are de-duplicated too). The first row of each cell is kept, with its
+    ``hit`` flag. Rows too far out for an integer key (:data:`KEY_LIMIT`) are kept as
+    they are.
+
+    Args:
+        points: ``[N, 3]`` float64, metres (world frame).
+        hit: ``[N]`` bool.
+        lower: ``[3]`` lattice minimum corner, metres.
+        resolution: Lattice cell edge, metres.
+
+    Returns:
+        ``(centres [M, 3], hit [M], rows [M])``: the kept rows' cell centres, flags and
+        indices into the input.
+    """
+    n = points.shape[0]
+    n_slots = table_slots(n)
+    keys = np.empty((n_slots, 3), np.int64)
+    used = np.zeros(n_slots, np.bool_)
+    out = np.empty((n, 3))
+    out_hit = np.empty(n, np.bool_)
+    rows = np.empty(n, np.int64)
+    m = 0
+    inv = 1.0 / resolution
+    for i in range(n):
+        gx, gy, gz = lattice_cell(points, i, lower, inv)
+        if abs(gx) > KEY_LIMIT or abs(gy) > KEY_LIMIT or abs(gz) > KEY_LIMIT:
+            out[m, 0] = points[i, 0]
+            out[m, 1] = points[i, 1]
+            out[m, 2] = points[i, 2]
+            out_hit[m] = hit[i]
+            rows[m] = i
+            m += 1
+            continue
+        kx = np.int64(gx)
+        ky = np.int64(gy)
+        kz = np.int64(gz)
+        h = first_slot((kx * _PRIME_X) ^ (ky * _PRIME_Y) ^ (kz * _PRIME_Z), n_slots)
+        fresh = True
+        while used[h]:
+            if keys[h, 0] == kx and keys[h, 1] == ky and keys[h, 2] == kz:
+                fresh = False
+                break
+            h = next_slot(h, n_slots)
+        if not fresh:
+            continue
+        used[h] = True
+        keys[h, 0] = kx
+        keys[h, 1] = ky
+        keys[h, 2] = kz
+        out[m, 0] = lower[0] + (gx + 0.5) * resolution
+        out[m, 1] = lower[1] + (gy + 0.5) * resolution
+        out[m, 2] = lower[2] + (gz + 0.5) * resolution
+        out_hit[m] = hit[i]
+        rows[m] = i
+        m += 1
+    return out[:m].copy(), out_hit[:m].copy(), rows[:m].copy()
+
+
+@njit(cache=True, nogil=True)
+def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id, counts):
+    """:func:`discretize_points` for a 3D window, with the label counting in the same pass.
+
+    The same points are kept as by :func:`discretize_points` (first row per lattice
+    cell), except that no-return rows (``hit`` False) are first pulled in to
+    ``max_range`` (where their beams end), and cells inside the window are de-duplicated
+    with ``mark`` instead of the hash.
+
+    Args:
+        points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
+        hit: ``[N]`` bool, False for no-return rows.
+        labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
+        origin: ``[3]`` sensor origin, world frame, metres.
+        grid: :data:`offroad.mapping.records.GridArrays` of the window.
+        limits: :data:`offroad.mapping.records.BeamLimits`.
+        mark: ``[cells]`` uint8, ``== scan_id`` on the cells already taken (modified).
+        scan_id: Id of this scan (>= 2).
+        counts: ``[cells, C]`` uint8 label counts: every return inside ``(min_range,
+            max_range]`` whose cell lies in the window adds its label (empty ``[0, C]``
+            to skip).
+
+    Returns:
+        ``(centres [M, 3], hit [M])``.
+    """
+    lower = grid.lower
+    resolution = grid.resolution
+    shape = grid.shape
+    strides = grid.strides
+    count = counts.shape[0] > 0
+    n = points.shape[0]
+    inv = 1.0 / resolution
+    out = np.empty((n, 3))
+    out_hit = np.empty(n, np.bool_)
+    outside = np.empty(n, np.int64)
+    keep = np.zeros(n, np.bool_)
+    n_out = 0
+    # no-returns end at max range: they are keyed (and cast) there
+    points = points.copy()
+    for i in range(n):
+        if hit[i]:
+            continue
+        r = beam_length(points, i, origin)
+        if r > limits.max_range:
+            points[i, 0], points[i, 1], points[i, 2] = truncated_end(
+                points, i, origin, r, limits.max_range
+            )
+    for i in range(n):
+        gx, gy, gz = lattice_cell(points, i, lower, inv)
+        if not (
+            gx >= 0 and gx < shape[0] and gy >= 0 and gy < shape[1] and gz >= 0 and gz < shape[2]
+        ):
+            outside[n_out] = i
+            n_out += 1
+            continue
+        k = int(gx) * strides[0] + int(gy) * strides[1] + int(gz) * strides[2]
+        if count and hit[i]:
+            r = beam_length(points, i, origin)
+            if r > limits.min_range and r <= limits.max_range:
+                add_label(counts, k, labels[i])
+        keep[i] = take_mark(mark, k, scan_id)
+    # points outside the window: de-duplicated on the lattice with the hash
+    if n_out:
+        c_out, h_out, rows = discretize_points(
+            points[outside[:n_out]], hit[outside[:n_out]], lower, resolution
+        )
+        for j in range(rows.shape[0]):
+            keep[outside[rows[j]]] = True
+    m = 0
+    for i in range(n):
+        if not keep[i]:
+            continue
+        gx, gy, gz = lattice_cell(points, i, lower, inv)
+        if abs(gx) > KEY_LIMIT or abs(gy) > KEY_LIMIT or abs(gz) > KEY_LIMIT:
+            out[m, 0] = points[i, 0]
+            out[m, 1] = points[i, 1]
+            out[m, 2] = points[i, 2]
+        else:
+            out[m, 0] = lower[0] + (gx + 0.5) * resolution
+            out[m, 1] = lower[1] + (gy + 0.5) * resolution
+            out[m, 2] = lower[2] + (gz + 0.5) * resolution
+        out_hit[m] = hit[i]
+        m += 1
+    return out[:m], out_hit[:m]

@@ -1,0 +1,112 @@
+"""OctoMap-style scan insertion into a dense 3D log-odds voxel grid.
+
+Per scan (OctoMap ``insertPointCloud``): the end voxels of the returns inside the range
+limits get an occupied update first, then every beam clears the voxels it traverses
+(exactly, see :mod:`offroad.mapping.traversal`), each voxel at most once per scan.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from offroad.mapping.beams import (
+    BEAM_HIT,
+    BEAM_TOO_CLOSE,
+    BEAM_TRUNCATED,
+    beam_length,
+    classify_beam,
+    truncated_end,
+)
+from offroad.mapping.label_counts import add_label
+from offroad.mapping.records import (
+    N_STATS,
+    STAT_ENDPOINT_OUTSIDE,
+    STAT_FREE_CELLS,
+    STAT_OCC_CELLS,
+)
+from offroad.mapping.traversal import point_cell, traverse, update_cell
+
+
+@njit(cache=True, nogil=True)
+def insert_scan_3d(cells, scan_id, points, hit, origin, grid, model, limits, counts, labels):
+    """OctoMap-style scan insertion into a dense 3D log-odds grid.
+
+    Args:
+        cells: :data:`offroad.mapping.records.LogOddsArrays` (modified in place).
+        scan_id: Id of this scan (>= 2).
+        points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
+        hit: ``[N]`` bool, False for no-return rows.
+        origin: ``[3]`` sensor origin, world frame, metres.
+        grid: :data:`offroad.mapping.records.GridArrays` (3D).
+        model: :data:`offroad.mapping.records.LogOddsParams`.
+        limits: :data:`offroad.mapping.records.BeamLimits`.
+        counts: ``[cells, C]`` uint8 label counts, updated for every return inside max
+            range whose end cell is in the grid (empty ``[0, C]`` to skip).
+        labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
+
+    Returns:
+        ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants in
+        :mod:`offroad.mapping.records`).
+    """
+    logodds = cells.logodds
+    stamp = cells.stamp
+    lower = grid.lower
+    shape = grid.shape
+    strides = grid.strides
+    stats = np.zeros(N_STATS, np.int64)
+    n = points.shape[0]
+    g_e = np.empty(3)
+    inv = 1.0 / grid.resolution
+    g_o = (
+        (origin[0] - lower[0]) * inv,
+        (origin[1] - lower[1]) * inv,
+        (origin[2] - lower[2]) * inv,
+    )
+    count_labels = counts.shape[0] > 0
+    # pass 1: occupied endpoints
+    for i in range(n):
+        if not hit[i]:
+            continue
+        r = beam_length(points, i, origin)
+        if r <= limits.min_range or r > limits.max_range:
+            continue
+        for a in range(3):
+            g_e[a] = (points[i, a] - lower[a]) * inv
+        idx = point_cell(g_e, shape, strides, 3)
+        if idx < 0:
+            continue
+        if count_labels:
+            add_label(counts, idx, labels[i])
+        if stamp[idx] != scan_id:
+            update_cell(logodds, stamp, None, scan_id, idx, model.l_hit, model)
+            stats[STAT_OCC_CELLS] += 1
+    # pass 2: free cells along every beam
+    for i in range(n):
+        r = beam_length(points, i, origin)
+        kind = classify_beam(stats, r, hit[i], limits)
+        if kind == BEAM_TOO_CLOSE:
+            continue
+        if kind == BEAM_TRUNCATED:
+            ex, ey, ez = truncated_end(points, i, origin, r, limits.max_range)
+        else:
+            ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
+        g_e[0] = (ex - lower[0]) * inv
+        g_e[1] = (ey - lower[1]) * inv
+        g_e[2] = (ez - lower[2]) * inv
+        if kind == BEAM_HIT and point_cell(g_e, shape, strides, 3) < 0:
+            stats[STAT_ENDPOINT_OUTSIDE] += 1
+        stats[STAT_FREE_CELLS] += traverse(
+            logodds,
+            stamp,
+            None,
+            scan_id,
+            g_o,
+            (g_e[0], g_e[1], g_e[2]),
+            shape,
+            strides,
+            model,
+            False,
+            3,
+        )
+    return stats

@@ -206,6 +206,11 @@ class OffRoadNavEnv(gym.Env):
             if not (isinstance(value, int) and 1 <= value <= hi):
                 raise ValueError(f"{name} must be an integer in [1, {hi}], got {value!r}")
         world = world_config if world_config is not None else default_env_world()
+        substeps = control_dt / world.physics.timestep
+        if substeps > limits.MAX_SUBSTEPS:
+            raise limits.over_budget(
+                "control_dt", control_dt, substeps, limits.MAX_SUBSTEPS, "physics steps per step"
+            )
         cells = math.ceil(world.terrain.size / map_resolution) ** 2
         if cells > limits.MAX_GRID_CELLS:
             raise limits.over_budget(

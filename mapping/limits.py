@@ -31,7 +31,19 @@ MAX_VOXELS = 16_000_000
 """Voxels of the robot-centric 3D window (the default has 921,600)."""
 
 MAX_TERRAIN_SAMPLES = 4097
-"""Heightfield samples along one edge of the terrain."""
+"""Heightfield samples along one edge of the terrain (MuJoCo's heightfield limit)."""
+
+MAX_TERRAIN_TRIANGLES = 8_388_608
+"""Triangles of the terrain mesh the LiDAR casts against, ``2 (n - 1)^2`` for ``n``
+samples an edge (a 409.6 m terrain at 0.2 m; about 0.5 GB in Embree). Objects add a
+bounded number each (convex hulls of at most a few dozen points), so ``MAX_OBJECTS``
+bounds their share."""
+
+MAX_BEAMS = 1_048_576
+"""Beams of one LiDAR scan, channels x columns (an OS1-128 at 2048 columns has 262,144)."""
+
+MAX_SUBSTEPS = 10_000
+"""Physics steps per control step (control period / physics timestep)."""
 
 
 def over_budget(field: str, value, estimate: float, limit: float, what: str) -> ValueError:

@@ -132,6 +132,15 @@ class TerrainConfig(Section):
                 f"terrain.size ({self.size}) must be a whole multiple of "
                 f"terrain.resolution ({self.resolution})"
             )
+        triangles = 2 * round(n) ** 2
+        if triangles > limits.MAX_TERRAIN_TRIANGLES:
+            raise limits.over_budget(
+                "terrain.size/resolution",
+                (self.size, self.resolution),
+                triangles,
+                limits.MAX_TERRAIN_TRIANGLES,
+                "terrain triangles",
+            )
         if round(n) + 1 > limits.MAX_TERRAIN_SAMPLES:
             raise limits.over_budget(
                 "terrain.size/resolution",
@@ -310,6 +319,20 @@ class LidarConfig(Section):
     mount_height: Finite = 0.45
     """Sensor height above the robot base origin, metres."""
     backend: Literal["embree", "mujoco"] = "embree"
+
+    @model_validator(mode="after")
+    def _beams(self) -> LidarConfig:
+        # a field left out takes its preset's value: at most 64 channels, 2048 columns
+        beams = (self.channels or 64) * (self.columns or 2048)
+        if beams > limits.MAX_BEAMS:
+            raise limits.over_budget(
+                "channels x columns",
+                (self.channels, self.columns),
+                beams,
+                limits.MAX_BEAMS,
+                "beams per scan",
+            )
+        return self
 
 
 class MissionConfig(Section):

@@ -19,6 +19,7 @@ from offroad.mapping.config import MapperConfig
         ({"grid_size": 100_000}, "grid_size"),
         ({"lidar_downsample": 0}, "lidar_downsample"),
         ({"goal_tolerance": float("inf")}, "goal_tolerance"),
+        ({"control_dt": 1000.0}, "control_dt=1000.0 would build 200,000 physics steps"),
     ],
 )
 def test_env_arguments_over_budget_are_refused_before_any_allocation(kw, field):

@@ -72,6 +72,8 @@ def test_shipped_example_world_is_valid_and_small():
         ({"objects": {"rocks": {"count": 1500}, "trees": {"count": 1}}}, "objects="),
         ({"terrain": {"size": 40.0}, "objects": {"rocks": {"count": 500}}}, "per 100 m^2"),
         ({"terrain": {"size": 2000.0, "resolution": 0.2}}, "terrain.size/resolution"),
+        ({"terrain": {"size": 500.0, "resolution": 0.1}}, "terrain triangles"),
+        ({"lidar": {"channels": 512, "columns": 8192}}, "beams per scan"),
         (
             {"objects": {"fields": [{"kind": "bush", "region": [0, 0, 5, 5], "density": 50}]}},
             "density",

@@ -60,6 +60,7 @@ def test_wheel_holds_only_the_offroad_namespace(wheel):
         assert f"offroad/{pkg}/__init__.py" in names
     # package data travels with it
     assert "offroad/assets/husky.xml" in names
+    assert "offroad/assets/world.yaml" in names  # the example world the README points to
     assert "offroad/assets/scenarios/bush_corridor.yaml" in names
     entry = zipfile.ZipFile(wheel).read(next(iter(dist_info)) + "/entry_points.txt").decode()
     assert "offroad = offroad.envs.cli:main" in entry

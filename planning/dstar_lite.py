@@ -14,6 +14,7 @@ ever given must be ``>= cost_floor`` (default 0) so that it stays admissible.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -873,10 +874,21 @@ class DStarLite(Serialized):
         )
 
 
+@dataclass
+class _Search:
+    """One thread's D* Lite search and the (grid, goal cell) it was built for."""
+
+    dstar: DStarLite | None = None
+    key: tuple[GridSpec, tuple[int, int]] | None = None
+
+
 class DStarLitePlanner(Serialized):
     """Incremental replanning as a :class:`~offroad.planning.planner.GridPlanner`: the
     first query on a grid geometry and goal is answered by A*, later ones by a D* Lite
     search that is repaired from the cost difference.
+
+    Each thread keeps its own search: threads sharing one planner get the answers each
+    would get from a planner of its own.
 
     A* on a new grid or goal is cheaper than a fresh D* Lite search and finds a path of
     the same (optimal) cost. The D* Lite search is built on the next query with the same
@@ -915,28 +927,28 @@ class DStarLitePlanner(Serialized):
 
     @serialized
     def reset(self) -> None:
-        """Drop the D* Lite search; the next query is answered by A*."""
-        self._dstar: DStarLite | None = None
-        self._key: tuple[GridSpec, tuple[int, int]] | None = None
+        """Drop the D* Lite searches (of every thread); the next query is answered by A*."""
+        self.reset_per_thread()
 
     @serialized
     def plan(self, spec: GridSpec, cost: np.ndarray, start_world, goal_world) -> PlanResult:
         """Plan between two world points ``(x, y)`` (metres); see :class:`AStarPlanner`."""
         world_to_cell(spec, start_world, "start")
         key = (spec, world_to_cell(spec, goal_world, "goal"))
-        if key != self._key:
-            self._dstar = None
-            self._key = key
+        search = self.per_thread(_Search)
+        if key != search.key:
+            search.dstar = None
+            search.key = key
             return self._astar.plan(spec, cost, start_world, goal_world)
-        if self._dstar is None:
-            self._dstar = self._new_dstar(spec, cost, goal_world)
+        if search.dstar is None:
+            search.dstar = self._new_dstar(spec, cost, goal_world)
         else:
-            self._dstar.update_cost_array(cost)
-        result = self._dstar.plan(start_world)
-        if not result.found and not np.isfinite(cost[self._dstar.goal_cell]):
+            search.dstar.update_cost_array(cost)
+        result = search.dstar.plan(start_world)
+        if not result.found and not np.isfinite(cost[search.dstar.goal_cell]):
             # The snapped goal became impassable: snap again from scratch.
-            self._dstar = self._new_dstar(spec, cost, goal_world)
-            result = self._dstar.plan(start_world)
+            search.dstar = self._new_dstar(spec, cost, goal_world)
+            result = search.dstar.plan(start_world)
         result.stats["planner"] = "dstar_lite"
         return result
 

@@ -206,7 +206,9 @@ class RRTStarPlanner(Serialized):
 
     Every query grows a new tree from the start, drawing its samples from the planner's own
     generator: a sequence of queries after :meth:`reset` (or construction) gives
-    bit-identical trees, and each query of the sequence draws fresh samples.
+    bit-identical trees, and each query of the sequence draws fresh samples. Each thread
+    has its own generator, so threads sharing one planner get the trees each would grow
+    with a planner of its own.
 
     Args:
         max_iterations: Sample budget; no path within it is reported as "no path".
@@ -251,8 +253,12 @@ class RRTStarPlanner(Serialized):
 
     @serialized
     def reset(self) -> None:
-        """Restart the generator from the seed."""
-        self._rng = np.random.default_rng(self.seed)
+        """Restart the generator (of every thread) from the seed."""
+        self.reset_per_thread()
+
+    def _rng(self) -> np.random.Generator:
+        """The calling thread's generator."""
+        return self.per_thread(lambda: np.random.default_rng(self.seed))
 
     @serialized
     def plan(self, spec: GridSpec, cost: np.ndarray, start_world, goal_world) -> PlanResult:
@@ -267,7 +273,7 @@ class RRTStarPlanner(Serialized):
         gcell, why = resolve_endpoint(cost, goal, radius_cells, "goal")
         if gcell is None:
             return self._no_path(why, 0, s, goal)
-        samples = self._rng.random((self.max_iterations, 3))
+        samples = self._rng().random((self.max_iterations, 3))
         res = spec.resolution
         free_cells = float(np.count_nonzero(np.isfinite(cost)))
         # gamma > 2 (1 + 1/d)^(1/d) (|X_free| / zeta_d)^(1/d), d = 2, in cell units.

@@ -2,8 +2,10 @@
 
 The testbed's hot loops are numba kernels with ``cache=True``: the first process after an
 install (or a source change) compiles them, later ones load them from the cache. A first
-``offroad demo`` therefore spends most of its first minute compiling; this module tells
-the user so, with a live count, instead of staying silent.
+``offroad demo`` therefore spends much of its first minute compiling; this module tells
+the user so, with a live count, instead of staying silent. It speaks only when numba
+really compiles one of the watched kernels (a cache load is silent), so a warm run says
+nothing.
 """
 
 from __future__ import annotations
@@ -52,56 +54,84 @@ def is_cached(dispatcher) -> bool:
 @contextmanager
 def compile_report(
     log: Callable[[str], None],
-    seconds_per_kernel: float = 0.9,
+    seconds_per_kernel: float = 0.4,
     interval: float = 5.0,
     packages: tuple[str, ...] = KERNEL_PACKAGES,
+    on_first_compile: Callable[[], None] | None = None,
 ) -> Iterator[None]:
-    """Around a first run: if kernels are not in the cache yet, say so at once, report
+    """Around a run: when numba starts compiling a watched kernel, say so at once, report
     how many have compiled every ``interval`` seconds, and sum it up at the end.
 
     Args:
         log: Where the lines go (the CLI passes ``print``).
-        seconds_per_kernel: Estimate for the announcement, seconds per kernel
-            (``bench/bench_numba_cache.py`` measures the real total).
+        seconds_per_kernel: Estimate for the announcement, seconds per kernel not cached
+            yet (``bench/bench_compile.py`` measures the real total).
         interval: Seconds between progress lines.
         packages: Packages whose kernels are watched.
+        on_first_compile: Called once, when the first watched kernel starts compiling
+            (the CLI starts its compile helper there).
     """
-    pending = [d for d in kernel_dispatchers(packages) if not is_cached(d)]
-    if not pending:
-        yield
-        return
-    estimate = len(pending) * seconds_per_kernel
-    log(
-        f"compiling numba kernels ({len(pending)} not cached yet; first run only, "
-        f"about {estimate:.0f} s on 2 cores; later runs load them from the cache)"
-    )
+    import numba.core.event as ev
+
+    prefixes = tuple(p + "." for p in packages)
+    state = {"t0": None, "count": 0, "last": 0.0, "first": None}
+    lock = threading.Lock()
+    started = threading.Event()
     done = threading.Event()
-    t0 = time.perf_counter()
-    last = {"count": 0, "t": 0.0}
 
-    def compiled() -> int:
-        return sum(1 for d in pending if d.signatures)
+    def watched(event) -> bool:
+        module = getattr(event.data["dispatcher"].py_func, "__module__", "") or ""
+        return module.startswith(prefixes)
 
-    def ticker() -> None:
+    class Listener(ev.Listener):
+        def on_start(self, event) -> None:
+            if not watched(event):
+                return
+            with lock:
+                first = state["t0"] is None
+                if first:
+                    state["t0"] = time.perf_counter()
+            if first:
+                pending = sum(1 for d in kernel_dispatchers(packages) if not is_cached(d))
+                log(
+                    f"compiling numba kernels (first run only: {pending} not cached yet, "
+                    f"about {pending * seconds_per_kernel:.0f} s on 2 cores; later runs "
+                    "load them from the cache)"
+                )
+                if on_first_compile is not None:
+                    on_first_compile()
+                started.set()
+
+        def on_end(self, event) -> None:
+            if watched(event):
+                with lock:
+                    state["count"] += 1
+                    state["last"] = time.perf_counter()
+
+    def progress() -> None:
+        while not (started.wait(0.5) or done.is_set()):
+            pass  # nothing compiles (yet)
         printed_at, printed_count = 0.0, 0
         while not done.wait(0.5):
-            now, count = time.perf_counter() - t0, compiled()
-            if count != last["count"]:
-                last["count"], last["t"] = count, now
+            with lock:
+                now, count = time.perf_counter() - state["t0"], state["count"]
             if now - printed_at >= interval and count != printed_count:
-                log(f"  ... {count} of {len(pending)} kernels compiled, {now:.0f} s")
+                log(f"  ... {count} kernels compiled, {now:.0f} s")
                 printed_at, printed_count = now, count
 
-    thread = threading.Thread(target=ticker, name="compile-report", daemon=True)
+    listener = Listener()
+    ev.register("numba:compile", listener)
+    thread = threading.Thread(target=progress, name="compile-report", daemon=True)
     thread.start()
     try:
         yield
     finally:
+        ev.unregister("numba:compile", listener)
         done.set()
         thread.join()
-        count = compiled()
-        if count:
+        if state["count"]:
+            took = state["last"] - state["t0"]
             log(
-                f"compiled {count} kernels in the first {max(last['t'], 0.5):.0f} s of this run; "
+                f"compiled {state['count']} kernels in {max(took, 0.5):.0f} s of this run; "
                 "they load from the cache next time"
             )

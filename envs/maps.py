@@ -150,7 +150,17 @@ class OnlineMaps(_Costmaps):
     privileged = False
 
     def __init__(self, world, resolution: float = 0.2, config: MapperConfig | None = None):
-        self.grid = world_grid(world, resolution)
+        self._setup(world_grid(world, resolution), config)
+
+    @classmethod
+    def on_grid(cls, grid: GridSpec, config: MapperConfig | None = None) -> OnlineMaps:
+        """Online maps on the 2D grid ``grid`` (no world needed)."""
+        maps = cls.__new__(cls)
+        maps._setup(grid, config)
+        return maps
+
+    def _setup(self, grid: GridSpec, config: MapperConfig | None) -> None:
+        self.grid = grid
         self.mapper = Mapper.from_config(config or MapperConfig(), grid2d=self.grid)
         self.last_stats = None
         self._init_costmaps(config)

@@ -23,12 +23,21 @@ def cost_colors(
     return rgb.astype(np.uint8)
 
 
+def nav2_palette() -> np.ndarray:
+    """``[256, 3]`` uint8 colour of each Nav2 cost value, as :func:`cost_colors` paints
+    it (inscribed cells, 253, a lighter red than lethal ones)."""
+    values = np.arange(256)
+    c = np.minimum(values / 252.0, 1.0)
+    palette = cost_colors(c, values == 254, values == 255, np.ones(256, bool))
+    palette[253] = (200, 60, 60)
+    return palette
+
+
 def nav2_colors(costmap: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """``[nx, ny, 3]`` uint8 colours of a Nav2 costmap, in the style of :func:`cost_colors`
-    (inscribed cells a lighter red than lethal ones)."""
-    c = costmap.astype(float) / 252.0
-    rgb = cost_colors(np.minimum(c, 1.0), costmap == 254, costmap == 255, known)
-    rgb[costmap == 253] = (200, 60, 60)
+    """``[nx, ny, 3]`` uint8 colours of a Nav2 costmap (:func:`nav2_palette`); never
+    observed cells black, except inscribed ones."""
+    rgb = nav2_palette()[costmap]
+    rgb[~known & (costmap != 253)] = 0
     return rgb
 
 

@@ -96,7 +96,7 @@ def snapshot(
         from offroad.sim.render import ChaseCamera
 
         t = time.perf_counter()
-        cam = ChaseCamera(world)
+        cam = ChaseCamera(world, shadows=True)  # one frame: the better picture
         frame = cam.render()
         cam.close()
         path = save_png(out / "render.png", frame)

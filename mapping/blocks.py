@@ -36,7 +36,7 @@ def block_index(cx, cy, blk_ny):
     return (cx // BLOCK) * blk_ny + cy // BLOCK
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def band_beam_2d(arrays, scan_id, beam, t0, t1, grid, model, include_end, u_start):
     """Clear the part ``[t0, t1]`` of one beam (2D, ``t = 0`` at the sensor), stopping
     under obstacles as :func:`offroad.mapping.free_band.traverse_band_2d` does from the

@@ -37,7 +37,7 @@ def band_interval(h0, h1, free_height):
     return max(ta, 0.0), min(tb, 1.0)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def traverse_band_2d(arrays, scan_id, beam, s0, grid, model, include_end):
     """Free-space update of the part ``t >= s0`` of a 2D segment, stopping under obstacles.
 

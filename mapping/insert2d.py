@@ -8,6 +8,10 @@ Per scan, in this order (each cell updated at most once, occupied first):
    (:mod:`offroad.mapping.ceiling`), see :mod:`offroad.mapping.occupancy`. A part cut
    short by the band or ceiling includes its exit cell; the end cell of a truncated beam
    is not cleared (as in OctoMap); ground returns clear their end cell.
+
+Each clearing rule has its own kernel (:func:`insert_scan_2d_band`,
+:func:`insert_scan_2d_ceiling`; :func:`insert_scan_2d` picks one), so a first run
+compiles only the rule its map uses. Stage 1 and the per-beam preamble are shared.
 """
 
 from __future__ import annotations
@@ -50,64 +54,46 @@ _HORIZON_MARGIN = 1e-6
 
 
 @njit(cache=True, nogil=True)
-def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, grid, model, params):
-    """Scan insertion into a 2D log-odds grid, on the x-y projection of every beam.
+def mark_occupied(arrays, scan_id, points, hit, cls, origin, grid, model, params, stats):
+    """Stage 1: obstacle returns inside the range limits mark their cell occupied.
 
-    Band rule: the ground return's beam ends on the ground; a beam stops clearing at
-    the first cell holding an obstacle return of this scan that it does not pass
-    entirely above (it passes under an overhang there, or through a porous obstacle, or
-    grazes it: the cells beyond are not proven free), see
-    :func:`offroad.mapping.free_band.traverse_band_2d`.
-    Ceiling rule: ground returns below the ceiling mark their cell free; beams with the
-    same x-y direction from the origin lie on one line, so their parts are merged into
-    disjoint intervals, each traversed once (:mod:`offroad.mapping.ceiling`).
+    Also stamps the cells and blocks holding obstacle returns of this scan (``occ_stamp``,
+    ``occ_zmax``, ``blk_stamp``), for the band rule.
 
     Args:
-        arrays: :data:`offroad.mapping.records.Occupancy2DArrays` (modified in place).
-            ``mark`` non-empty: OctoMap-style discretisation (one beam per end cell and
-            end class, cast to the x-y cell centre); empty: every beam cast exactly.
-            ``changed`` receives the cells whose state this scan flipped (reset here).
+        arrays: :data:`offroad.mapping.records.Occupancy2DArrays` (modified in place;
+            ``changed`` is reset here).
         scan_id: Id of this scan (>= 2).
         points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
         hit: ``[N]`` bool, False for no-return rows.
-        cls: ``[N]`` int8 return class (:mod:`offroad.mapping.ground`: ground,
-            obstacle, overhead).
-        height: ``[N]`` float64 height of each return above its local ground, metres.
+        cls: ``[N]`` int8 return class (:mod:`offroad.mapping.ground`).
         origin: ``[3]`` sensor origin, world frame, metres.
         grid: :data:`offroad.mapping.records.GridArrays` (2D).
         model: :data:`offroad.mapping.records.LogOddsParams`.
         params: :data:`offroad.mapping.records.Clearing2D`.
+        stats: ``[N_STATS]`` int64 statistics (modified in place).
 
     Returns:
-        ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants in
-        :mod:`offroad.mapping.records`).
+        ``(rng, cell, obstacles)``: ``[N]`` beam lengths (metres), ``[N]`` flat index of
+        each return's cell (-1: not a return inside the range limits and the grid), and
+        the flat indices of the cells holding obstacle returns of this scan.
     """
     logodds = arrays.logodds
     stamp = arrays.stamp
-    changed = arrays.changed
-    mark = arrays.mark
     occ_stamp = arrays.occ_stamp
     occ_zmax = arrays.occ_zmax
     lower = grid.lower
-    resolution = grid.resolution
-    shape = grid.shape
     strides = grid.strides
-    band = params.band
-    stats = np.zeros(N_STATS, np.int64)
-    changed[-1] = 0
+    arrays.changed[-1] = 0
     n = points.shape[0]
-    nx = shape[0]
-    ny = shape[1]
-    inv = 1.0 / resolution
-    ox = origin[0]
-    oy = origin[1]
-    oz = origin[2]
+    nx = grid.shape[0]
+    ny = grid.shape[1]
+    inv = 1.0 / grid.resolution
     blk_ny = blocks_along(ny)
     rng = np.empty(n)
     cell = np.full(n, -1, np.int64)
-    obstacles = np.empty(n, np.int64)  # the cells holding obstacle returns of this scan
+    obstacles = np.empty(n, np.int64)
     n_obstacles = 0
-    # 1. occupied endpoints
     for i in range(n):
         r = beam_length(points, i, origin)
         rng[i] = r
@@ -130,95 +116,168 @@ def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, grid, mode
         elif points[i, 2] > occ_zmax[idx]:
             occ_zmax[idx] = points[i, 2]
         if stamp[idx] != scan_id:
-            update_cell(logodds, stamp, changed, scan_id, idx, model.l_hit, model)
+            update_cell(logodds, stamp, arrays.changed, scan_id, idx, model.l_hit, model)
             stats[STAT_OCC_CELLS] += 1
-    # ceiling rule: ground endpoints first
-    if not band:
-        for i in range(n):
-            idx = cell[i]
-            if (
-                idx >= 0
-                and cls[i] == GROUND
-                and points[i, 2] <= params.ceiling_z
-                and stamp[idx] != scan_id
-            ):
-                update_cell(logodds, stamp, changed, scan_id, idx, model.l_miss, model)
-                stats[STAT_FREE_CELLS] += 1
-    # band rule: how near the obstacle returns come in each direction from the sensor
+    return rng, cell, obstacles[:n_obstacles]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def beam_end(stats, points, hit, rng, cell, i, origin, params):
+    """The end of beam ``i`` as the clearing rules see it.
+
+    Returns:
+        ``(kind, x, y, z, measured)``: the ``BEAM_*`` kind (counted in ``stats``), the
+        end (world frame, metres; cut at the maximum range for a truncated beam), and
+        whether the end is a return inside the grid (a measured cell).
+    """
+    r = rng[i]
+    kind = classify_beam(stats, r, hit[i], params)
+    if kind == BEAM_TRUNCATED:
+        ex, ey, ez = truncated_end(points, i, origin, r, params.max_range)
+    else:
+        ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
+    measured = False
+    if kind == BEAM_HIT:
+        if cell[i] < 0:
+            stats[STAT_ENDPOINT_OUTSIDE] += 1
+        else:
+            measured = True
+    return kind, ex, ey, ez, measured
+
+
+@njit(cache=True, nogil=True, inline="always")
+def aim_at_cell_centre(mark, slot, scan_id, ex, ey, origin, grid):
+    """OctoMap-style discretisation of one beam: whether this scan casts it (the first
+    beam to take ``slot``), and its x-y direction from ``origin`` to the x-y centre of
+    its end cell (metres)."""
+    if not take_mark(mark, slot, scan_id):
+        return False, 0.0, 0.0
+    inv = 1.0 / grid.resolution
+    wx = cell_centre(ex, grid.lower[0], inv, grid.resolution) - origin[0]
+    wy = cell_centre(ey, grid.lower[1], inv, grid.resolution) - origin[1]
+    return True, wx, wy
+
+
+@njit(cache=True, nogil=True)
+def insert_scan_2d_band(arrays, scan_id, points, hit, cls, height, origin, grid, model, params):
+    """Scan insertion with the band rule; arguments and result as :func:`insert_scan_2d`.
+
+    The ground return's beam ends on the ground; a beam stops clearing at the first cell
+    holding an obstacle return of this scan that it does not pass entirely above (it
+    passes under an overhang there, or through a porous obstacle, or grazes it: the cells
+    beyond are not proven free), see :func:`offroad.mapping.free_band.traverse_band_2d`.
+    """
+    stats = np.zeros(N_STATS, np.int64)
+    rng, cell, obstacles = mark_occupied(
+        arrays, scan_id, points, hit, cls, origin, grid, model, params, stats
+    )
+    lower = grid.lower
+    inv = 1.0 / grid.resolution
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
+    # how near the obstacle returns come in each direction from the sensor
     gx0 = (ox - lower[0]) * inv
     gy0 = (oy - lower[1]) * inv
-    near = obstacle_horizon(obstacles[:n_obstacles], strides[0], gx0, gy0) if band else rng[:0]
-    # 2. beams: clear interval [t0, t1] of each (ceiling rule: collected per line first)
-    parts = collinear_parts(0 if band else n, 1 if band else table_slots(n))
-    n_used = 0
+    near = obstacle_horizon(obstacles, grid.strides[0], gx0, gy0)
     h0 = oz - params.ground_z
-    for i in range(n):
-        r = rng[i]
-        kind = classify_beam(stats, r, hit[i], params)
+    discretize = arrays.mark.shape[0] > 0
+    for i in range(points.shape[0]):
+        kind, ex, ey, ez, measured = beam_end(stats, points, hit, rng, cell, i, origin, params)
         if kind == BEAM_TOO_CLOSE:
             continue
-        if kind == BEAM_TRUNCATED:
-            ex, ey, ez = truncated_end(points, i, origin, r, params.max_range)
-        else:
-            ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
-        measured = False
-        if kind == BEAM_HIT:
-            if cell[i] < 0:
-                stats[STAT_ENDPOINT_OUTSIDE] += 1
-            else:
-                measured = True
-        # the clear interval, as fractions of the beam
-        if band:
-            # height above the ground, linear between the sensor's ground and the
-            # return's ground (the sensor's ground throughout for unmeasured ends)
-            h1 = ez - params.ground_z
-            if measured:
-                h1 = 0.0 if cls[i] == GROUND else height[i]
-            t0, t1 = band_interval(h0, h1, params.free_height)
-        else:
-            t0, t1 = ceiling_interval(oz, ez, params.ceiling_z)
+        # the clear interval, as fractions of the beam: height above the ground, linear
+        # between the sensor's ground and the return's ground (the sensor's ground
+        # throughout for unmeasured ends)
+        h1 = ez - params.ground_z
+        ground = measured and cls[i] == GROUND
+        if measured:
+            h1 = 0.0 if ground else height[i]
+        t0, t1 = band_interval(h0, h1, params.free_height)
         if not t0 < t1:
             continue
-        include_end = t1 < 1.0 or (band and measured and cls[i] == GROUND)
         wx = ex - ox
         wy = ey - oy
-        if mark.shape[0] > 0 and measured:
-            if not take_mark(mark, 2 * cell[i] + (1 if cls[i] == GROUND else 0), scan_id):
+        if discretize and measured:
+            cast, wx, wy = aim_at_cell_centre(
+                arrays.mark, 2 * cell[i] + (1 if ground else 0), scan_id, ex, ey, origin, grid
+            )
+            if not cast:
                 continue
-            # cast to the x-y centre of the end cell
-            wx = cell_centre(ex, lower[0], inv, resolution) - ox
-            wy = cell_centre(ey, lower[1], inv, resolution) - oy
-        if band:
-            beam = (gx0, gy0, (ox + wx - lower[0]) * inv, (oy + wy - lower[1]) * inv, oz, ez)
-            # the first obstacle return of the scan the part before t0 may meet
-            reach = t0 * np.sqrt(wx * wx + wy * wy) * inv
-            u_start = (
-                (near[direction_bin(wx, wy)] - _HORIZON_MARGIN) / reach if reach > 0.0 else 1.0
-            )
-            stats[STAT_FREE_CELLS] += band_beam_2d(
-                arrays,
-                scan_id,
-                beam,
-                t0,
-                t1,
-                grid,
-                model,
-                include_end or (wx == 0.0 and wy == 0.0),
-                u_start,
-            )
+        beam = (gx0, gy0, (ox + wx - lower[0]) * inv, (oy + wy - lower[1]) * inv, oz, ez)
+        # the first obstacle return of the scan the part before t0 may meet
+        reach = t0 * np.sqrt(wx * wx + wy * wy) * inv
+        u_start = (near[direction_bin(wx, wy)] - _HORIZON_MARGIN) / reach if reach > 0.0 else 1.0
+        include_end = t1 < 1.0 or ground or (wx == 0.0 and wy == 0.0)
+        stats[STAT_FREE_CELLS] += band_beam_2d(
+            arrays, scan_id, beam, t0, t1, grid, model, include_end, u_start
+        )
+    return stats
+
+
+@njit(cache=True, nogil=True)
+def insert_scan_2d_ceiling(arrays, scan_id, points, hit, cls, height, origin, grid, model, params):
+    """Scan insertion with the ceiling rule; arguments and result as :func:`insert_scan_2d`.
+
+    Ground returns below the ceiling mark their cell free; every beam clears its x-y
+    projection below the ceiling. Beams with the same x-y direction from the origin lie on
+    one line, so their parts are merged into disjoint intervals, each traversed once
+    (:mod:`offroad.mapping.ceiling`). ``height`` is not used.
+    """
+    stats = np.zeros(N_STATS, np.int64)
+    rng, cell, _ = mark_occupied(
+        arrays, scan_id, points, hit, cls, origin, grid, model, params, stats
+    )
+    logodds = arrays.logodds
+    stamp = arrays.stamp
+    n = points.shape[0]
+    for i in range(n):  # ground endpoints below the ceiling first
+        idx = cell[i]
+        if (
+            idx >= 0
+            and cls[i] == GROUND
+            and points[i, 2] <= params.ceiling_z
+            and stamp[idx] != scan_id
+        ):
+            update_cell(logodds, stamp, arrays.changed, scan_id, idx, model.l_miss, model)
+            stats[STAT_FREE_CELLS] += 1
+    lower = grid.lower
+    inv = 1.0 / grid.resolution
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
+    parts = collinear_parts(n, table_slots(n))
+    n_used = 0
+    discretize = arrays.mark.shape[0] > 0
+    for i in range(n):
+        kind, ex, ey, ez, measured = beam_end(stats, points, hit, rng, cell, i, origin, params)
+        if kind == BEAM_TOO_CLOSE:
             continue
-        if (mark.shape[0] > 0 and measured) or (wx == 0.0 and wy == 0.0):
+        t0, t1 = ceiling_interval(oz, ez, params.ceiling_z)
+        if not t0 < t1:
+            continue
+        include_end = t1 < 1.0
+        wx = ex - ox
+        wy = ey - oy
+        if discretize and measured:
+            cast, wx, wy = aim_at_cell_centre(
+                arrays.mark, 2 * cell[i] + (1 if cls[i] == GROUND else 0), scan_id, ex, ey,
+                origin, grid,
+            )  # fmt: skip
+            if not cast:
+                continue
+        if (discretize and measured) or (wx == 0.0 and wy == 0.0):
             g_o = ((ox + t0 * wx - lower[0]) * inv, (oy + t0 * wy - lower[1]) * inv, 0.0)
             g_e = ((ox + t1 * wx - lower[0]) * inv, (oy + t1 * wy - lower[1]) * inv, 0.0)
             stats[STAT_FREE_CELLS] += traverse(
                 logodds,
                 stamp,
-                changed,
+                arrays.changed,
                 scan_id,
                 g_o,
                 g_e,
-                shape,
-                strides,
+                grid.shape,
+                grid.strides,
                 model,
                 include_end or (wx == 0.0 and wy == 0.0),
                 2,
@@ -235,6 +294,34 @@ def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, grid, mode
             -t1 * length if include_end else t1 * length,
         )
         n_used = add_part(parts, n_used, i, direction_key(wx, wy), part)
-    # ceiling rule: one traversal per disjoint union of collinear parts
+    # one traversal per disjoint union of collinear parts
     stats[STAT_FREE_CELLS] += clear_parts(arrays, scan_id, grid, model, parts, n_used)
     return stats
+
+
+def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, grid, model, params):
+    """Scan insertion into a 2D log-odds grid, on the x-y projection of every beam, with
+    the clearing rule ``params.band`` names (band or ceiling kernel).
+
+    Args:
+        arrays: :data:`offroad.mapping.records.Occupancy2DArrays` (modified in place).
+            ``mark`` non-empty: OctoMap-style discretisation (one beam per end cell and
+            end class, cast to the x-y cell centre); empty: every beam cast exactly.
+            ``changed`` receives the cells whose state this scan flipped (reset here).
+        scan_id: Id of this scan (>= 2).
+        points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
+        hit: ``[N]`` bool, False for no-return rows.
+        cls: ``[N]`` int8 return class (:mod:`offroad.mapping.ground`: ground,
+            obstacle, overhead).
+        height: ``[N]`` float64 height of each return above its local ground, metres.
+        origin: ``[3]`` sensor origin, world frame, metres.
+        grid: :data:`offroad.mapping.records.GridArrays` (2D).
+        model: :data:`offroad.mapping.records.LogOddsParams`.
+        params: :data:`offroad.mapping.records.Clearing2D`.
+
+    Returns:
+        ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants in
+        :mod:`offroad.mapping.records`).
+    """
+    kernel = insert_scan_2d_band if params.band else insert_scan_2d_ceiling
+    return kernel(arrays, scan_id, points, hit, cls, height, origin, grid, model, params)

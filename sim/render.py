@@ -14,6 +14,9 @@ class ChaseCamera:
         width, height: Image size, pixels.
         distance: Camera distance from the robot, metres.
         elevation: Camera elevation, degrees (negative looks down).
+        shadows: Cast shadows. Off by default: on a headless machine without a GPU
+            (software OpenGL) a frame with shadows takes about three times as long (about
+            0.3 s against 0.1 s for 400 x 400 pixels on 2 cores).
     """
 
     def __init__(
@@ -24,9 +27,11 @@ class ChaseCamera:
         height: int = 480,
         distance: float = 8.0,
         elevation: float = -25.0,
+        shadows: bool = False,
     ) -> None:
         self.world = world
         self._renderer = mujoco.Renderer(world.model, height, width)
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         self.camera.trackbodyid = world.robot.body_id

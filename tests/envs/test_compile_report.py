@@ -35,10 +35,18 @@ def test_first_run_announces_and_counts_then_stays_quiet(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     importlib.invalidate_caches()
     lines: list[str] = []
-    with compile_report(lines.append, interval=0.01, packages=("toykernels",)):
+    first: list[int] = []
+    with compile_report(
+        lines.append,
+        interval=0.01,
+        packages=("toykernels",),
+        on_first_compile=lambda: first.append(len(lines)),
+    ):
         mod = importlib.import_module("toykernels.k")
+        assert lines == []  # nothing has compiled yet: nothing to say
         assert mod.twice(3) == 6
-    assert lines[0].startswith("compiling numba kernels (1 not cached yet")
+    assert lines[0].startswith("compiling numba kernels (first run only: 1 not cached yet")
+    assert first == [1]  # called once, right after the announcement
     assert lines[-1].startswith("compiled 1 kernels")
     (dispatcher,) = kernel_dispatchers(("toykernels",))
     assert is_cached(dispatcher)
@@ -46,6 +54,16 @@ def test_first_run_announces_and_counts_then_stays_quiet(tmp_path, monkeypatch):
     for name in [m for m in sys.modules if m.startswith("toykernels")]:
         del sys.modules[name]
     quiet: list[str] = []
-    with compile_report(quiet.append, packages=("toykernels",)):
+    with compile_report(quiet.append, packages=("toykernels",), on_first_compile=first.append):
         assert importlib.import_module("toykernels.k").twice(4) == 8
     assert quiet == []
+    assert first == [1]
+
+
+def test_only_watched_packages_are_reported():
+    from numba import njit
+
+    lines: list[str] = []
+    with compile_report(lines.append, packages=("toykernels_elsewhere",)):
+        assert njit(lambda x: x + 1)(1) == 2  # compiles, but is not ours
+    assert lines == []

@@ -7,10 +7,10 @@ another, in the one process of the run: about 45 s on a 2-core machine, most of 
 :class:`CompileHelper` starts a helper process that runs :func:`warm_up`: the run's
 later stages (driver and planners, then the online mapper and the observation crop) on a
 small synthetic map, with the env's default configuration (or the one it is given), so
-that numba compiles the same kernels with the same argument types and writes them to its on-disk cache. The run
-itself starts with the world build; by the time it reaches those stages it loads most
-of them from the cache instead of compiling them. Results are unchanged: a kernel loaded
-from the cache is the code the run would have compiled.
+that numba compiles the same kernels with the same argument types and writes them to its
+on-disk cache. The run itself starts with the world build; by the time it reaches those
+stages it loads most of them from the cache instead of compiling them. Results are
+unchanged: a kernel loaded from the cache is the code the run would have compiled.
 
 The CLI starts the helper at once when the cache is cold, or else when the run's first
 kernel compiles (so never on a warm run), and stops it when the run ends. Set

@@ -24,6 +24,8 @@ while porous, labelled vegetation is not turned into walls.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
@@ -36,43 +38,46 @@ from offroad.mapping.scan import finite_row
 MAX_ABS_HEIGHT = 1.0e5
 
 
+#: The measurement model of the elevation fusion (float64): height noise ``sigma0`` (m)
+#: plus ``sigma_r`` (m per metre of range), the Mahalanobis ``gate``, the variance
+#: inflation ``multi_noise`` for a lower return, and the change ``epsilon`` (m).
+ElevationModel = namedtuple(
+    "ElevationModel", ["sigma0", "sigma_r", "gate", "multi_noise", "epsilon"]
+)
+
+#: The per-cell state of the elevation map, flat (``nx * ny``): Kalman ``mean`` (m) and
+#: ``var`` (m^2), ``zmin``/``zmax`` of the returns (m), return ``count``, the id of the
+#: scan that last touched each cell (``stamp``) and the mean last ``reported`` (m).
+ElevationState = namedtuple(
+    "ElevationState", ["mean", "var", "zmin", "zmax", "count", "stamp", "reported"]
+)
+
+
 @njit(cache=True, nogil=True)
-def _fuse_kernel(
-    points,
-    origin,
-    lower,
-    resolution,
-    nx,
-    ny,
-    sigma0,
-    sigma_r,
-    gate,
-    multi_noise,
-    mean,
-    var,
-    zmin,
-    zmax,
-    count,
-    stamp,
-    scan_id,
-    epsilon,
-    reported,
-):
+def _fuse_kernel(points, origin, lower, resolution, nx, ny, model, state, scan_id):
     """Fuse the height of each point into its cell's Kalman estimate, in place.
 
-    ``points`` ``[N, 3]`` (metres, world frame) seen from the sensor at ``origin``; the
-    grid has ``nx x ny`` cells of ``resolution`` metres from corner ``lower``. A return's
-    height variance grows with range, ``(sigma0 + sigma_r * range)^2``; a height more than
-    ``gate`` standard deviations from the estimate replaces it when higher (a new top
-    surface) and inflates the variance by ``multi_noise`` when lower. Updates ``mean``,
-    ``var``, ``zmin``, ``zmax``, ``count`` and, via ``stamp``/``scan_id``, notes each
-    cell once per scan; a cell counts as changed when its mean moved more than
+    A return's height variance grows with range, ``(sigma0 + sigma_r * range)^2``; a
+    height more than ``gate`` standard deviations from the estimate replaces it when
+    higher (a new top surface) and inflates the variance by ``multi_noise`` when lower.
+    Each cell is noted once per scan; it counts as changed when its mean moved more than
     ``epsilon`` (m) from the value last ``reported``.
+
+    Args:
+        points: ``[N, 3]`` float64, metres, world frame.
+        origin: ``[3]`` sensor origin, metres, world frame.
+        lower: ``[2]`` grid corner, metres; ``resolution``: cell size, metres; ``nx``,
+            ``ny``: grid shape, cells.
+        model: :data:`ElevationModel`.
+        state: :data:`ElevationState` (updated in place).
+        scan_id: uint32 id of this scan.
 
     Returns:
         ``(changed cells, points fused, first non-finite row or -1)``; a scan with a
         non-finite row fuses nothing.
     """
+    sigma0, sigma_r, gate, multi_noise, epsilon = model
+    mean, var, zmin, zmax, count, stamp, reported = state
     n = points.shape[0]
     for i in range(n):  # nothing is fused from a scan with a non-finite row
         if not finite_row(points, i):
@@ -236,6 +241,16 @@ class ElevationMap:
             raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
         self._scan_id += 1
         nx, ny = self.grid.shape
+        model = ElevationModel(
+            float(self.sigma0),
+            float(self.sigma_per_metre),
+            float(self.mahalanobis_threshold),
+            float(self.multi_height_noise),
+            float(self.change_epsilon),
+        )
+        state = ElevationState(
+            self._mean, self._var, self._min, self._max, self._count, self._stamp, self._reported
+        )
         touched, _, bad = _fuse_kernel(
             pts,
             np.asarray(origin_world, dtype=np.float64),
@@ -243,19 +258,9 @@ class ElevationMap:
             self.grid.resolution,
             nx,
             ny,
-            self.sigma0,
-            self.sigma_per_metre,
-            self.mahalanobis_threshold,
-            self.multi_height_noise,
-            self._mean,
-            self._var,
-            self._min,
-            self._max,
-            self._count,
-            self._stamp,
+            model,
+            state,
             np.uint32(self._scan_id),
-            self.change_epsilon,
-            self._reported,
         )
         if bad >= 0:
             raise ValueError(

@@ -48,6 +48,7 @@ recomputed (numba).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -57,57 +58,69 @@ from offroad.mapping.grid import GridSpec
 from offroad.mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 
+#: The inputs of a recompute, flat (``nx * ny``): elevation ``mean`` (float64, metres),
+#: fused return ``count`` (uint32, 0 = no data), occupancy ``occ`` (int8: -1 unknown, 0
+#: free, 1 occupied) and majority ``label`` (int16, -1 none).
+TraversabilityInputs = namedtuple("TraversabilityInputs", ["mean", "count", "occ", "label"])
+
+#: The cost model of a recompute: per-label tables ``cost_lut`` (float64 in [0, 1]),
+#: ``lethal_lut`` and ``passable_lut`` (bool); cell size ``res`` (metres); window radii
+#: ``rs`` (slope and roughness) and ``rh`` (step), cells; ``min_cells``, the known cells a
+#: plane fit needs; ``crit``, the critical slope (rad), step (m) and roughness (m); and the
+#: factor ``weights``.
+TraversabilityModel = namedtuple(
+    "TraversabilityModel",
+    ["cost_lut", "lethal_lut", "passable_lut", "res", "rs", "rh", "min_cells", "crit", "weights"],
+)
+
+#: The per-cell state a recompute writes, flat (``nx * ny``): ``slope`` (rad), ``rough``
+#: (m), ``step`` (m), ``cost`` in [0, 1], ``lethal``, ``unknown``, ``fitted``; and its
+#: scratch: ``done`` (the id of the call that last computed each cell), ``changed`` (cells
+#: whose state changed) and ``grade`` (cells to grade).
+TraversabilityState = namedtuple(
+    "TraversabilityState",
+    [
+        "slope",
+        "rough",
+        "step",
+        "cost",
+        "lethal",
+        "unknown",
+        "fitted",
+        "done",
+        "changed",
+        "grade",
+    ],
+)
+
 
 @njit(cache=True, nogil=True)
-def _recompute_kernel(
-    touched,
-    n_window,
-    nx,
-    ny,
-    mean,
-    count,
-    occ,
-    label,
-    cost_lut,
-    lethal_lut,
-    passable_lut,
-    res,
-    rs,
-    rh,
-    min_cells,
-    crit,
-    weights,
-    slope,
-    rough,
-    step,
-    cost,
-    lethal,
-    unknown,
-    fitted,
-    done,
-    done_id,
-    changed,
-    grade,
-):
+def _recompute_kernel(touched, n_window, nx, ny, inputs, model, state, done_id):
     """Recompute the traversability of the cells that ``touched`` reaches, in place.
 
     The first ``n_window`` flat indices of ``touched`` are cells whose elevation changed:
     every cell within ``max(rs, rh)`` cells of them is recomputed (slope, roughness and
     step read a window); the rest are cells whose occupancy or label changed, recomputed
-    alone. Inputs (flat, ``nx * ny``): elevation ``mean`` (m), fused return ``count``,
-    occupancy ``occ`` (-1/0/1), majority ``label`` (-1 none); per-label tables
-    ``cost_lut``, ``lethal_lut``, ``passable_lut``; cell size ``res`` (m); window radii
-    ``rs`` (slope/roughness) and ``rh`` (step), cells; ``min_cells`` known cells a plane
-    fit needs; ``crit`` the critical slope (rad), step (m) and roughness (m); ``weights``
-    of the factors. Outputs (flat, written): ``slope``, ``rough``, ``step``, ``cost``
-    in [0, 1], ``lethal``, ``unknown``, ``fitted``; ``done``/``done_id`` mark the cells
-    computed in this call. ``changed`` receives the cells whose lethal/unknown state or
-    Nav2 grade ``round(252 * cost)`` (kept in ``grade``) changed.
+    alone.
+
+    Args:
+        touched: ``[T]`` int64 flat indices (C order, grid ``nx x ny``).
+        n_window: How many of ``touched`` (first) are elevation changes.
+        nx, ny: Grid shape, cells.
+        inputs: :data:`TraversabilityInputs`.
+        model: :data:`TraversabilityModel`.
+        state: :data:`TraversabilityState` (written; ``done`` gets ``done_id`` on every
+            cell computed in this call, ``changed`` the cells whose lethal or unknown
+            state or Nav2 grade ``round(252 * cost)`` changed).
+        done_id: uint32 id of this call.
 
     Returns:
         ``(cells changed, cells recomputed, index of the first out-of-range touched
         cell or -1)``; nothing is written when an index is out of range.
     """
+    mean, count, occ, label = inputs
+    cost_lut, lethal_lut, passable_lut, res, rs, rh, min_cells, crit, weights = model
+    slope, rough, step, cost, lethal, unknown, fitted, done, changed, grade = state
     for t in range(touched.shape[0]):  # nothing is written for a bad index
         if touched[t] < 0 or touched[t] >= nx * ny:
             return 0, 0, t
@@ -688,15 +701,13 @@ class TraversabilityMap:
             self._done[:] = 0
             self._done_id = 1
         changed = self._changed
-        n_changed, n_rec, bad = _recompute_kernel(
-            touched,
-            n_window,
-            shape[0],
-            shape[1],
+        inputs = TraversabilityInputs(
             _read_only(elevation_mean, np.float64),
             _read_only(elevation_count, np.uint32),
             occ,
             lab,
+        )
+        model = TraversabilityModel(
             self.semantic_cost,
             self.semantic_lethal,
             self.semantic_passable,
@@ -706,6 +717,8 @@ class TraversabilityMap:
             float(self.min_cells),
             self.critical,
             self.weights,
+        )
+        state = TraversabilityState(
             self._slope,
             self._rough,
             self._step,
@@ -714,9 +727,11 @@ class TraversabilityMap:
             self._unknown,
             self._fitted,
             self._done,
-            np.uint32(self._done_id),
             changed,
             self._grade,
+        )
+        n_changed, n_rec, bad = _recompute_kernel(
+            touched, n_window, shape[0], shape[1], inputs, model, state, np.uint32(self._done_id)
         )
         if bad >= 0:
             raise ValueError(

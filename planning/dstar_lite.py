@@ -14,6 +14,7 @@ ever given must be ``>= cost_floor`` (default 0) so that it stays admissible.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -264,15 +265,29 @@ def _best_successor(s, ce, g, off, offx, offy, diag, diag_step, cc):
     return best, arg
 
 
+#: The search of :class:`DStarLite` on the padded grid (flat, row width ``w``): ``ce`` the
+#: entry cost of each cell (metres; inf: blocked), ``border`` (1 on the padding), ``g`` and
+#: ``rhs`` the cost-to-goal estimates (metres), ``q`` the priority queue (:func:`_q_new`)
+#: and ``mark`` (int8 scratch, all 0 between calls).
+Search = namedtuple("Search", ["ce", "border", "w", "g", "rhs", "q", "mark"])
+
+#: The query of a D* Lite call: ``start`` and ``goal`` (padded flat indices), the key
+#: modifier ``km`` (metres, accumulated as the start moves), the diagonal step factor
+#: ``diag_step``, corner cutting ``cc`` (bool) and the heuristic scale ``h_scale``.
+Query = namedtuple("Query", ["start", "goal", "km", "diag_step", "cc", "h_scale"])
+
+
 @njit(cache=True)
-def _compute_shortest_path(ce, border, w, g, rhs, q, mark, start, goal, km, diag_step, cc, h_scale):
+def _compute_shortest_path(search, query):
     """D* Lite's ComputeShortestPath: pop and expand queued cells until the start is
     consistent and no queued key is below its key; returns the number of expansions.
 
-    ``ce`` is the per-cell entry cost (inf: blocked) on the padded grid of row width
-    ``w``, ``g``/``rhs`` the cost-to-goal estimates, ``q`` the queue, ``cc`` corner
-    cutting, ``km`` the key modifier accumulated as the start moves.
+    Args:
+        search: :data:`Search` (updated in place).
+        query: :data:`Query`.
     """
+    ce, border, w, g, rhs, q, mark = search
+    start, goal, km, diag_step, cc, h_scale = query
     qkey, qk2, qnode, qnxt, qhead, qm = q
     off, offx, offy, diag = _moves(w)
     stx = start // w
@@ -427,27 +442,7 @@ def _select_cells(cells, vals, cost, floor, mark, w, out_idx, out_val):
 
 
 @njit(cache=True)
-def _apply_changes(
-    cost,
-    ce,
-    border,
-    w,
-    changed,
-    values,
-    mark,
-    g,
-    rhs,
-    q,
-    start,
-    goal,
-    km,
-    cw,
-    res,
-    diag_step,
-    cc,
-    h_scale,
-    searched,
-):
+def _apply_changes(cost, changed, values, search, query, cw, res, searched):
     """Write new costs (``changed``: unpadded flat indices into ``cost`` ``[nx * ny]``) and
     repair the rhs of cells whose out-edges changed.
 
@@ -455,9 +450,22 @@ def _apply_changes(
     change of passability also toggles the diagonals squeezing past it; the sources of all
     those edges are the cell's 8 neighbours. A cheaper edge can only lower rhs (O(1)); a
     dearer one forces a full rhs recomputation only where rhs ran through it. Before the
-    first search (``searched`` False) only the costs change. Returns the number of cells
-    whose rhs was recomputed in full.
+    first search (``searched`` False) only the costs change.
+
+    Args:
+        cost: ``[nx * ny]`` float64 costs (unpadded; written).
+        changed: ``[M]`` int64 unpadded flat indices of the changed cells.
+        values: ``[M]`` float64 new costs.
+        search: :data:`Search` (``ce``, ``rhs`` and the queue are updated).
+        query: :data:`Query`.
+        cw: Cost weight ``w`` of the move model; ``res``: cell size, metres.
+        searched: Whether a search has run (False: only the costs change).
+
+    Returns:
+        The number of cells whose rhs was recomputed in full.
     """
+    ce, border, w, g, rhs, q, mark = search
+    start, goal, km, diag_step, cc, h_scale = query
     off, offx, offy, diag = _moves(w)
     ny = w - 2
     stx = start // w
@@ -784,27 +792,31 @@ class DStarLite(Serialized):
         changed = self._diff_buf[:count]
         return self._apply(changed, new[changed])
 
+    def _search(self) -> Search:
+        return Search(
+            self._ce, self._border, int(self._w), self._g, self._rhs, self._queue, self._mark
+        )
+
+    def _query(self) -> Query:
+        return Query(
+            int(self._start),
+            int(self._goal),
+            float(self._km),
+            float(self.diag_step),
+            bool(self.corner_cutting),
+            float(self._h_scale),
+        )
+
     def _apply(self, changed: np.ndarray, vals: np.ndarray) -> int:
         return int(
             _apply_changes(
                 self._cost.reshape(-1),
-                self._ce,
-                self._border,
-                self._w,
                 changed,
                 vals,
-                self._mark,
-                self._g,
-                self._rhs,
-                self._queue,
-                self._start,
-                self._goal,
-                self._km,
+                self._search(),
+                self._query(),
                 self.cost_weight,
                 self.spec.resolution,
-                self.diag_step,
-                self.corner_cutting,
-                self._h_scale,
                 not self._needs_rekey,
             )
         )
@@ -831,21 +843,7 @@ class DStarLite(Serialized):
             return PlanResult.no_path(why, 0, start, goal)
         self.move_start(s)
         ny = self.spec.shape[1]
-        expansions = _compute_shortest_path(
-            self._ce,
-            self._border,
-            self._w,
-            self._g,
-            self._rhs,
-            self._queue,
-            self._mark,
-            self._start,
-            self._goal,
-            self._km,
-            self.diag_step,
-            self.corner_cutting,
-            self._h_scale,
-        )
+        expansions = _compute_shortest_path(self._search(), self._query())
         if not self._rhs[self._start] < np.inf:
             return PlanResult.no_path(
                 f"goal cell {goal} is not reachable from start cell {s}", expansions, s, goal

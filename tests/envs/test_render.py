@@ -11,9 +11,7 @@ def test_nav2_colours_follow_cost_colors_cell_by_cell():
     rng = np.random.default_rng(4)
     costmap = rng.integers(0, 256, (60, 40)).astype(np.uint8)
     known = rng.random((60, 40)) > 0.3
-    expected = cost_colors(
-        np.minimum(costmap / 252.0, 1.0), costmap == 254, costmap == 255, known
-    )
+    expected = cost_colors(np.minimum(costmap / 252.0, 1.0), costmap == 254, costmap == 255, known)
     expected[costmap == 253] = (200, 60, 60)
     assert np.array_equal(nav2_colors(costmap, known), expected)
 

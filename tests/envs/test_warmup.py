@@ -6,7 +6,6 @@ import importlib
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from offroad.envs import warmup

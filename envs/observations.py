@@ -122,14 +122,10 @@ class EgoGridObservation:
         out = np.empty((4, self.size, self.size), dtype=np.uint8)
         g = layers.grid
         _ego_crop(
-            float(pose2d[0]),
-            float(pose2d[1]),
-            float(pose2d[2]),
+            (float(pose2d[0]), float(pose2d[1]), float(pose2d[2])),
             self._fwd,
             self._left,
-            g.origin[0],
-            g.origin[1],
-            g.resolution,
+            (float(g.origin[0]), float(g.origin[1]), float(g.resolution)),
             layers.observation_layers(pose2d, self.reach),
             float(z_robot),
             self.elevation_range,
@@ -139,23 +135,20 @@ class EgoGridObservation:
 
 
 @numba.njit(cache=True, nogil=True)
-def _ego_crop(
-    x,
-    y,
-    yaw,
-    fwd,
-    left,
-    x0,
-    y0,
-    res,
-    layers,
-    z_robot,
-    elevation_range,
-    out,
-):
-    """Nearest-cell sampling of the map layers (:class:`CropLayers`) into the [4, H, W]
-    uint8 crop: robot pose ``x, y, yaw`` (world, m and rad), crop cell offsets ``fwd,
-    left`` ([H, W], m, robot frame), grid origin ``x0, y0`` and cell size ``res`` (m)."""
+def _ego_crop(pose2d, fwd, left, grid, layers, z_robot, elevation_range, out):
+    """Nearest-cell sampling of the map layers into the ``[4, H, W]`` uint8 crop.
+
+    Args:
+        pose2d: Robot ``(x, y, yaw)``, world frame, metres and radians (floats).
+        fwd, left: ``[H, W]`` crop cell offsets, metres, robot frame (FLU).
+        grid: ``(x0, y0, res)``: the map grid's origin and cell size, metres.
+        layers: :class:`CropLayers`.
+        z_robot: Robot height, metres (world); elevations are relative to it.
+        elevation_range: Heights beyond +- this (metres) saturate.
+        out: ``[4, H, W]`` uint8 (written).
+    """
+    x, y, yaw = pose2d
+    x0, y0, res = grid
     logodds = layers.logodds
     known_a = layers.occupancy_known
     known_b = layers.elevation_known

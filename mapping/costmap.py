@@ -109,15 +109,23 @@ def inflate(
 
 
 @njit(cache=True, nogil=True)
-def _update_kernel(
-    changed, cost, lethal, unknown, base, inflation, costmap, nx, ny, off_i, off_j, off_cost, mark
-):
+def _update_kernel(changed, traversability, layers, nx, ny, stencil, mark):
     """Incremental Nav2 costmap update on flat arrays (see :meth:`Costmap2D.update`).
 
-    ``off_i, off_j, off_cost``: the cell offsets within the inflation radius and their
-    inflation cost, sorted by decreasing cost. ``mark``: ``[cells]`` bool scratch, all
-    False on entry and on return.
+    Args:
+        changed: ``[M]`` int64 flat indices of the cells whose traversability changed.
+        traversability: ``(cost, lethal, unknown)``, flat ``[nx * ny]`` (float, bool,
+            bool).
+        layers: ``(base, inflation, costmap)``, flat ``[nx * ny]`` uint8 (written): the
+            graded cost of each cell, the inflation it receives, and their maximum.
+        nx, ny: Grid shape, cells.
+        stencil: ``(off_i, off_j, off_cost)``: the cell offsets within the inflation
+            radius (int64) and their inflation cost (uint8), sorted by decreasing cost.
+        mark: ``[nx * ny]`` bool scratch, all False on entry and on return.
     """
+    cost, lethal, unknown = traversability
+    base, inflation, costmap = layers
+    off_i, off_j, off_cost = stencil
     n = changed.shape[0]
     flipped = np.empty(n, np.int64)
     n_flipped = 0
@@ -325,17 +333,15 @@ class Costmap2D:
             return
         _update_kernel(
             changed,
-            np.ascontiguousarray(cost).ravel(),
-            np.ascontiguousarray(lethal, dtype=np.bool_).ravel(),
-            np.ascontiguousarray(unknown, dtype=np.bool_).ravel(),
-            self._base.ravel(),
-            self._inflation.ravel(),
-            self._costmap.ravel(),
+            (
+                np.ascontiguousarray(cost).ravel(),
+                np.ascontiguousarray(lethal, dtype=np.bool_).ravel(),
+                np.ascontiguousarray(unknown, dtype=np.bool_).ravel(),
+            ),
+            (self._base.ravel(), self._inflation.ravel(), self._costmap.ravel()),
             self.grid.shape[0],
             self.grid.shape[1],
-            self._off_i,
-            self._off_j,
-            self._off_cost,
+            (self._off_i, self._off_j, self._off_cost),
             self._mark,
         )
 

@@ -18,6 +18,7 @@ All rays and results are in the world frame (ENU), distances in metres.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
@@ -58,6 +59,17 @@ class Caster(Protocol):
         ...
 
 
+#: Per-ray results of :meth:`Caster.cast_parts`: ``ranges`` ``[N]`` float64 metres (inf:
+#: no hit), ``labels`` ``[N]`` uint8, ``back`` ``[N]`` bool (a back-face hit), ``part``
+#: ``[N]`` int64 (the convex part hit, -1 none).
+BeamHits = namedtuple("BeamHits", ["ranges", "labels", "back", "part"])
+
+#: Face planes of the convex parts for the kernels (:attr:`ConvexParts.planes`): unit
+#: outward ``normals`` ``[F, 3]`` and ``offsets`` ``[F]`` (float64), and ``start``, ``end``
+#: ``[K]`` (int64): part ``k``'s planes are rows ``start[k]:end[k]``.
+PartPlanes = namedtuple("PartPlanes", ["normals", "offsets", "start", "end"])
+
+
 class ConvexParts:
     """Face planes of the convex object parts, to find where a beam leaves a part it entered.
 
@@ -85,6 +97,11 @@ class ConvexParts:
         self.offsets = np.concatenate(offsets) if offsets else np.zeros(0)
         self.start = np.array(start, dtype=np.int64)
         self.end = np.array(end, dtype=np.int64)
+
+    @property
+    def planes(self) -> PartPlanes:
+        """The planes as a :data:`PartPlanes` record."""
+        return PartPlanes(self.normals, self.offsets, self.start, self.end)
 
 
 def _planes(vertices, faces):

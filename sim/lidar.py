@@ -14,13 +14,14 @@ column 0 at azimuth 0 (straight ahead), azimuth increasing counter-clockwise.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import mujoco
 import numba
 import numpy as np
 
-from offroad.sim.casters import Caster, ConvexParts
+from offroad.sim.casters import BeamHits, Caster, ConvexParts
 from offroad.sim.config import LidarConfig
 from offroad.sim.semantics import NUM_CLASSES, SemanticClass
 from offroad.sim.terrain import SurfaceLabelMap
@@ -30,6 +31,11 @@ RESUME_EPS = 1e-3
 MAX_PASSES = 8
 """Most porous surfaces one beam may pass through."""
 TERRAIN_LABEL = int(SemanticClass.TERRAIN)
+#: The terrain's painted labels (:class:`~offroad.sim.terrain.SurfaceLabelMap`) for the
+#: kernels: world ``x0``, ``y0`` of sample ``(0, 0)`` and spacing ``res`` (float64
+#: metres), ``labels`` ``[nx, ny]`` uint8 (``[0, 0]``: none).
+SurfaceRaster = namedtuple("SurfaceRaster", ["x0", "y0", "res", "labels"])
+
 _NO_SURFACE = SurfaceLabelMap((0.0, 0.0), 1.0, np.zeros((0, 0), dtype=np.uint8))
 
 
@@ -182,8 +188,17 @@ def _endpoints(origin, dirs, ranges, hit, rmax):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _exit_t(k, px, py, pz, dx, dy, dz, normals, offsets, start, end):
-    """Distance along ``d`` from ``p`` (on or in convex part ``k``) to the part's far side."""
+def _exit_t(k, p, d, planes):
+    """Distance along ``d`` from ``p`` (on or in convex part ``k``) to the part's far side.
+
+    Args:
+        k: Index of the part.
+        p, d: ``(x, y, z)`` point (metres, world frame) and unit direction.
+        planes: :data:`PartPlanes`.
+    """
+    px, py, pz = p
+    dx, dy, dz = d
+    normals, offsets, start, end = planes
     # The exit plane is the one with the least t = num / nd over the planes the beam
     # leaves through (nd > 0); compared as num * best_nd < best_num * nd, one division.
     best_num = np.inf
@@ -230,19 +245,28 @@ def _porous_hits(labels, porosity):
 
 
 @numba.njit(cache=True, nogil=True)
-def _pass_through(
-    active, draws, ranges, labels, back, part, porosity, dirs, origin, max_range,
-    normals, offsets, start, end,
-):  # fmt: skip
+def _pass_through(active, draws, hits, porosity, dirs, origin, max_range, planes):
     """The porous hits a beam passes, and where each such beam is cast again.
 
     A beam passes a front-face hit when its draw is below the label's porosity, and always
     passes a back-face hit (it was inside). It resumes just past the far side of the
-    convex part it entered (``normals`` ... ``end``; no parts: just past the surface).
+    convex part it entered (no parts: just past the surface).
+
+    Args:
+        active: ``[M]`` int64 beams whose hit is porous.
+        draws: ``[M]`` uniform draws in [0, 1), one per active beam.
+        hits: :data:`BeamHits` of every beam.
+        porosity: ``[labels]`` float64 pass probability per label.
+        dirs: ``[N, 3]`` float32 beam directions, world frame.
+        origin: ``[3]`` sensor origin, world frame, metres.
+        max_range: Metres.
+        planes: :data:`PartPlanes` of the convex parts.
 
     Returns:
         ``(idx [M], resume [M] metres, origins [M, 3], dirs [M, 3], remaining [M])``.
     """
+    ranges, labels, back, part = hits
+    start = planes.start
     m = active.shape[0]
     idx = np.empty(m, dtype=np.int64)
     resume = np.empty(m)
@@ -257,16 +281,13 @@ def _pass_through(
             r = ranges[i]
             s += _exit_t(
                 p,
-                origin[0] + dirs[i, 0] * r,
-                origin[1] + dirs[i, 1] * r,
-                origin[2] + dirs[i, 2] * r,
-                dirs[i, 0],
-                dirs[i, 1],
-                dirs[i, 2],
-                normals,
-                offsets,
-                start,
-                end,
+                (
+                    origin[0] + dirs[i, 0] * r,
+                    origin[1] + dirs[i, 1] * r,
+                    origin[2] + dirs[i, 2] * r,
+                ),
+                (dirs[i, 0], dirs[i, 1], dirs[i, 2]),
+                planes,
             )
         idx[count] = i
         resume[count] = s
@@ -284,8 +305,18 @@ def _pass_through(
 
 
 @numba.njit(cache=True, nogil=True)
-def _merge_pass(idx, resume, dist, lab, bk, prt, ranges, labels, back, part, porosity):
-    """Write the re-cast beams' results back; return those that hit a porous label again."""
+def _merge_pass(idx, resume, new, hits, porosity):
+    """Write the re-cast beams' results back; return those that hit a porous label again.
+
+    Args:
+        idx: ``[M]`` int64 re-cast beams; ``resume``: ``[M]`` where each was cast from
+            (metres along the beam).
+        new: :data:`BeamHits` of the re-cast (ranges from the resume point).
+        hits: :data:`BeamHits` of every beam (written).
+        porosity: ``[labels]`` float64 pass probability per label.
+    """
+    dist, lab, bk, prt = new
+    ranges, labels, back, part = hits
     out = np.empty(idx.shape[0], dtype=np.int64)
     count = 0
     for k in range(idx.shape[0]):
@@ -315,20 +346,21 @@ def _returns(ranges, drop_draws, dropout):
 
 @numba.njit(cache=True, nogil=True)
 def _finalize(
-    ranges, labels, hit_idx, noise, noise_scale, dirs_sensor, dirs_world, origin, min_range,
-    max_range, surface_x0, surface_y0, surface_res, surface_labels,
-):  # fmt: skip
+    ranges, labels, hit_idx, noise, noise_scale, dirs_sensor, dirs_world, origin, limits, raster
+):
     """Noisy ranges (``noise * noise_scale``, float32), the hit mask, labels and the points
     of one scan.
 
-    A return keeps its noisy range if it lies in ``[min_range, max_range]``. TERRAIN hits
-    take the label painted at their world point (``surface_labels``; an empty raster
-    leaves them TERRAIN).
+    A return keeps its noisy range if it lies in ``limits = (min_range, max_range)``
+    (metres). TERRAIN hits take the label painted at their world point (``raster``, a
+    :data:`SurfaceRaster`; an empty one leaves them TERRAIN).
 
     Returns:
         ``(ranges [N] float32 inf where none, hit [N], labels [N], points_sensor [M, 3],
         points_world [M, 3], point_labels [M])``.
     """
+    min_range, max_range = limits
+    surface_x0, surface_y0, surface_res, surface_labels = raster
     n = ranges.shape[0]
     m = hit_idx.shape[0]
     out = np.full(n, np.inf, dtype=np.float32)
@@ -463,7 +495,8 @@ class Lidar:
         # draw per porous hit) and goes on from the part's far side; a beam that finds
         # itself inside (a back-face hit) always goes on. Only re-cast beams can meet
         # another one.
-        convex = self.convex
+        hits = BeamHits(ranges, labels, back, part)
+        planes = self.convex.planes
         active = _porous_hits(labels, self.porosity)
         for _ in range(MAX_PASSES):
             if len(active) == 0:
@@ -471,25 +504,17 @@ class Lidar:
             idx, resume, origins2, dirs2, remaining = _pass_through(
                 active,
                 self.rng.random(len(active)),
-                ranges,
-                labels,
-                back,
-                part,
+                hits,
                 self.porosity,
                 dirs_world,
                 origin_world,
                 rmax,
-                convex.normals,
-                convex.offsets,
-                convex.start,
-                convex.end,
+                planes,
             )
             if len(idx) == 0:
                 break
-            d2, l2, b2, p2 = self.caster.cast_parts(origins2, dirs2, remaining)
-            active = _merge_pass(
-                idx, resume, d2, l2, b2, p2, ranges, labels, back, part, self.porosity
-            )
+            new = BeamHits(*self.caster.cast_parts(origins2, dirs2, remaining))
+            active = _merge_pass(idx, resume, new, hits, self.porosity)
 
         drop = self.rng.random(n) if self.dropout > 0 else ranges[:0]
         hit_idx = _returns(ranges, drop, self.dropout)
@@ -505,12 +530,13 @@ class Lidar:
             self._dirs_sensor,
             dirs_world,
             origins[0],
-            self.min_range,
-            rmax,
-            table.origin[0],
-            table.origin[1],
-            table.resolution,
-            table.labels,
+            (float(self.min_range), float(rmax)),
+            SurfaceRaster(
+                float(table.origin[0]),
+                float(table.origin[1]),
+                float(table.resolution),
+                table.labels,
+            ),
         )
         if surface is not None and table is _NO_SURFACE:  # any other labelling callable
             point_labels = relabel_surface(point_labels, points_world, surface)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from offroad.sim.casters import ConvexParts, EmbreeCaster, plane_hit
+from offroad.sim.casters import BeamHits, ConvexParts, EmbreeCaster, plane_hit
 from offroad.sim.semantics import SemanticClass
 from offroad.sim.terrain import Terrain
 
@@ -151,16 +151,16 @@ class WorldCaster:
             self.recast += int(suspect.size)
             o, d, t = origins[suspect], dirs[suspect], tmax[suspect]
             if self.objects is not None:
-                d_obj, l_obj, b_obj, p_obj = self.objects.cast_parts(o, d, t)
+                objects = BeamHits(*self.objects.cast_parts(o, d, t))
             else:
-                d_obj = np.full(len(suspect), np.inf)
-                l_obj = np.zeros(len(suspect), np.uint8)
-                b_obj = np.zeros(len(suspect), bool)
-                p_obj = np.full(len(suspect), -1, np.int64)
-            _merge_exact(
-                suspect, o, d, t, d_obj, l_obj, b_obj, p_obj, self._terrain, dist, labels, back,
-                part,
-            )  # fmt: skip
+                objects = BeamHits(
+                    np.full(len(suspect), np.inf),
+                    np.zeros(len(suspect), np.uint8),
+                    np.zeros(len(suspect), bool),
+                    np.full(len(suspect), -1, np.int64),
+                )
+            hits = BeamHits(dist, labels, back, part)
+            _merge_exact(suspect, o, d, t, objects, self._terrain, hits)
         return dist, labels, back, part
 
 
@@ -379,11 +379,20 @@ def terrain_hit(heights, x0, y0, res, ox, oy, oz, dx, dy, dz, tmax):
 
 
 @numba.njit(cache=True, nogil=True)
-def _merge_exact(
-    suspect, origins, dirs, tmax, d_obj, l_obj, b_obj, p_obj, terrain, dist, labels, back, part,
-):  # fmt: skip
+def _merge_exact(suspect, origins, dirs, tmax, objects, terrain, hits):
     """Write the exact result of each suspect ray: the nearer of its robust object hit
-    and its terrain hit."""
+    and its terrain hit.
+
+    Args:
+        suspect: ``[M]`` int64 indices (into ``hits``) of the rays cast again.
+        origins, dirs, tmax: ``[M, 3]``, ``[M, 3]``, ``[M]`` float32 of those rays (world
+            frame, metres).
+        objects: :data:`~offroad.sim.casters.BeamHits` of those rays on the objects.
+        terrain: The heightfield record of :class:`WorldCaster`.
+        hits: :data:`~offroad.sim.casters.BeamHits` of every ray (written).
+    """
+    d_obj, l_obj, b_obj, p_obj = objects
+    dist, labels, back, part = hits
     heights, _, x0, y0, res = terrain
     for k in range(suspect.shape[0]):
         i = suspect[k]

@@ -201,26 +201,30 @@ def _open_moves(cells, u, w, allowed):
 
 
 @njit(error_model="numpy", cache=True)
-def _astar_graded(cost, cells, start, goal, model, g, heap):
+def _astar_graded(
+    cost,
+    cells,
+    start,
+    goal,
+    cost_weight,
+    resolution,
+    diag_step,
+    corner_cutting,
+    h_scale,
+    g,
+    hkey,
+    hnode,
+    hnext,
+):
     """A* on graded costs between padded flat cells ``start`` and ``goal``.
 
-    Args:
-        cost: ``[nx, ny]`` float64 costs.
-        cells: The padded flags of :func:`_prepare` (the search adds the closed bit and the
-            move into each reached cell).
-        start, goal: Padded flat cells.
-        model: ``(cost_weight, resolution, diag_step, corner_cutting, h_scale)``: the move
-            model (``resolution`` in metres) and the heuristic scale.
-        g: float64 work array of the padded size (any content).
-        heap: ``(hkey, hnode, hnext)``: the entry pool (int64, int32, int32) of a radix
-            heap on f (:mod:`offroad.planning.radix_heap`) with lazy deletion.
-
-    Returns:
-        ``(status, total_cost, expansions, path_flat)`` with status 1 found, 0
-        unreachable, -1 heap capacity exceeded (rerun with ``8 nx ny``).
+    ``cost`` is ``[nx, ny]``; ``cells`` the padded flags of :func:`_prepare` (the search
+    adds the closed bit and the move into each reached cell); ``g`` (float64, padded size,
+    any content) a work array; ``hkey`` (int64), ``hnode`` and ``hnext`` (int32) the entry
+    pool of a radix heap on f (:mod:`offroad.planning.radix_heap`) with lazy deletion. Returns
+    ``(status, total_cost, expansions, path_flat)`` with status 1 found, 0 unreachable, -1
+    heap capacity exceeded (rerun with ``8 nx ny``).
     """
-    cost_weight, resolution, diag_step, corner_cutting, h_scale = model
-    hkey, hnode, hnext = heap
     nx, ny = cost.shape
     flat = cost.reshape(nx * ny)
     w = ny + 2
@@ -606,15 +610,20 @@ class AStarPlanner(Serialized):
             n = nx * ny
             for cap in (2 * n + 16, 8 * n + 16):
                 hkey, hnode, hnext = self._heap_buffers(cap)
-                model = (
-                    float(self.cost_weight),
-                    float(spec.resolution),
-                    float(self.diag_step),
-                    bool(self.corner_cutting),
-                    float(step),
-                )
                 status, total, expansions, path = _astar_graded(
-                    cost, passable, sp, gp, model, g, (hkey, hnode, hnext)
+                    cost,
+                    passable,
+                    sp,
+                    gp,
+                    self.cost_weight,
+                    spec.resolution,
+                    self.diag_step,
+                    self.corner_cutting,
+                    step,
+                    g,
+                    hkey,
+                    hnode,
+                    hnext,
                 )
                 if status >= 0:
                     break

@@ -146,13 +146,12 @@ def beam_end(stats, points, hit, rng, cell, i, origin, params):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def aim_at_cell_centre(mark, slot, scan_id, ex, ey, origin, grid):
+def aim_at_cell_centre(mark, slot, scan_id, ex, ey, origin, grid, inv):
     """OctoMap-style discretisation of one beam: whether this scan casts it (the first
     beam to take ``slot``), and its x-y direction from ``origin`` to the x-y centre of
-    its end cell (metres)."""
+    its end cell (metres); ``inv`` is ``1 / grid.resolution``."""
     if not take_mark(mark, slot, scan_id):
         return False, 0.0, 0.0
-    inv = 1.0 / grid.resolution
     wx = cell_centre(ex, grid.lower[0], inv, grid.resolution) - origin[0]
     wy = cell_centre(ey, grid.lower[1], inv, grid.resolution) - origin[1]
     return True, wx, wy
@@ -200,7 +199,7 @@ def insert_scan_2d_band(arrays, scan_id, points, hit, cls, height, origin, grid,
         wy = ey - oy
         if discretize and measured:
             cast, wx, wy = aim_at_cell_centre(
-                arrays.mark, 2 * cell[i] + (1 if ground else 0), scan_id, ex, ey, origin, grid
+                arrays.mark, 2 * cell[i] + (1 if ground else 0), scan_id, ex, ey, origin, grid, inv
             )
             if not cast:
                 continue
@@ -262,7 +261,7 @@ def insert_scan_2d_ceiling(arrays, scan_id, points, hit, cls, height, origin, gr
         if discretize and measured:
             cast, wx, wy = aim_at_cell_centre(
                 arrays.mark, 2 * cell[i] + (1 if cls[i] == GROUND else 0), scan_id, ex, ey,
-                origin, grid,
+                origin, grid, inv,
             )  # fmt: skip
             if not cast:
                 continue

@@ -122,18 +122,16 @@ def mark_occupied(arrays, scan_id, points, hit, cls, origin, grid, model, params
 
 
 @njit(cache=True, nogil=True, inline="always")
-def beam_end(stats, points, hit, rng, cell, i, origin, params):
-    """The end of beam ``i`` as the clearing rules see it.
+def beam_end(stats, points, rng, cell, i, kind, origin, params):
+    """The end of beam ``i`` (of kind ``kind``, not too close) as the clearing rules see it.
 
     Returns:
-        ``(kind, x, y, z, measured)``: the ``BEAM_*`` kind (counted in ``stats``), the
-        end (world frame, metres; cut at the maximum range for a truncated beam), and
-        whether the end is a return inside the grid (a measured cell).
+        ``(x, y, z, measured)``: the end (world frame, metres; cut at the maximum range
+        for a truncated beam), and whether it is a return inside the grid (a measured
+        cell; a return outside is counted in ``stats``).
     """
-    r = rng[i]
-    kind = classify_beam(stats, r, hit[i], params)
     if kind == BEAM_TRUNCATED:
-        ex, ey, ez = truncated_end(points, i, origin, r, params.max_range)
+        ex, ey, ez = truncated_end(points, i, origin, rng[i], params.max_range)
     else:
         ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
     measured = False
@@ -142,7 +140,7 @@ def beam_end(stats, points, hit, rng, cell, i, origin, params):
             stats[STAT_ENDPOINT_OUTSIDE] += 1
         else:
             measured = True
-    return kind, ex, ey, ez, measured
+    return ex, ey, ez, measured
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -182,9 +180,22 @@ def insert_scan_2d_band(arrays, scan_id, points, hit, cls, height, origin, grid,
     h0 = oz - params.ground_z
     discretize = arrays.mark.shape[0] > 0
     for i in range(points.shape[0]):
-        kind, ex, ey, ez, measured = beam_end(stats, points, hit, rng, cell, i, origin, params)
+        # (written out here, not through beam_end: in this hot loop the helper's inlined
+        # form ran the 2D insert 30% slower)
+        r = rng[i]
+        kind = classify_beam(stats, r, hit[i], params)
         if kind == BEAM_TOO_CLOSE:
             continue
+        if kind == BEAM_TRUNCATED:
+            ex, ey, ez = truncated_end(points, i, origin, r, params.max_range)
+        else:
+            ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
+        measured = False
+        if kind == BEAM_HIT:
+            if cell[i] < 0:
+                stats[STAT_ENDPOINT_OUTSIDE] += 1
+            else:
+                measured = True
         # the clear interval, as fractions of the beam: height above the ground, linear
         # between the sensor's ground and the return's ground (the sensor's ground
         # throughout for unmeasured ends)
@@ -249,9 +260,10 @@ def insert_scan_2d_ceiling(arrays, scan_id, points, hit, cls, height, origin, gr
     n_used = 0
     discretize = arrays.mark.shape[0] > 0
     for i in range(n):
-        kind, ex, ey, ez, measured = beam_end(stats, points, hit, rng, cell, i, origin, params)
+        kind = classify_beam(stats, rng[i], hit[i], params)
         if kind == BEAM_TOO_CLOSE:
             continue
+        ex, ey, ez, measured = beam_end(stats, points, rng, cell, i, kind, origin, params)
         t0, t1 = ceiling_interval(oz, ez, params.ceiling_z)
         if not t0 < t1:
             continue

@@ -382,10 +382,12 @@ def main(argv: list[str] | None = None) -> int:
         _check_before_work(args)
         if _compiles_here(args):
             from offroad.envs.compile_report import compile_report
-            from offroad.envs.warmup import CompileHelper
+            from offroad.envs.warmup import CompileHelper, cache_is_cold
 
-            with CompileHelper() as helper, compile_report(print, on_first_compile=helper.start):
-                helper.start_if_cold()
+            with (
+                CompileHelper() as helper,
+                compile_report(print, on_first_compile=helper.start, announce=cache_is_cold()),
+            ):
                 return args.func(args)
         return args.func(args)
     except KeyboardInterrupt:

@@ -58,6 +58,7 @@ def compile_report(
     interval: float = 5.0,
     packages: tuple[str, ...] = KERNEL_PACKAGES,
     on_first_compile: Callable[[], None] | None = None,
+    announce: bool = False,
 ) -> Iterator[None]:
     """Around a run: when numba starts compiling a watched kernel, say so at once, report
     how many have compiled every ``interval`` seconds, and sum it up at the end.
@@ -70,6 +71,8 @@ def compile_report(
         packages: Packages whose kernels are watched.
         on_first_compile: Called once, when the first watched kernel starts compiling
             (the CLI starts its compile helper there).
+        announce: Say it at once, before anything compiles (the caller knows the cache
+            is cold); ``on_first_compile`` is then called at once too.
     """
     import numba.core.event as ev
 
@@ -78,6 +81,17 @@ def compile_report(
     lock = threading.Lock()
     started = threading.Event()
     done = threading.Event()
+
+    def begin() -> None:
+        pending = sum(1 for d in kernel_dispatchers(packages) if not is_cached(d))
+        log(
+            f"compiling numba kernels (first run only: {pending} not cached yet, "
+            f"about {pending * seconds_per_kernel:.0f} s on 2 cores; later runs "
+            "load them from the cache)"
+        )
+        if on_first_compile is not None:
+            on_first_compile()
+        started.set()
 
     def watched(event) -> bool:
         module = getattr(event.data["dispatcher"].py_func, "__module__", "") or ""
@@ -92,15 +106,7 @@ def compile_report(
                 if first:
                     state["t0"] = time.perf_counter()
             if first:
-                pending = sum(1 for d in kernel_dispatchers(packages) if not is_cached(d))
-                log(
-                    f"compiling numba kernels (first run only: {pending} not cached yet, "
-                    f"about {pending * seconds_per_kernel:.0f} s on 2 cores; later runs "
-                    "load them from the cache)"
-                )
-                if on_first_compile is not None:
-                    on_first_compile()
-                started.set()
+                begin()
 
         def on_end(self, event) -> None:
             if watched(event):
@@ -119,6 +125,9 @@ def compile_report(
                 log(f"  ... {count} kernels compiled, {now:.0f} s")
                 printed_at, printed_count = now, count
 
+    if announce:
+        state["t0"] = time.perf_counter()
+        begin()
     listener = Listener()
     ev.register("numba:compile", listener)
     thread = threading.Thread(target=progress, name="compile-report", daemon=True)

@@ -135,11 +135,6 @@ class CompileHelper:
     def started(self) -> bool:
         return self._process is not None
 
-    def start_if_cold(self) -> None:
-        """Start the helper now if the cache is cold (:func:`cache_is_cold`)."""
-        if self.enabled and cache_is_cold():
-            self.start()
-
     def start(self) -> None:
         """Start the helper (once; nothing if it is disabled)."""
         with self._lock:

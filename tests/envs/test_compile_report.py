@@ -67,3 +67,13 @@ def test_only_watched_packages_are_reported():
     with compile_report(lines.append, packages=("toykernels_elsewhere",)):
         assert njit(lambda x: x + 1)(1) == 2  # compiles, but is not ours
     assert lines == []
+
+
+def test_a_known_cold_cache_is_announced_at_once():
+    lines: list[str] = []
+    calls: list[int] = []
+    with compile_report(lines.append, on_first_compile=lambda: calls.append(1), announce=True):
+        assert lines and lines[0].startswith("compiling numba kernels (first run only")
+        assert calls == [1]
+    assert calls == [1]
+    assert len(lines) == 1  # nothing compiled: no summary

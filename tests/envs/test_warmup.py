@@ -68,7 +68,6 @@ def test_the_switch_turns_the_helper_off(monkeypatch):
     monkeypatch.setattr(warmup.subprocess, "Popen", pytest.fail)
     with warmup.CompileHelper() as helper:
         helper.start()
-        helper.start_if_cold()
     assert not helper.started
 
 

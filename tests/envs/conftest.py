@@ -12,3 +12,10 @@ SMALL_KW = dict(world_config=SMALL_WORLD, goal_distance=(10.0, 15.0))
 @pytest.fixture
 def small_kw():
     return dict(SMALL_KW)
+
+
+@pytest.fixture(autouse=True)
+def _no_compile_helper(monkeypatch):
+    """CLI runs in these tests compile in their own process, with no helper process
+    competing for the machine's cores (``test_warmup.py`` tests the helper itself)."""
+    monkeypatch.setenv("OFFROAD_PARALLEL_COMPILE", "0")

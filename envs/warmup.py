@@ -19,6 +19,7 @@ kernel compiles (so never on a warm run), and stops it when the run ends. Set
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -105,12 +106,12 @@ def warm_up(
     points = (origin + dirs * np.minimum(ranges, 25.0)[:, None]).astype(np.float32)
     labels = np.where(hit, rng.integers(1, 4, hit.size), 0).astype(np.uint8)
     robot_pose = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0])
+    crop = EgoGridObservation(size=grid_size, resolution=grid_resolution)
     for _ in range(2):
         maps.mapper.update(points, origin, labels=labels, hit=hit, robot_pose=robot_pose)
         maps.costmap("traversability")
         maps.costmap("occupancy")
         # 3. the observation crop
-        crop = EgoGridObservation(size=grid_size, resolution=grid_resolution)
         crop.observe(maps, np.array([0.0, 0.0, 0.3]), 0.3)
 
 
@@ -185,10 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     """Helper process entry: ``python -m offroad.envs.warmup '{json keywords}'``."""
     signal.signal(signal.SIGTERM, _stop)
     args = sys.argv[1:] if argv is None else argv
-    try:
+    with contextlib.suppress(_Stop):  # stopped: the run no longer needs the rest
         warm_up(**(json.loads(args[0]) if args else {}))
-    except _Stop:
-        return 0
     return 0
 
 

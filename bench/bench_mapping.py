@@ -106,7 +106,7 @@ def bench_octomap_vs_voxels(reps: int) -> list[str]:
         tree.updateInnerOccupancy()
         return time.perf_counter() - t
 
-    def run_ours(res, shape, discretize):
+    def run_ours(res, shape, discretize, mode):
         grid = VoxelGrid3D(
             res,
             shape,
@@ -115,6 +115,7 @@ def bench_octomap_vs_voxels(reps: int) -> list[str]:
             discretize=discretize,
             num_labels=0,
             center_world=(0.0, 0.0, 0.8),
+            mode=mode,
         )
         grid.insert_scan(scans[0][0][:10], scans[0][1])  # compile outside the timing
         grid.reset()
@@ -137,16 +138,19 @@ def bench_octomap_vs_voxels(reps: int) -> list[str]:
             f"| {res} m | unbounded | OctoMap (lazy_eval, discretize) | "
             f"{1e3 * t_oct / 5:.1f} | {n_rays / t_oct / 1e6:.3f} | 1.0 |"
         )
-        for discretize in (True, False):
-            results = [run_ours(res, shape, discretize) for _ in range(reps)]
+        for discretize, mode, name in (
+            (True, "octomap", "VoxelGrid3D octomap, discretize (as OctoMap)"),
+            (False, "octomap", "VoxelGrid3D octomap, exact"),
+            (True, "surface", "VoxelGrid3D surface, discretize (the default)"),
+        ):
+            results = [run_ours(res, shape, discretize, mode) for _ in range(reps)]
             t_ours = min(r[0] for r in results)
-            name = "VoxelGrid3D discretize (as OctoMap)" if discretize else "VoxelGrid3D exact"
             rows.append(
                 f"| {res} m | {'x'.join(map(str, shape))} | {name} | {1e3 * t_ours / 5:.1f} | "
                 f"{n_rays / t_ours / 1e6:.3f} | {t_oct / t_ours:.1f} |"
             )
         memory.append(
-            (f"VoxelGrid3D {res} m {'x'.join(map(str, shape))} (no labels)", results[0][1])
+            (f"VoxelGrid3D {res} m {'x'.join(map(str, shape))} (surface, no labels)", results[0][1])
         )
     return rows, memory
 

@@ -418,6 +418,13 @@ class OffRoadNavEnv(gym.Env):
             info["rolled_over"] = bool(state.rolled_over)
         return info
 
+    @property
+    def last_scan(self):
+        """The :class:`offroad.sim.lidar.LidarScan` fused at the latest step or reset
+        (ranges, labels, hit flags; origin and directions in the world frame), or None in
+        ``ground_truth`` mode and before the first reset."""
+        return self._last_scan
+
     # ------------------------------------------------------------------ privileged access
     def costmap(self, source: str = "traversability") -> tuple[Any, np.ndarray]:
         """``(GridSpec, Nav2 uint8 costmap)`` of the env's current map (for classical

@@ -79,6 +79,24 @@ class VoxelConfig(_Section):
     so every beam stays inside while the ~14 MB window moves a quarter as often as at
     1 m."""
     traversable: tuple[bool, ...] = DEFAULT_TRAVERSABLE
+    mode: Literal["surface", "octomap"] = "surface"
+    """``surface``: beams clear an occupied voxel only through the box of its returns
+    (keeps the ground a sparse LiDAR's grazing beams clear); ``octomap``: OctoMap's
+    update, voxel for voxel (see ``offroad.mapping.occupancy.VoxelGrid3D``)."""
+    surface_margin: float = Field(0.0, ge=0.0, allow_inf_nan=False)
+    """Widening of a voxel's return box, metres (surface mode; below ``resolution``).
+    0, the box the returns span, scored best (``bench/bench_voxels.py``)."""
+    surface_protect: int = Field(2, ge=0, le=8)
+    """Voxels (Chebyshev) around a beam's return that it does not clear (surface mode)."""
+
+    @model_validator(mode="after")
+    def _margin_below_resolution(self) -> VoxelConfig:
+        if not self.surface_margin < self.resolution:
+            raise ValueError(
+                f"surface_margin must be below resolution ({self.resolution}), got "
+                f"{self.surface_margin}"
+            )
+        return self
 
     @field_validator("shape")
     @classmethod

@@ -13,6 +13,7 @@ from numba import njit
 from offroad.mapping.beams import beam_length, truncated_end
 from offroad.mapping.hash_table import first_slot, next_slot, table_slots
 from offroad.mapping.label_counts import add_label
+from offroad.mapping.surface3d import record_return
 
 #: Lattice cells farther out than this (per axis) have no integer key: their rows are kept
 #: as they are (the float-to-int64 cast stays exact far below 2**63).
@@ -118,7 +119,7 @@ def discretize_points(points, hit, lower, resolution):
 
 
 @njit(cache=True, nogil=True)
-def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id, counts):
+def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id, counts, record):
     """:func:`discretize_points` for a 3D window, with the label counting in the same pass.
 
     The same points are kept as by :func:`discretize_points` (first row per lattice
@@ -138,6 +139,8 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
         counts: ``[cells, C]`` uint8 label counts: every return inside ``(min_range,
             max_range]`` whose cell lies in the window adds its label (empty ``[0, C]``
             to skip).
+        record: None, or ``(logodds, extents)``: those returns also widen the surface
+            extents (:func:`offroad.mapping.surface3d.record_return`).
 
     Returns:
         ``(centres [M, 3], hit [M])``.
@@ -173,10 +176,18 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
             n_out += 1
             continue
         k = int(gx) * strides[0] + int(gy) * strides[1] + int(gz) * strides[2]
-        if count and hit[i]:
+        if (count or record is not None) and hit[i]:
             r = beam_length(points, i, origin)
             if r > limits.min_range and r <= limits.max_range:
-                add_label(counts, k, labels[i])
+                if count:
+                    add_label(counts, k, labels[i])
+                if record is not None:
+                    g = (
+                        (points[i, 0] - lower[0]) * inv,
+                        (points[i, 1] - lower[1]) * inv,
+                        (points[i, 2] - lower[2]) * inv,
+                    )
+                    record_return(record, k, g)
         keep[i] = take_mark(mark, k, scan_id)
     # points outside the window: de-duplicated on the lattice with the hash
     if n_out:

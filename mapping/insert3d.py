@@ -2,7 +2,8 @@
 
 Per scan (OctoMap ``insertPointCloud``): the end voxels of the returns inside the range
 limits get an occupied update first, then every beam clears the voxels it traverses
-(exactly, see :mod:`offroad.mapping.traversal`), each voxel at most once per scan.
+(exactly, see :mod:`offroad.mapping.traversal`), each voxel at most once per scan. The
+surface mode replaces the clearing by a guarded one (:mod:`offroad.mapping.surface3d`).
 """
 
 from __future__ import annotations
@@ -25,11 +26,50 @@ from offroad.mapping.records import (
     STAT_FREE_CELLS,
     STAT_OCC_CELLS,
 )
+from offroad.mapping.surface3d import record_return, traverse_guarded
 from offroad.mapping.traversal import point_cell, traverse, update_cell
 
 
 @njit(cache=True, nogil=True)
-def insert_scan_3d(cells, scan_id, points, hit, origin, grid, model, limits, counts, labels):
+def mark_returns_3d(
+    cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, stats, record
+):
+    """Occupied update of the end voxels of the returns inside the range limits (pass 1
+    of OctoMap's insertion; each voxel once per scan); arguments as in
+    :func:`insert_scan_3d`, ``stats`` ``[N_STATS]`` int64 is added to."""
+    logodds = cells.logodds
+    stamp = cells.stamp
+    lower = grid.lower
+    shape = grid.shape
+    strides = grid.strides
+    n = points.shape[0]
+    g_e = np.empty(3)
+    inv = 1.0 / grid.resolution
+    count_labels = counts.shape[0] > 0
+    for i in range(n):
+        if not hit[i]:
+            continue
+        r = beam_length(points, i, origin)
+        if r <= limits.min_range or r > limits.max_range:
+            continue
+        for a in range(3):
+            g_e[a] = (points[i, a] - lower[a]) * inv
+        idx = point_cell(g_e, shape, strides, 3)
+        if idx < 0:
+            continue
+        if count_labels:
+            add_label(counts, idx, labels[i])
+        if record is not None:
+            record_return(record, idx, g_e)
+        if stamp[idx] != scan_id:
+            update_cell(logodds, stamp, None, scan_id, idx, model.l_hit, model)
+            stats[STAT_OCC_CELLS] += 1
+
+
+@njit(cache=True, nogil=True)
+def insert_scan_3d(
+    cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, surface, record
+):
     """OctoMap-style scan insertion into a dense 3D log-odds grid.
 
     Args:
@@ -44,6 +84,12 @@ def insert_scan_3d(cells, scan_id, points, hit, origin, grid, model, limits, cou
         counts: ``[cells, C]`` uint8 label counts, updated for every return inside max
             range whose end cell is in the grid (empty ``[0, C]`` to skip).
         labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
+        surface: None for OctoMap's clearing, or ``(extents, guard)`` for the surface
+            mode's guarded clearing (:mod:`offroad.mapping.surface3d`).
+        record: None, or ``(logodds, extents)`` to widen the surface extents with the
+            returns (:func:`offroad.mapping.surface3d.record_return`; None when
+            ``points`` are discretised cell centres, whose extents the discretisation
+            recorded from the raw returns).
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants in
@@ -63,24 +109,9 @@ def insert_scan_3d(cells, scan_id, points, hit, origin, grid, model, limits, cou
         (origin[1] - lower[1]) * inv,
         (origin[2] - lower[2]) * inv,
     )
-    count_labels = counts.shape[0] > 0
-    # pass 1: occupied endpoints
-    for i in range(n):
-        if not hit[i]:
-            continue
-        r = beam_length(points, i, origin)
-        if r <= limits.min_range or r > limits.max_range:
-            continue
-        for a in range(3):
-            g_e[a] = (points[i, a] - lower[a]) * inv
-        idx = point_cell(g_e, shape, strides, 3)
-        if idx < 0:
-            continue
-        if count_labels:
-            add_label(counts, idx, labels[i])
-        if stamp[idx] != scan_id:
-            update_cell(logodds, stamp, None, scan_id, idx, model.l_hit, model)
-            stats[STAT_OCC_CELLS] += 1
+    mark_returns_3d(
+        cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, stats, record
+    )
     # pass 2: free cells along every beam
     for i in range(n):
         r = beam_length(points, i, origin)
@@ -96,6 +127,19 @@ def insert_scan_3d(cells, scan_id, points, hit, origin, grid, model, limits, cou
         g_e[2] = (ez - lower[2]) * inv
         if kind == BEAM_HIT and point_cell(g_e, shape, strides, 3) < 0:
             stats[STAT_ENDPOINT_OUTSIDE] += 1
+        if surface is not None:
+            stats[STAT_FREE_CELLS] += traverse_guarded(
+                cells,
+                surface[0],
+                scan_id,
+                g_o,
+                (g_e[0], g_e[1], g_e[2]),
+                grid,
+                model,
+                surface[1],
+                kind == BEAM_HIT,
+            )
+            continue
         stats[STAT_FREE_CELLS] += traverse(
             logodds,
             stamp,

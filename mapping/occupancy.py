@@ -62,6 +62,7 @@ from offroad.mapping.insert3d import insert_scan_3d
 from offroad.mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 from offroad.mapping.scan import Scan, UpdateStats, validate_range, validate_scan
+from offroad.mapping.surface3d import EXTENT_BYTES, surface_guard
 from offroad.mapping.semantic import (
     bev_from_volume,
     flu_to_orad_index,
@@ -90,6 +91,10 @@ def _state_changes(logodds, stamp, l_occ, prev, cells):
             out[n] = k
             n += 1
     return out[:n].copy()
+
+
+#: The update modes of :class:`VoxelGrid3D`.
+VOXEL_MODES = ("surface", "octomap")
 
 
 def logit(p: float) -> float:
@@ -558,6 +563,20 @@ class VoxelGrid3D(_LogOddsGrid):
     Each voxel keeps ``uint8`` counts of the labels of its returns; its label is the
     majority (see :mod:`offroad.mapping.semantic`).
 
+    Two update modes:
+
+    ========== ============================================================================
+    mode       clearing
+    ========== ============================================================================
+    octomap    OctoMap's ``insertPointCloud``: every beam clears every voxel it crosses
+               (voxel for voxel as OctoMap, oracle-tested).
+    surface    (default) a beam clears an occupied voxel only where it passes through the
+               box spanned by the voxel's returns, widened by ``surface_margin`` metres,
+               and not within ``surface_protect`` voxels of its own return
+               (:mod:`offroad.mapping.surface3d`). Keeps the ground and partly filled
+               voxels that a sparse LiDAR's grazing beams clear; +6 bytes per voxel.
+    ========== ============================================================================
+
     Args:
         resolution: Voxel edge, metres.
         shape: ``(nx, ny, nz)`` voxels.
@@ -571,6 +590,11 @@ class VoxelGrid3D(_LogOddsGrid):
             moved to the voxel centre, and one beam is cast per such point (faster; free
             space then follows the voxel centres, and ``rays``/``hits`` in the stats count
             the distinct voxels). Default: exact, one beam per return.
+        mode: ``"surface"`` (default) or ``"octomap"``, see the table above.
+        surface_margin: Widening of a voxel's return box in the surface mode, metres
+            (0: the box the returns span, range noise included).
+        surface_protect: Chebyshev radius, voxels, around a beam's return in which the
+            beam does not clear occupied voxels (surface mode).
 
     As a Mapper layer it is concurrent (it reads only the scan and the pose): with
     ``threads=2`` it updates on the Mapper's second thread.
@@ -597,6 +621,9 @@ class VoxelGrid3D(_LogOddsGrid):
             discretize=section.discretize,
             traversable=section.traversable,
             scroll_threshold=section.scroll_threshold,
+            mode=section.mode,
+            surface_margin=section.surface_margin,
+            surface_protect=section.surface_protect,
         )
 
     def __init__(
@@ -612,8 +639,23 @@ class VoxelGrid3D(_LogOddsGrid):
         discretize: bool = False,
         traversable=DEFAULT_TRAVERSABLE,
         scroll_threshold: float = 0.0,
+        mode: str = "surface",
+        surface_margin: float = 0.0,
+        surface_protect: int = 2,
     ):
         shape = tuple(int(s) for s in shape)
+        if mode not in VOXEL_MODES:
+            raise ValueError(f"mode must be one of {VOXEL_MODES}, got {mode!r}")
+        if not (np.isfinite(surface_margin) and 0.0 <= surface_margin < resolution):
+            raise ValueError(
+                f"surface_margin must be finite, >= 0 and below the resolution, got "
+                f"{surface_margin!r}"
+            )
+        if not (isinstance(surface_protect, (int, np.integer)) and 0 <= surface_protect <= 8):
+            raise ValueError(f"surface_protect must be an integer in [0, 8], got {surface_protect!r}")
+        self.mode = mode
+        self.surface_margin = float(surface_margin)
+        self.surface_protect = int(surface_protect)
         if not (np.isfinite(scroll_threshold) and scroll_threshold >= 0):
             raise ValueError(f"scroll_threshold must be finite and >= 0, got {scroll_threshold!r}")
         self.scroll_threshold = float(scroll_threshold)
@@ -635,6 +677,9 @@ class VoxelGrid3D(_LogOddsGrid):
         self._no_counts = np.zeros((0, max(self.num_labels, 1)), dtype=np.uint8)
         self._no_labels = np.zeros(0, dtype=np.int64)
         self._cells = records.LogOddsArrays(self._logodds, self._stamp)
+        self._extents = np.zeros(
+            spec.size * EXTENT_BYTES if mode == "surface" else 0, dtype=np.uint8
+        )
 
     # ------------------------------------------------------------------ window
     def _window_origin(self, center_world: np.ndarray) -> tuple[float, float, float]:
@@ -673,6 +718,8 @@ class VoxelGrid3D(_LogOddsGrid):
         _shift_inplace(self._stamp.reshape(shape), shift)
         if self.num_labels:
             _shift_inplace(self._counts.reshape(shape + (self.num_labels,)), shift)
+        if self._extents.shape[0]:
+            _shift_inplace(self._extents.reshape(shape + (EXTENT_BYTES,)), shift)
         self._spec = self._spec.with_origin(new_origin)
         return shift
 
@@ -722,6 +769,10 @@ class VoxelGrid3D(_LogOddsGrid):
         limits = records.beam_limits(self.min_range, max_r)
         scan_id = np.uint8(self._next_scan_id())
         pts, hit_a = scan.points_world, scan.hit
+        surface = record = None
+        if self.mode == "surface":
+            surface = (self._extents, self._guard())
+            record = (self._logodds, self._extents)
         if self.discretize and pts.shape[0]:
             if self._mark.shape[0] != self._spec.size:
                 self._mark = np.zeros(self._spec.size, dtype=np.uint8)
@@ -735,8 +786,9 @@ class VoxelGrid3D(_LogOddsGrid):
                 self._mark,
                 scan_id,
                 self._no_counts if counts is None else counts,
+                record,
             )
-            counts = None
+            counts = record = None
         raw = insert_scan_3d(
             self._cells,
             scan_id,
@@ -748,8 +800,17 @@ class VoxelGrid3D(_LogOddsGrid):
             limits,
             self._no_counts if counts is None else counts,
             self._no_labels if scan.labels is None else scan.labels,
+            surface,
+            record,
         )
         return self._stats(scan, raw)
+
+    def _guard(self):
+        cached = getattr(self, "_guard_cache", None)
+        key = (self.surface_margin, self.surface_protect, self._spec.resolution)
+        if cached is None or cached[0] != key:
+            cached = self._guard_cache = (key, surface_guard(*key))
+        return cached[1]
 
     # ------------------------------------------------------------------ read-out
     @property
@@ -858,11 +919,13 @@ class VoxelGrid3D(_LogOddsGrid):
         """Forget everything (window position kept)."""
         super().reset()
         self._counts[:] = 0
+        self._extents[:] = 0
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the map arrays (log-odds, stamps, label counts)."""
-        return int(super().nbytes + self._counts.nbytes)
+        """Bytes held by the map arrays (log-odds, stamps, label counts, surface
+        extents)."""
+        return int(super().nbytes + self._counts.nbytes + self._extents.nbytes)
 
     # ------------------------------------------------------------------ layer
     def integrate(self, ctx: ScanContext) -> None:

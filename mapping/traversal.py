@@ -160,6 +160,73 @@ def update_cell(logodds, stamp, changed, scan_id, idx, delta, model):
             changed[-1] += 1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def walk_start(g_origin, g_end, shape, strides, include_end, ndim):
+    """The walk of one segment: the segment clipped to the grid, its first cell and the
+    walk state of each axis.
+
+    Args:
+        g_origin, g_end: Segment start and end, ``(x, y, z)`` grid coordinates (``z``
+            is not read when ``ndim`` is 2).
+        shape, strides: ``[ndim]`` int64 grid shape and flat strides.
+        include_end: Whether the end cell is to be updated (set when the grid clips the
+            segment's end: the exit cell always is).
+        ndim: 2 or 3, a compile-time constant at each call.
+
+    Returns:
+        ``(n_steps, idx, ax, ay, az, include_end, end_inside)``: the steps to the last
+        cell (-1 when the segment misses the grid), the flat index of the first cell, the
+        three walk states (see :func:`axis_walk`; ``az`` is :data:`NO_AXIS` in 2D), the
+        updated ``include_end``, and whether the segment's end lies in the grid (the
+        last cell is then the end cell).
+    """
+    ox = g_origin[0]
+    oy = g_origin[1]
+    oz = g_origin[2] if ndim == 3 else 0.0  # 2D: a constant, so every z test folds away
+    ex = g_end[0]
+    ey = g_end[1]
+    ez = g_end[2] if ndim == 3 else 0.0
+    nx = shape[0]
+    ny = shape[1]
+    nz = shape[2] if ndim == 3 else 1
+    dx = ex - ox
+    dy = ey - oy
+    dz = ez - oz
+    ix = 1.0 / dx if dx != 0.0 else 0.0
+    iy = 1.0 / dy if dy != 0.0 else 0.0
+    iz = 1.0 / dz if dz != 0.0 else 0.0
+    o_inside = ox >= 0.0 and ox < nx and oy >= 0.0 and oy < ny and oz >= 0.0 and oz < nz
+    end_inside = ex >= 0.0 and ex < nx and ey >= 0.0 and ey < ny and ez >= 0.0 and ez < nz
+    if o_inside and end_inside:
+        sx0, sy0, sz0 = ox, oy, oz
+    else:
+        t0, t1 = clip_axis(ox, dx, ix, nx, 0.0, 1.0)
+        t0, t1 = clip_axis(oy, dy, iy, ny, t0, t1)
+        t0, t1 = clip_axis(oz, dz, iz, nz, t0, t1)
+        if t0 > t1:
+            return -1, 0, NO_AXIS, NO_AXIS, NO_AXIS, include_end, False
+        if t0 > 0.0:
+            sx0, sy0, sz0 = ox + t0 * dx, oy + t0 * dy, oz + t0 * dz
+        else:
+            sx0, sy0, sz0 = ox, oy, oz
+        if t1 < 1.0:
+            include_end = True
+            end_inside = False
+            ex, ey, ez = ox + t1 * dx, oy + t1 * dy, oz + t1 * dz
+    cx = cell_of(sx0, nx)
+    cy = cell_of(sy0, ny)
+    ax = axis_walk(ox, dx, ix, cx, cell_of(ex, nx), strides[0])
+    ay = axis_walk(oy, dy, iy, cy, cell_of(ey, ny), strides[1])
+    idx = cx * strides[0] + cy * strides[1]
+    if ndim == 3:
+        cz = cell_of(sz0, nz)
+        az = axis_walk(oz, dz, iz, cz, cell_of(ez, nz), strides[2])
+        idx += cz * strides[2]
+    else:
+        az = NO_AXIS
+    return ax[3] + ay[3] + az[3], idx, ax, ay, az, include_end, end_inside
+
+
 @njit(cache=True, nogil=True)
 def traverse(
     logodds, stamp, changed, scan_id, g_origin, g_end, shape, strides, model, include_end, ndim
@@ -183,63 +250,13 @@ def traverse(
         Number of cells updated.
     """
     literally(ndim)  # one specialisation per ndim, in which it is a constant
-    ox = g_origin[0]
-    oy = g_origin[1]
-    oz = g_origin[2] if ndim == 3 else 0.0  # 2D: a constant, so every z test folds away
-    ex = g_end[0]
-    ey = g_end[1]
-    ez = g_end[2] if ndim == 3 else 0.0
-    nx = shape[0]
-    ny = shape[1]
-    nz = shape[2] if ndim == 3 else 1
-    dx = ex - ox
-    dy = ey - oy
-    dz = ez - oz
-    ix = 1.0 / dx if dx != 0.0 else 0.0
-    iy = 1.0 / dy if dy != 0.0 else 0.0
-    iz = 1.0 / dz if dz != 0.0 else 0.0
-    inside = (
-        ox >= 0.0
-        and ox < nx
-        and oy >= 0.0
-        and oy < ny
-        and oz >= 0.0
-        and oz < nz
-        and ex >= 0.0
-        and ex < nx
-        and ey >= 0.0
-        and ey < ny
-        and ez >= 0.0
-        and ez < nz
+    n_steps, idx, ax, ay, az, include_end, _ = walk_start(
+        g_origin, g_end, shape, strides, include_end, ndim
     )
-    if inside:
-        sx0, sy0, sz0 = ox, oy, oz
-    else:
-        t0, t1 = clip_axis(ox, dx, ix, nx, 0.0, 1.0)
-        t0, t1 = clip_axis(oy, dy, iy, ny, t0, t1)
-        t0, t1 = clip_axis(oz, dz, iz, nz, t0, t1)
-        if t0 > t1:
-            return 0
-        if t0 > 0.0:
-            sx0, sy0, sz0 = ox + t0 * dx, oy + t0 * dy, oz + t0 * dz
-        else:
-            sx0, sy0, sz0 = ox, oy, oz
-        if t1 < 1.0:
-            include_end = True
-            ex, ey, ez = ox + t1 * dx, oy + t1 * dy, oz + t1 * dz
-    cx = cell_of(sx0, nx)
-    cy = cell_of(sy0, ny)
-    ax = axis_walk(ox, dx, ix, cx, cell_of(ex, nx), strides[0])
-    ay = axis_walk(oy, dy, iy, cy, cell_of(ey, ny), strides[1])
-    idx = cx * strides[0] + cy * strides[1]
-    if ndim == 3:
-        cz = cell_of(sz0, nz)
-        az = axis_walk(oz, dz, iz, cz, cell_of(ez, nz), strides[2])
-        idx += cz * strides[2]
-    else:
-        az = NO_AXIS
+    if n_steps < 0:
+        return 0
     n_updated = 0
-    for _ in range(ax[3] + ay[3] + az[3]):
+    for _ in range(n_steps):
         if stamp[idx] != scan_id:
             update_cell(logodds, stamp, changed, scan_id, idx, model.l_miss, model)
             n_updated += 1

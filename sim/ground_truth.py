@@ -133,20 +133,31 @@ class GroundTruth:
         lateral_min: float = -25.0,
         forward_min: float = 0.0,
         z_min: float = -3.0,
-        supersample: int = 2,
+        supersample: int = 5,
+        surface_step: float = 0.1,
     ) -> np.ndarray:
         """Robot-centric semantic voxel occupancy in ORAD-3D's layout.
+
+        Terrain: every voxel the terrain surface passes through. The surface is sampled
+        on a lattice of ``surface_step`` over each column, edges included, and every
+        voxel between the lowest and the highest sample is crossed (the surface is
+        continuous), so steep columns hold several voxels. Objects: every voxel holding a
+        sub-sample inside a part. A pose snapped to multiples of ``resolution`` with yaw
+        0 puts the voxels on the world lattice of :class:`offroad.mapping.VoxelGrid3D`.
 
         Args:
             pose: Robot ``(x, y, z, yaw)`` in the world: metres, radians.
             resolution, shape, lateral_min, forward_min, z_min: Voxel grid (see module).
-            supersample: Sub-samples per voxel edge used for the occupancy test.
+            supersample: Sub-samples per voxel edge used for the object test.
+            surface_step: Spacing of the terrain samples, metres.
 
         Returns:
             ``[N, 4]`` int64 rows ``(ix, iy, iz, label)``, sorted by flat index.
         """
         if resolution <= 0:
             raise ValueError(f"resolution must be > 0, got {resolution}")
+        if not (np.isfinite(surface_step) and surface_step > 0):
+            raise ValueError(f"surface_step must be finite and > 0, got {surface_step}")
         x0, y0, z0, yaw = (float(v) for v in pose)
         c, s = np.cos(yaw), np.sin(yaw)
         nx, ny, nz = shape
@@ -159,13 +170,22 @@ class GroundTruth:
         fx, ly = np.meshgrid(fwd, lat, indexing="xy")  # [nx, ny] arrays indexed [ix, iy]
         gx = x0 + c * fx - s * ly
         gy = y0 + s * fx + c * ly
-        # Terrain: the voxel through which the surface passes (at the column centre).
-        h = self.terrain.height_at(gx, gy) - z0
-        iz = np.floor((h - z_min) / resolution).astype(np.int64)
-        ok = (iz >= 0) & (iz < nz)
+        # Terrain: every voxel the surface passes through, from samples over the column.
+        m = int(np.ceil(resolution / surface_step)) + 1
+        sub = np.linspace(-0.5 * resolution, 0.5 * resolution, m)
+        su, sv = (a.ravel() for a in np.meshgrid(sub, sub, indexing="ij"))
+        h_lo = np.full(gx.shape, np.inf)
+        h_hi = np.full(gx.shape, -np.inf)
+        for du, dv in zip(su, sv, strict=True):
+            h = self.terrain.height_at(gx + c * du - s * dv, gy + s * du + c * dv)
+            np.minimum(h_lo, h, out=h_lo)
+            np.maximum(h_hi, h, out=h_hi)
+        iz_lo = np.floor((h_lo - z0 - z_min) / resolution).astype(np.int64)
+        iz_hi = np.floor((h_hi - z0 - z_min) / resolution).astype(np.int64)
         surf = self.terrain.label_at(gx, gy)
-        ii, jj = np.nonzero(ok)
-        grid[ii, jj, iz[ok]] = surf[ok]
+        levels = np.arange(nz)[None, None, :]
+        crossed = (levels >= iz_lo[..., None]) & (levels <= iz_hi[..., None])
+        grid[crossed] = np.broadcast_to(surf[..., None], crossed.shape)[crossed]
         # Objects: sub-samples inside the convex parts.
         k = supersample
         offs = (np.arange(k) + 0.5) / k

@@ -20,6 +20,7 @@ def voxels(**kw):
     kw.setdefault("resolution", 0.2)
     kw.setdefault("shape", (60, 60, 20))
     kw.setdefault("z_below", 2.0)
+    kw.setdefault("mode", "octomap")  # the update rules below are OctoMap's
     return VoxelGrid3D(**kw)
 
 

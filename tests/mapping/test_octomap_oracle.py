@@ -61,6 +61,7 @@ def test_matches_octomap(lidar, res, shape, discretize):
         max_range=14.0,
         discretize=discretize,
         center_world=(0.0, 0.0, 0.75),
+        mode="octomap",
     )
     tree = pyoctomap.OcTree(res)
     for pts, origin in scans:

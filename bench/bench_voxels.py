@@ -1,0 +1,196 @@
+"""3D voxel fidelity: OctoMap's update against the surface-preserving mode, on the same
+scans.
+
+Run: ``python bench/bench_voxels.py [--episodes N] [--seed S] [--steps K]`` (prints
+Markdown). Each episode is an A* drive (``PlannerDriver``) of up to ``K`` steps in
+``online`` mode on a default world (seeds ``S .. S+N-1``). Every scan of the drive is
+kept and replayed, in order, into one :class:`offroad.mapping.VoxelGrid3D` per mode
+(the default ``MapperConfig().voxels``, 0.5 m, discretize, with only the mode and its
+parameters changed), so every mode sees exactly the same beams. A "hits only" map
+(every voxel that ever held a return, never cleared) is the upper reference.
+
+Each map is scored at the final pose with :func:`offroad.mapping.metrics.voxel_fidelity`:
+ORAD-3D's 100 x 100 x 16 grid placed at the pose snapped to the lattice, yaw 0; the
+ground truth from ``GroundTruth.orad_voxels`` (every voxel the terrain surface crosses,
+plus the object voxels); scored in the columns that hold at least one return of the
+drive. ``insert`` is the mean time of one scan's 3D update, one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from offroad import envs
+from offroad.envs.drivers import PlannerDriver
+from offroad.envs.offroad_nav import default_env_mapper
+from offroad.mapping.config import MapperConfig
+from offroad.mapping.metrics import column_footprint, lattice_pose, voxel_fidelity
+from offroad.mapping.occupancy import VoxelGrid3D
+from offroad.mapping.semantic import flu_to_orad_index, orad_to_volume, world_to_flu
+from offroad.sim.semantics import SemanticClass
+
+#: Modes compared: name -> VoxelConfig overrides.
+MODES = {
+    "octomap": {"mode": "octomap"},
+    "surface, margin 0.05 m, protect 1": {"surface_margin": 0.05, "surface_protect": 1},
+    "surface, margin 0.02 m, protect 2": {"surface_margin": 0.02, "surface_protect": 2},
+    "surface, margin 0, protect 0": {"surface_margin": 0.0, "surface_protect": 0},
+    "surface, margin 0, protect 1": {"surface_margin": 0.0, "surface_protect": 1},
+    "surface (default: margin 0, protect 2)": {},
+}
+HITS_ONLY = "hits only (never cleared)"
+CLASSES = (
+    SemanticClass.TERRAIN,
+    SemanticClass.ROCK,
+    SemanticClass.TREE_TRUNK,
+    SemanticClass.BUSH,
+    SemanticClass.TREE_CANOPY,
+    SemanticClass.MUD,
+    SemanticClass.WATER,
+)
+
+
+@dataclass
+class Drive:
+    """The scans of one drive: per scan ``(points_world, origin_world, labels, hit,
+    robot_pose)``, and the final robot pose."""
+
+    scans: list = field(default_factory=list)
+    final_pose: np.ndarray | None = None
+
+
+def record_drive(seed: int, steps: int) -> tuple[Drive, object]:
+    """Drive the A* driver for up to ``steps`` steps; the scans and the world."""
+    env = gym.make(
+        envs.ENV_ID,
+        observation_mode="online",
+        mapper_config=default_env_mapper(),
+        goal_distance=(15.0, 25.0),
+    )
+    driver = PlannerDriver(env)
+    base = env.unwrapped
+    drive = Drive()
+
+    def keep():
+        scan = base.last_scan
+        pts, hit = scan.beam_endpoints_world()
+        pose = base.world.robot_state().pose
+        drive.scans.append(
+            (pts.astype(np.float64), scan.origin_world.copy(), scan.labels.ravel().copy(), hit.copy(), pose)
+        )
+
+    obs, info = env.reset(seed=seed)
+    driver.reset()
+    keep()
+    for _ in range(steps):
+        obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
+        keep()
+        if terminated or truncated:
+            break
+    drive.final_pose = base.world.robot_state().pose
+    world = base.world
+    env.close()
+    return drive, world
+
+
+def replay(drive: Drive, overrides: dict) -> tuple[VoxelGrid3D, float]:
+    """The voxel map of a mode after the drive, and the mean insert time (s)."""
+    cfg = MapperConfig(voxels=MapperConfig().voxels.model_copy(update=overrides))
+    grid = VoxelGrid3D.from_config(cfg.voxels, cfg, None)
+    pts, origin, lab, hit, pose = drive.scans[0]
+    grid.insert_scan(pts[:10], origin, lab[:10], hit=hit[:10], center_world=pose[:3])  # compile
+    grid.reset()
+    t = 0.0
+    for pts, origin, lab, hit, pose in drive.scans:
+        t0 = time.perf_counter()
+        grid.insert_scan(pts, origin, lab, hit=hit, center_world=pose[:3])
+        t += time.perf_counter() - t0
+    return grid, t / len(drive.scans)
+
+
+def returns_index(drive: Drive, pose, max_range: float) -> np.ndarray:
+    """ORAD indices ``[K, 3]`` of every return of the drive inside max range."""
+    out = []
+    for pts, origin, _, hit, _ in drive.scans:
+        keep = hit & (np.linalg.norm(pts - origin, axis=1) <= max_range)
+        idx, ok = flu_to_orad_index(world_to_flu(pts[keep], pose))
+        out.append(idx[ok])
+    return np.concatenate(out)
+
+
+def score_episode(seed: int, steps: int) -> dict:
+    drive, world = record_drive(seed, steps)
+    pose = lattice_pose(drive.final_pose[:3], MapperConfig().voxels.resolution)
+    truth = orad_to_volume(world.ground_truth.orad_voxels(pose))
+    hits = returns_index(drive, pose, MapperConfig().occupancy.max_range)
+    footprint = column_footprint(hits, truth.shape)
+    result = {"seed": seed, "scans": len(drive.scans)}
+    for name, overrides in MODES.items():
+        grid, dt = replay(drive, overrides)
+        pred = orad_to_volume(grid.to_orad(pose)) >= 0
+        result[name] = (voxel_fidelity(pred, truth, footprint), dt)
+    pred = np.zeros(truth.shape, dtype=bool)
+    pred[hits[:, 0], hits[:, 1], hits[:, 2]] = True
+    result[HITS_ONLY] = (voxel_fidelity(pred, truth, footprint), float("nan"))
+    return result
+
+
+def _mean(values) -> float:
+    a = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
+    return float(a.mean()) if a.size else float("nan")
+
+
+def table(results: list[dict]) -> list[str]:
+    names = list(MODES) + [HITS_ONLY]
+    cls = " | ".join(f"recall {SemanticClass(c).name.lower()}" for c in CLASSES)
+    rows = [
+        f"| mode | IoU | precision | recall | +-1 F1 | {cls} | insert (ms) |",
+        "|---" * (6 + len(CLASSES)) + "|",
+    ]
+    for name in names:
+        fids = [r[name][0] for r in results]
+        cells = [
+            f"{_mean(f.iou for f in fids):.3f}",
+            f"{_mean(f.precision for f in fids):.3f}",
+            f"{_mean(f.recall for f in fids):.3f}",
+            f"{_mean(f.f1_pm1 for f in fids):.3f}",
+        ]
+        for c in CLASSES:
+            cells.append(f"{_mean(f.class_recall.get(int(c), np.nan) for f in fids):.3f}")
+        dt = _mean(r[name][1] for r in results)
+        cells.append("-" if not np.isfinite(dt) else f"{1e3 * dt:.2f}")
+        rows.append(f"| {name} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=500, help="first episode seed")
+    parser.add_argument("--steps", type=int, default=250, help="drive length, steps")
+    args = parser.parse_args()
+    results = [score_episode(args.seed + k, args.steps) for k in range(args.episodes)]
+    seeds = ", ".join(str(r["seed"]) for r in results)
+    scans = sum(r["scans"] for r in results)
+    print(
+        f"### 3D voxel fidelity after A* drives of up to {args.steps} steps, "
+        f"{len(results)} default worlds (seeds {seeds}; {scans} scans)\n"
+    )
+    print("\n".join(table(results)))
+    ious = {
+        name: ", ".join(f"{r[name][0].iou:.2f}" for r in results) for name in ("octomap", HITS_ONLY)
+    }
+    default = next(n for n in MODES if n.startswith("surface (default"))
+    ious[default] = ", ".join(f"{r[default][0].iou:.2f}" for r in results)
+    print("\nPer-episode IoU:\n")
+    for name, v in ious.items():
+        print(f"- {name}: {v}")
+
+
+if __name__ == "__main__":
+    main()

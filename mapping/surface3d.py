@@ -1,0 +1,212 @@
+"""Surface-preserving scan insertion into the 3D log-odds voxel grid.
+
+OctoMap's update (:mod:`offroad.mapping.insert3d`) lets every beam clear every voxel it
+crosses. With a sparse LiDAR that loses most of the ground: the beams to the far rings
+pass a few decimetres above the ground, through the 0.5 m voxels that hold the surface,
+and clear them; voxels that an object fills only in part (rock and trunk edges) lose to
+the beams that pass beside the object. A miss is evidence only for the part of a voxel
+the beam went through, so this update keeps, per voxel, the box spanned by its returns
+(the *surface extent*) and clears an occupied voxel only with a beam that passes
+through that box:
+
+1. **Extents.** Every return inside the range limits widens the extent of its voxel
+   (stored in 1/256 of a voxel per axis, see :func:`record_return`), in the pass that
+   reads the raw returns: the discretisation, or the occupied update.
+2. **Occupied endpoints** as in OctoMap (once per scan, occupied wins).
+3. **Guarded clearing.** A beam clears a free or unknown voxel as in OctoMap. It clears
+   an occupied voxel only where it passes through the voxel's extent widened by
+   ``margin`` (the range noise), and not within ``protect`` voxels (Chebyshev) of its
+   own return, where a grazing beam runs within the margin of the surface it ends on.
+
+A voxel's first return forgets the misses before it (:func:`record_return`): they
+could not be checked against a box. A voxel keeps its extent when it falls to free, so
+a stray return there later does not make it occupied at once.
+
+Dynamic clearing is kept: a beam that now passes through where an object's returns
+were (the object moved away) clears it, as in OctoMap.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from offroad.mapping.traversal import advance, update_cell, walk_start
+
+#: Bytes of one voxel's extent: per axis ``255 - lowest`` and ``highest`` quantised
+#: offset in the voxel (``floor(256 * u)``, ``u`` in ``[0, 1)``). All zero means no
+#: returns, so a zeroed array is empty and the update is a maximum on every byte.
+EXTENT_BYTES = 6
+
+#: The clearing guard of the surface mode, in grid units: ``margin`` float64, the
+#: widening of an extent on every side (voxels); ``protect`` int64, beams do not clear
+#: occupied voxels within this Chebyshev distance (voxels) of their own return.
+SurfaceGuard = namedtuple("SurfaceGuard", ["margin", "protect"])
+
+
+def surface_guard(margin_m: float, protect_voxels: int, resolution: float) -> SurfaceGuard:
+    """:data:`SurfaceGuard` from a margin in metres and a protection radius in voxels."""
+    return SurfaceGuard(float(margin_m) / float(resolution), np.int64(protect_voxels))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def widen_axis(extents, base, axis, v):
+    """Widen the extent at byte ``base`` along ``axis`` to grid coordinate ``v``."""
+    q = min(255, int((v - np.floor(v)) * 256.0))
+    if extents[base + 2 * axis] < 255 - q:
+        extents[base + 2 * axis] = 255 - q
+    if extents[base + 2 * axis + 1] < q:
+        extents[base + 2 * axis + 1] = q
+
+
+@njit(cache=True, nogil=True, inline="always")
+def record_return(record, idx, g):
+    """Widen the extent of voxel ``idx`` to a return at grid coordinates ``g`` (``[3]``).
+
+    ``record``: ``(logodds, extents)``, the map's flat log-odds and extents. A voxel's
+    first return (its extent was empty) also forgets the misses before it: they cleared
+    a voxel that holds a surface without a box to check them against, as the beams
+    passing above the ground between the rings do. Its log-odds is raised to at least 0
+    (unknown), so the return's occupied update makes it occupied.
+    """
+    logodds, extents = record
+    base = idx * EXTENT_BYTES
+    if np.int64(extents[base]) + np.int64(extents[base + 1]) < 255 and logodds[idx] < 0.0:
+        logodds[idx] = 0.0
+    widen_axis(extents, base, 0, g[0])
+    widen_axis(extents, base, 1, g[1])
+    widen_axis(extents, base, 2, g[2])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def slab(g0, d, inv_d, lo, hi, t0, t1):
+    """Narrow ``[t0, t1]`` to where ``g0 + t d`` lies in ``[lo, hi]`` along one axis
+    (empty: ``t0 > t1``)."""
+    if d == 0.0:
+        if g0 < lo or g0 > hi:
+            return 1.0, 0.0
+        return t0, t1
+    ta = (lo - g0) * inv_d
+    tb = (hi - g0) * inv_d
+    if ta > tb:
+        ta, tb = tb, ta
+    return max(t0, ta), min(t1, tb)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def extent_bounds(extents, base, axis, c):
+    """Lower and upper bound (grid coordinates) of an extent along ``axis``, in cell
+    ``c`` along it."""
+    lo = c + (255 - np.int64(extents[base + 2 * axis])) * (1.0 / 256.0)
+    hi = c + (np.int64(extents[base + 2 * axis + 1]) + 1) * (1.0 / 256.0)
+    return lo, hi
+
+
+@njit(cache=True, nogil=True, inline="always")
+def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin):
+    """Whether the segment ``g_o + t d``, ``t`` in ``[0, 1]`` (grid coordinates), passes
+    through the extent of voxel ``idx`` (cell ``(cx, cy, cz)``), widened by ``margin``
+    voxels. A voxel without an extent counts as crossed (nothing is known about its
+    inside). The z slab is tested first: it rejects the beams passing over the ground."""
+    base = idx * EXTENT_BYTES
+    if np.int64(extents[base]) + np.int64(extents[base + 1]) < 255:
+        return True
+    lo, hi = extent_bounds(extents, base, 2, cz)
+    t0, t1 = slab(g_o[2], d[2], inv_d[2], lo - margin, hi + margin, 0.0, 1.0)
+    if t0 > t1:
+        return False
+    lo, hi = extent_bounds(extents, base, 0, cx)
+    t0, t1 = slab(g_o[0], d[0], inv_d[0], lo - margin, hi + margin, t0, t1)
+    if t0 > t1:
+        return False
+    lo, hi = extent_bounds(extents, base, 1, cy)
+    t0, t1 = slab(g_o[1], d[1], inv_d[1], lo - margin, hi + margin, t0, t1)
+    return t0 <= t1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def signed(walk):
+    """Steps left along an axis, signed by the walk's direction (see
+    :func:`offroad.mapping.traversal.axis_walk`)."""
+    return walk[3] if walk[0] > 0 else -walk[3]
+
+
+@njit(cache=True, nogil=True)
+def guard_passes(extents, idx, last, ax, ay, az, protect, g_o, d, inv_d, margin):
+    """Whether a beam may clear the occupied voxel ``idx``: it lies farther than
+    ``protect`` voxels (Chebyshev) from the beam's return (-1: no protection), and the
+    beam passes through its extent. ``last``: the walk's last cell; ``ax``, ``ay``,
+    ``az``: the walk states at this voxel (see
+    :func:`offroad.mapping.traversal.axis_walk`). Called only for occupied voxels, so
+    the walk's loop stays as small as OctoMap's."""
+    if max(ax[3], max(ay[3], az[3])) <= protect:
+        return False
+    cx = last[0] - signed(ax)
+    cy = last[1] - signed(ay)
+    cz = last[2] - signed(az)
+    return crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin)
+
+
+@njit(cache=True, nogil=True)
+def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_return):
+    """Guarded free-space update of the voxels of one beam, grid coordinates.
+
+    Args:
+        cells: :data:`offroad.mapping.records.LogOddsArrays` (modified in place).
+        extents: ``[cells * EXTENT_BYTES]`` uint8 surface extents (modified in place).
+        scan_id: Id of this scan (>= 2).
+        g_o, g_e: Beam start and end, ``(x, y, z)`` grid coordinates.
+        grid: :data:`offroad.mapping.records.GridArrays` (3D).
+        model: :data:`offroad.mapping.records.LogOddsParams`.
+        guard: :data:`SurfaceGuard`.
+        has_return: Whether the beam ends in a return (``guard.protect`` then applies
+            around its end cell). As in OctoMap, the end cell of a beam is not cleared
+            unless the grid clips the beam.
+
+    Returns:
+        Number of voxels updated.
+    """
+    logodds = cells.logodds
+    logodds = cells.logodds
+    stamp = cells.stamp
+    strides = grid.strides
+    n_steps, idx, ax, ay, az, include_end, end_inside = walk_start(
+        g_o, g_e, grid.shape, strides, False, 3
+    )
+    if n_steps < 0:
+        return 0
+    d = (g_e[0] - g_o[0], g_e[1] - g_o[1], g_e[2] - g_o[2])
+    inv_d = (
+        1.0 / d[0] if d[0] != 0.0 else 0.0,
+        1.0 / d[1] if d[1] != 0.0 else 0.0,
+        1.0 / d[2] if d[2] != 0.0 else 0.0,
+    )
+    # the last cell of the walk: each cell is the last minus the steps left per axis
+    cx = idx // strides[0]
+    cy = (idx - cx * strides[0]) // strides[1]
+    cz = idx - cx * strides[0] - cy * strides[1]
+    last = (cx + signed(ax), cy + signed(ay), cz + signed(az))
+    protect = guard.protect if has_return and end_inside else -1
+    n_updated = 0
+    margin = guard.margin
+    for _ in range(n_steps):
+        if stamp[idx] != scan_id:
+            if (
+                stamp[idx] == 0
+                or not logodds[idx] > model.l_occ
+                or guard_passes(extents, idx, last, ax, ay, az, protect, g_o, d, inv_d, margin)
+            ):
+                update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
+                n_updated += 1
+        idx, ax, ay, az = advance(idx, ax, ay, az, 3)
+    if include_end and stamp[idx] != scan_id:
+        if (
+            stamp[idx] == 0
+            or not logodds[idx] > model.l_occ
+            or guard_passes(extents, idx, last, ax, ay, az, protect, g_o, d, inv_d, margin)
+        ):
+            update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
+            n_updated += 1
+    return n_updated

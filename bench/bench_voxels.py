@@ -81,7 +81,13 @@ def record_drive(seed: int, steps: int) -> tuple[Drive, object]:
         pts, hit = scan.beam_endpoints_world()
         pose = base.world.robot_state().pose
         drive.scans.append(
-            (pts.astype(np.float64), scan.origin_world.copy(), scan.labels.ravel().copy(), hit.copy(), pose)
+            (
+                pts.astype(np.float64),
+                scan.origin_world.copy(),
+                scan.labels.ravel().copy(),
+                hit.copy(),
+                pose,
+            )
         )
 
     obs, info = env.reset(seed=seed)
@@ -123,21 +129,83 @@ def returns_index(drive: Drive, pose, max_range: float) -> np.ndarray:
     return np.concatenate(out)
 
 
-def score_episode(seed: int, steps: int) -> dict:
+def score_episode(seed: int, steps: int, figure: str | None = None) -> dict:
     drive, world = record_drive(seed, steps)
     pose = lattice_pose(drive.final_pose[:3], MapperConfig().voxels.resolution)
     truth = orad_to_volume(world.ground_truth.orad_voxels(pose))
     hits = returns_index(drive, pose, MapperConfig().occupancy.max_range)
     footprint = column_footprint(hits, truth.shape)
     result = {"seed": seed, "scans": len(drive.scans)}
+    volumes = {"ground truth": truth}
     for name, overrides in MODES.items():
         grid, dt = replay(drive, overrides)
-        pred = orad_to_volume(grid.to_orad(pose)) >= 0
-        result[name] = (voxel_fidelity(pred, truth, footprint), dt)
+        labels = orad_to_volume(grid.to_orad(pose))
+        volumes[name] = labels
+        result[name] = (voxel_fidelity(labels >= 0, truth, footprint), dt)
     pred = np.zeros(truth.shape, dtype=bool)
     pred[hits[:, 0], hits[:, 1], hits[:, 2]] = True
     result[HITS_ONLY] = (voxel_fidelity(pred, truth, footprint), float("nan"))
+    if figure:
+        default = next(n for n in MODES if n.startswith("surface (default"))
+        panels = {
+            "ground truth": (volumes["ground truth"], None),
+            "octomap": (volumes["octomap"], result["octomap"][0]),
+            "surface (default)": (volumes[default], result[default][0]),
+        }
+        save_figure(figure, panels, footprint, drive, pose, seed)
     return result
+
+
+def save_figure(path: str, panels: dict, footprint, drive: Drive, pose, seed: int) -> None:
+    """Side by side 3D views of the ground truth and the two modes' maps in the drive's
+    footprint, voxels coloured by class, with the driven path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    from offroad.sim.semantics import color_lut
+
+    lut = color_lut() / 255.0
+    path_flu = world_to_flu(np.array([s[4][:3] for s in drive.scans]), pose)
+    # ORAD axes -> metres: x lateral (right), y forward, z up; plot forward, left, up
+    fig = plt.figure(figsize=(16, 5.6))
+    shown = set()
+    for k, (title, (labels, fid)) in enumerate(panels.items()):
+        ax = fig.add_subplot(1, len(panels), k + 1, projection="3d")
+        occ = (labels >= 0) & footprint[:, :, None]
+        ix, iy, iz = np.nonzero(occ)
+        lab = labels[ix, iy, iz]
+        lab = np.where(lab > 0, lab, 1)
+        shown.update(int(v) for v in np.unique(lab))
+        fwd, left, up = (iy + 0.5) * 0.5, -((ix + 0.5) * 0.5 - 25.0), (iz + 0.5) * 0.5 - 3.0
+        ax.scatter(fwd, left, up, c=lut[lab], marker="s", s=4, depthshade=False, linewidths=0)
+        ax.plot(path_flu[:, 0], path_flu[:, 1], path_flu[:, 2] + 0.2, color="black", lw=2)
+        ax.set_xlabel("forward (m)")
+        ax.set_ylabel("left (m)")
+        ax.set_zlabel("up (m)")
+        ax.set_zlim(-3.0, 5.0)
+        ax.view_init(elev=35, azim=-120)
+        sub = (
+            ""
+            if fid is None
+            else f"\nIoU {fid.iou:.2f}, recall {fid.recall:.2f}, precision {fid.precision:.2f}"
+        )
+        ax.set_title(f"{title}: {int(occ.sum())} voxels{sub}")
+    handles = [
+        Patch(color=lut[c], label=SemanticClass(c).name.lower().replace("_", " "))
+        for c in sorted(shown)
+    ]
+    handles.append(plt.Line2D([], [], color="black", lw=2, label="driven path"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False)
+    fig.suptitle(
+        f"Occupied 0.5 m voxels after an A* drive (seed {seed}), in the columns that hold "
+        "a return; ORAD-3D grid at the final pose, snapped to the lattice"
+    )
+    fig.tight_layout(rect=(0, 0.06, 1, 0.95))
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
 
 def _mean(values) -> float:
@@ -173,8 +241,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=500, help="first episode seed")
     parser.add_argument("--steps", type=int, default=250, help="drive length, steps")
+    parser.add_argument("--figure", help="PNG path: the first episode's maps side by side")
     args = parser.parse_args()
-    results = [score_episode(args.seed + k, args.steps) for k in range(args.episodes)]
+    results = [
+        score_episode(args.seed + k, args.steps, args.figure if k == 0 else None)
+        for k in range(args.episodes)
+    ]
     seeds = ", ".join(str(r["seed"]) for r in results)
     scans = sum(r["scans"] for r in results)
     print(

@@ -112,6 +112,10 @@ def insert_scan_3d(
     mark_returns_3d(
         cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, stats, record
     )
+    # the guarded clearing's scratch: the voxels of one beam at most
+    n_held = shape[0] + shape[1] + shape[2] + 1 if surface is not None else 1
+    held = np.empty((n_held, 5), np.int64)
+    held_t = np.empty((n_held, 2))
     # pass 2: free cells along every beam
     for i in range(n):
         r = beam_length(points, i, origin)
@@ -138,6 +142,8 @@ def insert_scan_3d(
                 model,
                 surface[1],
                 kind == BEAM_HIT,
+                held,
+                held_t,
             )
             continue
         stats[STAT_FREE_CELLS] += traverse(

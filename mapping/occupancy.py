@@ -62,7 +62,6 @@ from offroad.mapping.insert3d import insert_scan_3d
 from offroad.mapping.labels import DEFAULT_TRAVERSABLE, NUM_LABELS, as_lut
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 from offroad.mapping.scan import Scan, UpdateStats, validate_range, validate_scan
-from offroad.mapping.surface3d import EXTENT_BYTES, surface_guard
 from offroad.mapping.semantic import (
     bev_from_volume,
     flu_to_orad_index,
@@ -70,6 +69,7 @@ from offroad.mapping.semantic import (
     orad_to_volume,
     world_to_flu,
 )
+from offroad.mapping.surface3d import EXTENT_BYTES, surface_guard
 
 
 @njit(cache=True, nogil=True)
@@ -652,7 +652,9 @@ class VoxelGrid3D(_LogOddsGrid):
                 f"{surface_margin!r}"
             )
         if not (isinstance(surface_protect, (int, np.integer)) and 0 <= surface_protect <= 8):
-            raise ValueError(f"surface_protect must be an integer in [0, 8], got {surface_protect!r}")
+            raise ValueError(
+                f"surface_protect must be an integer in [0, 8], got {surface_protect!r}"
+            )
         self.mode = mode
         self.surface_margin = float(surface_margin)
         self.surface_protect = int(surface_protect)

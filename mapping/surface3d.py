@@ -105,16 +105,16 @@ def extent_bounds(extents, base, axis, c):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin):
-    """Whether the segment ``g_o + t d``, ``t`` in ``[0, 1]`` (grid coordinates), passes
-    through the extent of voxel ``idx`` (cell ``(cx, cy, cz)``), widened by ``margin``
-    voxels. A voxel without an extent counts as crossed (nothing is known about its
+def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin, t_in=0.0, t_out=1.0):
+    """Whether the segment ``g_o + t d``, ``t`` in ``[t_in, t_out]`` (grid coordinates),
+    passes through the extent of voxel ``idx`` (cell ``(cx, cy, cz)``), widened by
+    ``margin`` voxels. A voxel without an extent counts as crossed (nothing is known about its
     inside). The z slab is tested first: it rejects the beams passing over the ground."""
     base = idx * EXTENT_BYTES
     if np.int64(extents[base]) + np.int64(extents[base + 1]) < 255:
         return True
     lo, hi = extent_bounds(extents, base, 2, cz)
-    t0, t1 = slab(g_o[2], d[2], inv_d[2], lo - margin, hi + margin, 0.0, 1.0)
+    t0, t1 = slab(g_o[2], d[2], inv_d[2], lo - margin, hi + margin, t_in, t_out)
     if t0 > t1:
         return False
     lo, hi = extent_bounds(extents, base, 0, cx)
@@ -133,29 +133,64 @@ def signed(walk):
     return walk[3] if walk[0] > 0 else -walk[3]
 
 
-@njit(cache=True, nogil=True)
-def guard_passes(extents, idx, last, ax, ay, az, protect, g_o, d, inv_d, margin):
-    """Whether a beam may clear the occupied voxel ``idx``: it lies farther than
-    ``protect`` voxels (Chebyshev) from the beam's return (-1: no protection), and the
-    beam passes through its extent. ``last``: the walk's last cell; ``ax``, ``ay``,
-    ``az``: the walk states at this voxel (see
-    :func:`offroad.mapping.traversal.axis_walk`). Called only for occupied voxels, so
-    the walk's loop stays as small as OctoMap's."""
-    if max(ax[3], max(ay[3], az[3])) <= protect:
+@njit(cache=True, nogil=True, inline="always")
+def passes_over(extents, idx, cz, oz, dz, t_in, t_out, margin):
+    """Whether the beam part ``t`` in ``[t_in, t_out]`` through voxel ``idx`` (z cell
+    ``cz``) runs wholly above or below its extent along z (``oz``, ``dz``: beam start
+    and direction along z, grid coordinates): the quick test that rejects the beams
+    passing over the ground. False for a voxel without an extent."""
+    base = idx * EXTENT_BYTES + 4
+    lo_b = np.int64(extents[base])
+    hi_b = np.int64(extents[base + 1])
+    if lo_b + hi_b < 255:
         return False
-    cx = last[0] - signed(ax)
-    cy = last[1] - signed(ay)
-    cz = last[2] - signed(az)
-    return crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin)
+    za = oz + t_in * dz
+    zb = oz + t_out * dz
+    lo = cz + (255 - lo_b) * (1.0 / 256.0) - margin
+    hi = cz + (hi_b + 1) * (1.0 / 256.0) + margin
+    return max(za, zb) < lo or min(za, zb) > hi
+
+
+@njit(cache=True, nogil=True, inline="always")
+def may_clear(extents, idx, c, chebyshev, protect, g_o, d, inv_d, margin, t_in, t_out):
+    """Whether a beam may clear the occupied voxel ``idx`` (cell ``c``, ``chebyshev``
+    voxels from the beam's last cell; see the module docstring): it lies farther than
+    ``protect`` voxels from the beam's return (-1: no protection), and the beam part
+    ``t`` in ``[t_in, t_out]`` inside it passes through its extent."""
+    if chebyshev <= protect:
+        return False
+    if passes_over(extents, idx, c[2], g_o[2], d[2], t_in, t_out, margin):
+        return False
+    return crosses_extent(extents, idx, c[0], c[1], c[2], g_o, d, inv_d, margin, t_in, t_out)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def hold(held, held_t, n, idx, last, ax, ay, az, t_in, t_out):
+    """Keep an occupied voxel of the walk for the guarded pass: its flat index, cell and
+    Chebyshev distance to the walk's last cell, and the beam part inside it."""
+    held[n, 0] = idx
+    held[n, 1] = last[0] - signed(ax)
+    held[n, 2] = last[1] - signed(ay)
+    held[n, 3] = last[2] - signed(az)
+    held[n, 4] = max(ax[3], max(ay[3], az[3]))
+    held_t[n, 0] = t_in
+    held_t[n, 1] = t_out
 
 
 @njit(cache=True, nogil=True)
-def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_return):
+def traverse_guarded(
+    cells, extents, scan_id, g_o, g_e, grid, model, guard, has_return, held, held_t
+):
     """Guarded free-space update of the voxels of one beam, grid coordinates.
+
+    The walk updates the free and unknown voxels as OctoMap does and keeps the occupied
+    ones aside (``held``); they are then cleared only where the guard allows. A beam
+    meets each voxel once, so the order does not change the result, and the walk's loop
+    stays as small as OctoMap's.
 
     Args:
         cells: :data:`offroad.mapping.records.LogOddsArrays` (modified in place).
-        extents: ``[cells * EXTENT_BYTES]`` uint8 surface extents (modified in place).
+        extents: ``[cells * EXTENT_BYTES]`` uint8 surface extents.
         scan_id: Id of this scan (>= 2).
         g_o, g_e: Beam start and end, ``(x, y, z)`` grid coordinates.
         grid: :data:`offroad.mapping.records.GridArrays` (3D).
@@ -164,11 +199,11 @@ def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_
         has_return: Whether the beam ends in a return (``guard.protect`` then applies
             around its end cell). As in OctoMap, the end cell of a beam is not cleared
             unless the grid clips the beam.
+        held, held_t: Scratch, ``[nx + ny + nz + 1, 5]`` int64 and ``[.., 2]`` float64.
 
     Returns:
         Number of voxels updated.
     """
-    logodds = cells.logodds
     logodds = cells.logodds
     stamp = cells.stamp
     strides = grid.strides
@@ -177,35 +212,56 @@ def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_
     )
     if n_steps < 0:
         return 0
+    # the last cell of the walk: each cell is the last minus the steps left per axis
+    cx = idx // strides[0]
+    cy = (idx - cx * strides[0]) // strides[1]
+    cz = idx - cx * strides[0] - cy * strides[1]
+    last = (cx + signed(ax), cy + signed(ay), cz + signed(az))
+    n_updated = 0
+    n_held = 0
+    t_in = 0.0
+    for _ in range(n_steps):
+        t_out = min(ax[1], min(ay[1], az[1]))
+        if stamp[idx] != scan_id:
+            if stamp[idx] != 0 and logodds[idx] > model.l_occ:
+                hold(held, held_t, n_held, idx, last, ax, ay, az, t_in, t_out)
+                n_held += 1
+            else:
+                update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
+                n_updated += 1
+        t_in = t_out
+        idx, ax, ay, az = advance(idx, ax, ay, az, 3)
+    if include_end and stamp[idx] != scan_id:
+        if stamp[idx] != 0 and logodds[idx] > model.l_occ:
+            hold(held, held_t, n_held, idx, last, ax, ay, az, t_in, 1.0)
+            n_held += 1
+        else:
+            update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
+            n_updated += 1
+    if n_held == 0:
+        return n_updated
     d = (g_e[0] - g_o[0], g_e[1] - g_o[1], g_e[2] - g_o[2])
     inv_d = (
         1.0 / d[0] if d[0] != 0.0 else 0.0,
         1.0 / d[1] if d[1] != 0.0 else 0.0,
         1.0 / d[2] if d[2] != 0.0 else 0.0,
     )
-    # the last cell of the walk: each cell is the last minus the steps left per axis
-    cx = idx // strides[0]
-    cy = (idx - cx * strides[0]) // strides[1]
-    cz = idx - cx * strides[0] - cy * strides[1]
-    last = (cx + signed(ax), cy + signed(ay), cz + signed(az))
     protect = guard.protect if has_return and end_inside else -1
-    n_updated = 0
-    margin = guard.margin
-    for _ in range(n_steps):
-        if stamp[idx] != scan_id:
-            if (
-                stamp[idx] == 0
-                or not logodds[idx] > model.l_occ
-                or guard_passes(extents, idx, last, ax, ay, az, protect, g_o, d, inv_d, margin)
-            ):
-                update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
-                n_updated += 1
-        idx, ax, ay, az = advance(idx, ax, ay, az, 3)
-    if include_end and stamp[idx] != scan_id:
-        if (
-            stamp[idx] == 0
-            or not logodds[idx] > model.l_occ
-            or guard_passes(extents, idx, last, ax, ay, az, protect, g_o, d, inv_d, margin)
+    for k in range(n_held):
+        idx = held[k, 0]
+        c = (held[k, 1], held[k, 2], held[k, 3])
+        if may_clear(
+            extents,
+            idx,
+            c,
+            held[k, 4],
+            protect,
+            g_o,
+            d,
+            inv_d,
+            guard.margin,
+            held_t[k, 0],
+            held_t[k, 1],
         ):
             update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
             n_updated += 1

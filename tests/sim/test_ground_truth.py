@@ -56,3 +56,31 @@ def test_orad_voxels_layout_and_axis_mapping(rock_world):
 def test_orad_index_matches_documented_formula():
     idx = orad_index(np.array([[0.25, 24.9, -2.9], [49.9, -24.9, 4.9]]), 0.5, -25.0, 0.0, -3.0)
     np.testing.assert_array_equal(idx, [[0, 0, 0], [99, 99, 15]])
+
+
+def test_orad_voxels_count_every_voxel_the_terrain_crosses():
+    from offroad.sim.presets import ramp_world
+
+    world = World(ramp_world(30.0, rise=2.5))
+    pose = (0.0, 0.0, world.terrain.height_at(0.0, 0.0), 0.0)
+    vox = world.ground_truth.orad_voxels(pose)
+    terrain = vox[vox[:, 3] == SemanticClass.TERRAIN]
+    occupied = np.zeros((100, 100, 16), bool)
+    occupied[terrain[:, 0], terrain[:, 1], terrain[:, 2]] = True
+    # brute force: per column, the voxels between the lowest and the highest surface
+    # height over a finer 0.05 m sampling of the column
+    res, ix = 0.5, 50  # the column straight ahead (lateral index 50: y_flu in (-0.5, 0])
+    sub = np.linspace(0.0, res, 11)
+    for iy in range(0, 40):
+        x = iy * res + sub
+        y = -(ix * res - 25.0) - sub
+        xx, yy = np.meshgrid(x, y)
+        h = world.terrain.height_at(xx.ravel(), yy.ravel()) - pose[2]
+        lo, hi = (int(np.floor((v + 3.0) / res)) for v in (h.min(), h.max()))
+        expect = np.zeros(16, bool)
+        expect[max(lo, 0) : min(hi, 15) + 1] = True
+        np.testing.assert_array_equal(occupied[ix, iy], expect, err_msg=f"column iy={iy}")
+    # on the 30 degree ramp a 0.5 m column rises 0.29 m: some columns hold two voxels
+    assert (occupied[ix].sum(axis=1) >= 2).any()
+    with pytest.raises(ValueError, match="surface_step"):
+        world.ground_truth.orad_voxels(pose, surface_step=0.0)

@@ -139,8 +139,8 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
         counts: ``[cells, C]`` uint8 label counts: every return inside ``(min_range,
             max_range]`` whose cell lies in the window adds its label (empty ``[0, C]``
             to skip).
-        record: None, or ``(logodds, extents)``: those returns also widen the surface
-            extents (:func:`offroad.mapping.surface3d.record_return`).
+        record: None, or the surface extents (``[cells * EXTENT_BYTES]`` uint8): those
+            returns also widen them (:func:`offroad.mapping.surface3d.record_return`).
 
     Returns:
         ``(centres [M, 3], hit [M])``.
@@ -182,12 +182,14 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
                 if count:
                     add_label(counts, k, labels[i])
                 if record is not None:
-                    g = (
-                        (points[i, 0] - lower[0]) * inv,
-                        (points[i, 1] - lower[1]) * inv,
-                        (points[i, 2] - lower[2]) * inv,
+                    record_return(
+                        record,
+                        k,
+                        (points[i, 0] - lower[0]) * inv - gx,
+                        (points[i, 1] - lower[1]) * inv - gy,
+                        (points[i, 2] - lower[2]) * inv - gz,
+                        scan_id,
                     )
-                    record_return(record, k, g)
         keep[i] = take_mark(mark, k, scan_id)
     # points outside the window: de-duplicated on the lattice with the hash
     if n_out:

@@ -26,13 +26,13 @@ from offroad.mapping.records import (
     STAT_FREE_CELLS,
     STAT_OCC_CELLS,
 )
-from offroad.mapping.surface3d import record_return, traverse_guarded
+from offroad.mapping.surface3d import forget_misses, record_return, traverse_guarded
 from offroad.mapping.traversal import point_cell, traverse, update_cell
 
 
 @njit(cache=True, nogil=True)
 def mark_returns_3d(
-    cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, stats, record
+    cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, stats, surface, record
 ):
     """Occupied update of the end voxels of the returns inside the range limits (pass 1
     of OctoMap's insertion; each voxel once per scan); arguments as in
@@ -46,6 +46,7 @@ def mark_returns_3d(
     g_e = np.empty(3)
     inv = 1.0 / grid.resolution
     count_labels = counts.shape[0] > 0
+    extents = surface[0] if surface is not None else None
     for i in range(n):
         if not hit[i]:
             continue
@@ -59,8 +60,18 @@ def mark_returns_3d(
             continue
         if count_labels:
             add_label(counts, idx, labels[i])
-        if record is not None:
-            record_return(record, idx, g_e)
+        if surface is not None:
+            if record:
+                record_return(
+                    extents,
+                    idx,
+                    g_e[0] - np.floor(g_e[0]),
+                    g_e[1] - np.floor(g_e[1]),
+                    g_e[2] - np.floor(g_e[2]),
+                    scan_id,
+                )
+            if stamp[idx] != scan_id:
+                forget_misses(logodds, extents, idx, scan_id)
         if stamp[idx] != scan_id:
             update_cell(logodds, stamp, None, scan_id, idx, model.l_hit, model)
             stats[STAT_OCC_CELLS] += 1
@@ -86,10 +97,10 @@ def insert_scan_3d(
         labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
         surface: None for OctoMap's clearing, or ``(extents, guard)`` for the surface
             mode's guarded clearing (:mod:`offroad.mapping.surface3d`).
-        record: None, or ``(logodds, extents)`` to widen the surface extents with the
-            returns (:func:`offroad.mapping.surface3d.record_return`; None when
-            ``points`` are discretised cell centres, whose extents the discretisation
-            recorded from the raw returns).
+        record: Whether the returns widen the surface extents
+            (:func:`offroad.mapping.surface3d.record_return`; False when ``points`` are
+            discretised cell centres, whose extents the discretisation recorded from the
+            raw returns). Read only in the surface mode.
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants in
@@ -110,7 +121,19 @@ def insert_scan_3d(
         (origin[2] - lower[2]) * inv,
     )
     mark_returns_3d(
-        cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, stats, record
+        cells,
+        scan_id,
+        points,
+        hit,
+        origin,
+        grid,
+        model,
+        limits,
+        counts,
+        labels,
+        stats,
+        surface,
+        record,
     )
     # the guarded clearing's scratch: the voxels of one beam at most
     n_held = shape[0] + shape[1] + shape[2] + 1 if surface is not None else 1

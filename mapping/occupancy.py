@@ -69,7 +69,7 @@ from offroad.mapping.semantic import (
     orad_to_volume,
     world_to_flu,
 )
-from offroad.mapping.surface3d import EXTENT_BYTES, surface_guard
+from offroad.mapping.surface3d import EXTENT_BYTES, FIRST_BYTE, MARK_BYTE, surface_guard
 
 
 @njit(cache=True, nogil=True)
@@ -771,13 +771,17 @@ class VoxelGrid3D(_LogOddsGrid):
         limits = records.beam_limits(self.min_range, max_r)
         scan_id = np.uint8(self._next_scan_id())
         pts, hit_a = scan.points_world, scan.hit
-        surface = record = None
+        surface, record = None, False
         if self.mode == "surface":
-            surface = (self._extents, self._guard())
-            record = (self._logodds, self._extents)
+            surface, record = (self._extents, self._guard()), True
         if self.discretize and pts.shape[0]:
             if self._mark.shape[0] != self._spec.size:
-                self._mark = np.zeros(self._spec.size, dtype=np.uint8)
+                # the surface mode keeps the marks in the voxels' extent records
+                self._mark = (
+                    self._extents.reshape(-1, EXTENT_BYTES)[:, MARK_BYTE]
+                    if self.mode == "surface"
+                    else np.zeros(self._spec.size, dtype=np.uint8)
+                )
             pts, hit_a = discretize_scan_3d(
                 pts,
                 hit_a,
@@ -788,9 +792,9 @@ class VoxelGrid3D(_LogOddsGrid):
                 self._mark,
                 scan_id,
                 self._no_counts if counts is None else counts,
-                record,
+                self._extents if record else None,
             )
-            counts = record = None
+            counts, record = None, False
         raw = insert_scan_3d(
             self._cells,
             scan_id,
@@ -927,7 +931,21 @@ class VoxelGrid3D(_LogOddsGrid):
     def nbytes(self) -> int:
         """Bytes held by the map arrays (log-odds, stamps, label counts, surface
         extents)."""
-        return int(super().nbytes + self._counts.nbytes + self._extents.nbytes)
+        marks_in_extents = np.shares_memory(self._mark, self._extents)
+        return int(
+            super().nbytes
+            + self._counts.nbytes
+            + self._extents.nbytes
+            - (self._mark.nbytes if marks_in_extents else 0)
+        )
+
+    def _next_scan_id(self) -> int:
+        if self._scan_id >= 255 and self._extents.shape[0]:
+            # scan ids start again: the per-scan bytes of the extent records too
+            records_ = self._extents.reshape(-1, EXTENT_BYTES)
+            records_[:, MARK_BYTE] = 0
+            records_[:, FIRST_BYTE] = 0
+        return super()._next_scan_id()
 
     # ------------------------------------------------------------------ layer
     def integrate(self, ctx: ScanContext) -> None:

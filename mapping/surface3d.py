@@ -18,7 +18,7 @@ through that box:
    ``margin`` (the range noise), and not within ``protect`` voxels (Chebyshev) of its
    own return, where a grazing beam runs within the margin of the surface it ends on.
 
-A voxel's first return forgets the misses before it (:func:`record_return`): they
+A voxel's first return forgets the misses before it (:func:`forget_misses`): they
 could not be checked against a box. A voxel keeps its extent when it falls to free, so
 a stray return there later does not make it occupied at once.
 
@@ -35,10 +35,15 @@ from numba import njit
 
 from offroad.mapping.traversal import advance, update_cell, walk_start
 
-#: Bytes of one voxel's extent: per axis ``255 - lowest`` and ``highest`` quantised
-#: offset in the voxel (``floor(256 * u)``, ``u`` in ``[0, 1)``). All zero means no
-#: returns, so a zeroed array is empty and the update is a maximum on every byte.
-EXTENT_BYTES = 6
+#: Bytes of one voxel's record: per axis ``255 - lowest`` and ``highest`` quantised
+#: offset of its returns in the voxel (``floor(256 * u)``, ``u`` in ``[0, 1)``; all zero:
+#: no returns, so a zeroed array is empty and widening is a maximum on every byte), then
+#: the discretisation's mark (:data:`MARK_BYTE`) and the id of the scan that brought the
+#: voxel's first return (:data:`FIRST_BYTE`). One record per voxel, 8 bytes: the
+#: discretisation reads and writes one cache line per return.
+EXTENT_BYTES = 8
+MARK_BYTE = 6
+FIRST_BYTE = 7
 
 #: The clearing guard of the surface mode, in grid units: ``margin`` float64, the
 #: widening of an extent on every side (voxels); ``protect`` int64, beams do not clear
@@ -52,9 +57,10 @@ def surface_guard(margin_m: float, protect_voxels: int, resolution: float) -> Su
 
 
 @njit(cache=True, nogil=True, inline="always")
-def widen_axis(extents, base, axis, v):
-    """Widen the extent at byte ``base`` along ``axis`` to grid coordinate ``v``."""
-    q = min(255, int((v - np.floor(v)) * 256.0))
+def widen_axis(extents, base, axis, u):
+    """Widen the extent at byte ``base`` along ``axis`` to the offset ``u`` in ``[0, 1)``
+    (voxels) of a return in its voxel."""
+    q = min(255, int(u * 256.0))
     if extents[base + 2 * axis] < 255 - q:
         extents[base + 2 * axis] = 255 - q
     if extents[base + 2 * axis + 1] < q:
@@ -62,22 +68,27 @@ def widen_axis(extents, base, axis, v):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def record_return(record, idx, g):
-    """Widen the extent of voxel ``idx`` to a return at grid coordinates ``g`` (``[3]``).
-
-    ``record``: ``(logodds, extents)``, the map's flat log-odds and extents. A voxel's
-    first return (its extent was empty) also forgets the misses before it: they cleared
-    a voxel that holds a surface without a box to check them against, as the beams
-    passing above the ground between the rings do. Its log-odds is raised to at least 0
-    (unknown), so the return's occupied update makes it occupied.
-    """
-    logodds, extents = record
+def record_return(extents, idx, ux, uy, uz, scan_id):
+    """Widen the extent of voxel ``idx`` to a return at offset ``(ux, uy, uz)`` in it
+    (voxels, each in ``[0, 1)``); a first return (the extent was empty) is marked with
+    ``scan_id`` (:func:`forget_misses` reads the mark)."""
     base = idx * EXTENT_BYTES
-    if np.int64(extents[base]) + np.int64(extents[base + 1]) < 255 and logodds[idx] < 0.0:
+    if np.int64(extents[base + 4]) + np.int64(extents[base + 5]) < 255:
+        extents[base + FIRST_BYTE] = scan_id
+    widen_axis(extents, base, 0, ux)
+    widen_axis(extents, base, 1, uy)
+    widen_axis(extents, base, 2, uz)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def forget_misses(logodds, extents, idx, scan_id):
+    """Before the occupied update of voxel ``idx``: if this scan brought its first
+    return, forget the misses before it. They cleared a voxel that holds a surface
+    without a box to check them against, as the beams passing above the ground between
+    the rings do. Its log-odds is raised to at least 0 (unknown), so the update makes it
+    occupied."""
+    if extents[idx * EXTENT_BYTES + FIRST_BYTE] == scan_id and logodds[idx] < 0.0:
         logodds[idx] = 0.0
-    widen_axis(extents, base, 0, g[0])
-    widen_axis(extents, base, 1, g[1])
-    widen_axis(extents, base, 2, g[2])
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -177,7 +188,7 @@ def hold(held, held_t, n, idx, last, ax, ay, az, t_in, t_out):
     held_t[n, 1] = t_out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def traverse_guarded(
     cells, extents, scan_id, g_o, g_e, grid, model, guard, has_return, held, held_t
 ):

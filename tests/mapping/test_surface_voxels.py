@@ -172,7 +172,7 @@ def test_reset_forgets_the_extents():
 
 
 def test_nbytes_counts_the_extents():
-    assert grid("surface").nbytes - grid("octomap").nbytes == 120 * 120 * 12 * 6
+    assert grid("surface").nbytes - grid("octomap").nbytes == 120 * 120 * 12 * 8
 
 
 @pytest.mark.parametrize(

@@ -15,7 +15,9 @@ Prints Markdown tables. Run from the repository root::
    voxel layer on a second thread): scans of the synthetic scene while the robot drives
    at 1 m/s, and real LiDAR scans of the default simulated world (``sim.World``) while
    its robot drives at 0.8 m/s; 10 Hz.
-3. Map memory, and numba first-call compile time in fresh processes (cold and warm
+3. ``Mapper.update`` with the voxel layer in the ``octomap`` and the ``surface`` mode,
+   each scan fed to both mappers in turn (``threads=2``).
+4. Map memory, and numba first-call compile time in fresh processes (cold and warm
    cache).
 """
 
@@ -230,6 +232,41 @@ def bench_mapper(n_scans: int, source: str, threads: int) -> tuple[list[str], li
     return rows, memory
 
 
+def bench_mapper_modes(n_scans: int, source: str) -> list[str]:
+    """``Mapper.update`` (``threads=2``) with the voxel layer in each mode, the same scans
+    fed to both mappers in turn, so that the machine's drift hits both alike."""
+    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
+    modes = ("octomap", "surface")
+    mappers = {m: Mapper.from_config(MapperConfig(voxels={"mode": m}), grid) for m in modes}
+    totals: dict[str, list[float]] = {m: [] for m in modes}
+    voxels: dict[str, list[float]] = {m: [] for m in modes}
+    warmup = 3
+    scans = synthetic_scans if source == "synthetic" else world_scans
+    for k, (pts, origin, lab, hit, pose) in enumerate(scans(warmup + n_scans)):
+        for m in modes if k % 2 else modes[::-1]:
+            t = time.perf_counter()
+            stats = mappers[m].update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
+            dt = time.perf_counter() - t
+            if k >= warmup:
+                totals[m].append(dt)
+                voxels[m].append(stats.timings_s["voxels"])
+    for mapper in mappers.values():
+        mapper.close()
+    rows = [
+        f"### Mapper.update by voxel mode, {source} scans, threads=2, {n_scans} scans "
+        "(each scan to both mappers in turn)",
+        "",
+        "| voxel mode | total median (ms) | total mean (ms) | voxels median (ms) |",
+        "|---|---|---|---|",
+    ]
+    for m in modes:
+        a, v = 1e3 * np.asarray(totals[m]), 1e3 * np.asarray(voxels[m])
+        rows.append(f"| {m} | {np.median(a):.2f} | {a.mean():.2f} | {np.median(v):.2f} |")
+    d = 1e3 * (np.asarray(totals["surface"]) - np.asarray(totals["octomap"]))
+    rows.append(f"| surface − octomap, per scan | {np.median(d):+.2f} | {d.mean():+.2f} | |")
+    return rows
+
+
 # ---------------------------------------------------------------------- 3. compile
 _COMPILE_SNIPPET = """
 import time
@@ -290,6 +327,9 @@ def main() -> None:
             rows_mapper, mem_mapper = bench_mapper(10 if args.quick else 40, source, threads)
             print("\n".join(rows_mapper))
             print()
+    for source in ("synthetic", "world"):
+        print("\n".join(bench_mapper_modes(10 if args.quick else 40, source)))
+        print()
     print("### Memory (bytes), bounded by each map's window")
     print()
     print("| map | bytes |")

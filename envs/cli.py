@@ -85,18 +85,62 @@ def _write_table(rows: list[dict], out: str, title: str) -> str:
     return text
 
 
+def _episode_specs(args: argparse.Namespace) -> list:
+    """The runs of ``offroad run``: one per episode, seeds ``seed .. seed + N - 1``."""
+    from offroad.envs.experiments import RunSpec
+    from offroad.sim.config import WorldConfig
+
+    world = WorldConfig.from_yaml(args.config).model_dump(mode="json") if args.config else {}
+    env = {"goal_distance": list(args.goal_distance)} if args.goal_distance else {}
+    return [
+        RunSpec(seed=args.seed + k, driver=args.driver, mode=args.mode, world=world, env=env)
+        for k in range(args.episodes)
+    ]
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    import gymnasium as gym
+    from offroad.envs.drivers import check_driver_name
+    from offroad.envs.experiments import run_sweep, write_reports
 
-    from offroad import envs
-    from offroad.envs.drivers import make_driver_by_name
-    from offroad.envs.train import evaluate
+    check_driver_name(args.driver)  # a bad name fails before any run
+    rows = run_sweep(
+        _episode_specs(args),
+        args.out,
+        backend=args.backend,
+        num_cpus=args.jobs,
+        address=args.address,
+        progress=True,
+    )
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        raise RuntimeError(f"run {failed[0]['spec']['seed']} failed: {failed[0]['error']}")
+    table = [{"episode": k, **r["metrics"]} for k, r in enumerate(rows)]
+    print(_write_table(table, args.out, f"{args.driver} on OffRoadNav-v0 ({args.mode})"))
+    write_reports(rows, args.out)
+    print(f"wrote {args.out}/metrics.md, metrics.csv and results.jsonl")
+    return 0
 
-    env = gym.make(envs.ENV_ID, **_env_kwargs(args))
-    driver = make_driver_by_name(args.driver, env, seed=args.seed)
-    rows = evaluate(env, driver, args.episodes, seed=args.seed, progress=True)
-    print(_write_table(rows, args.out, f"{args.driver} on OffRoadNav-v0 ({args.mode})"))
-    print(f"wrote {args.out}/metrics.md and {args.out}/metrics.csv")
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from offroad.envs.experiments import SweepConfig, run_sweep, write_reports
+
+    sweep = SweepConfig.from_yaml(args.sweep)
+    rows = run_sweep(
+        sweep.specs(),
+        args.out,
+        backend=args.backend,
+        timeout_s=sweep.timeout_s,
+        address=args.address,
+        num_cpus=args.num_cpus,
+        progress=True,
+    )
+    paths = write_reports(rows, args.out)
+    print(paths["aggregates.md"].read_text())
+    failed = sum(r["status"] != "ok" for r in rows)
+    print(
+        f"{len(rows)} runs ({failed} failed); wrote {args.out}/results.jsonl, "
+        + ", ".join(p.name for p in paths.values())
+    )
     return 0
 
 
@@ -123,36 +167,22 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return _cmd_run(args)
 
 
-def _scenario_job(job):
-    from offroad.envs.scenario import run_scenario
-
-    name, index, out, record = job
-    return run_scenario(name, index, out=out, record=record)
-
-
-def _scenario_jobs(names, driver, out, record):
+def _scenario_specs(names, driver):
+    from offroad.envs.experiments import RunSpec
     from offroad.envs.scenario import load_scenario
 
-    jobs = []
+    specs = []
     for name in names:
         sc = load_scenario(name)
         picked = [i for i, r in enumerate(sc.runs) if driver in (None, r.driver.name)]
         if not picked and driver is not None:
             known = sorted({r.driver.name for r in sc.runs})
             raise ValueError(f"scenario {name!r} has no run with driver {driver!r} ({known})")
-        jobs += [(name, i, out, record) for i in picked]
-    return jobs
-
-
-def _run_jobs(jobs, n_jobs):
-    from tqdm import tqdm
-
-    if n_jobs > 1:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(n_jobs) as pool:
-            return list(tqdm(pool.imap(_scenario_job, jobs), total=len(jobs), desc="scenarios"))
-    return [_scenario_job(j) for j in tqdm(jobs, desc="scenarios")]
+        specs += [
+            RunSpec(kind="scenario", scenario=sc.name, run=i, driver=sc.runs[i].driver.name)
+            for i in picked
+        ]
+    return specs
 
 
 def _cmd_scenario(args: argparse.Namespace) -> int:
@@ -167,12 +197,36 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
     if args.action == "run":
         if not args.name:
             raise ValueError("offroad scenario run needs a scenario NAME")
-        names = [args.name]
+        from offroad.envs.scenario import run_scenario
+
+        sc = load_scenario(args.name)
+        traces = [
+            run_scenario(sc, i, out=args.out, record=True)
+            for i, r in enumerate(sc.runs)
+            if args.driver in (None, r.driver.name)
+        ]
+        if not traces:
+            known = sorted({r.driver.name for r in sc.runs})
+            raise ValueError(
+                f"scenario {sc.name!r} has no run with driver {args.driver!r} ({known})"
+            )
     else:
-        names = list_scenarios()
-    traces = _run_jobs(
-        _scenario_jobs(names, args.driver, args.out, args.action == "run"), args.jobs
-    )
+        from offroad.envs.experiments import run_sweep
+
+        rows = run_sweep(
+            _scenario_specs(list_scenarios(), args.driver),
+            args.out,
+            backend="ray" if args.jobs > 1 else "serial",
+            num_cpus=args.jobs,
+            progress=True,
+        )
+        traces = []
+        for r in rows:
+            if r["status"] != "ok":
+                raise RuntimeError(f"scenario {r['spec']['scenario']} failed: {r['error']}")
+            traces.append(
+                {"scenario": r["spec"]["scenario"], "driver": r["spec"]["driver"], **r["metrics"]}
+            )
     table = results_table(traces)
     print(table)
     if args.out:
@@ -270,6 +324,19 @@ def build_parser() -> argparse.ArgumentParser:
             "0.6 times the terrain size, 30 60 on the default 100 m world)",
         )
 
+    def runner_args(p, default_backend: str) -> None:
+        p.add_argument(
+            "--backend",
+            default=default_backend,
+            choices=["auto", "ray", "serial"],
+            help="where the runs execute: Ray tasks, or one after the other in this process "
+            "(auto: Ray where installed)",
+        )
+        p.add_argument(
+            "--address",
+            help="Ray cluster address (default: RAY_ADDRESS, else a local Ray on this machine)",
+        )
+
     snap = command("snapshot", "build a world, scan once, write images and the scan")
     world_args(snap, "out/snapshot", "world seed")
     snap.add_argument("--no-render", action="store_true", help="skip the MuJoCo render")
@@ -285,7 +352,22 @@ def build_parser() -> argparse.ArgumentParser:
     env_args(run, "out/run")
     run.add_argument("--driver", default="astar", help=DRIVERS_HELP)
     run.add_argument("--episodes", type=_count, default=5, help="number of episodes")
+    runner_args(run, default_backend="serial")
+    run.add_argument("--jobs", type=_count, default=None, help="CPUs of a local Ray (ray backend)")
     run.set_defaults(func=_cmd_run)
+
+    sw = command("sweep", "run a sweep file (scenarios x seeds x drivers x modes) on Ray")
+    sw.add_argument(
+        "sweep", metavar="SWEEP.yaml", help="sweep file (examples in offroad/assets/sweeps)"
+    )
+    sw.add_argument(
+        "--out", default="out/sweep", help="output folder (results.jsonl, tables, plot)"
+    )
+    runner_args(sw, default_backend="auto")
+    sw.add_argument(
+        "--num-cpus", type=_count, default=None, help="CPUs of a local Ray (default: the cores)"
+    )
+    sw.set_defaults(func=_cmd_sweep)
 
     train = command("train", "train a learned driver (PPO with a near-goals-first curriculum)")
     env_args(train, "out/train")

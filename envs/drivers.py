@@ -121,9 +121,42 @@ class PolicyDriver:
         return np.asarray(action, dtype=np.float32)
 
 
+#: Driver names without an argument (``ppo:PATH`` and ``py:MODULE:FACTORY`` take one).
+DRIVER_NAMES = ("astar", "astar-occupancy", "random")
+
+
+def check_driver_name(name: str) -> None:
+    """Raise the ``ValueError`` of :func:`make_driver_by_name` for a name it rejects,
+    without building anything."""
+    if name in DRIVER_NAMES or (name.startswith("ppo:") and len(name) > 4):
+        return
+    if name.startswith("py:"):
+        module, _, attr = name[3:].partition(":")
+        if module and attr:
+            return
+        raise ValueError(f"driver {name!r}: expected 'py:MODULE:FACTORY'")
+    raise ValueError(
+        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo:PATH', "
+        "'py:MODULE:FACTORY'"
+    )
+
+
 def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
     """``"astar"`` (a :class:`PlannerDriver` with the default planning configuration),
-    ``"astar-occupancy"``, ``"random"`` or ``"ppo:PATH"``; raises ``ValueError`` otherwise."""
+    ``"astar-occupancy"``, ``"random"``, ``"ppo:PATH"``, or ``"py:MODULE:FACTORY"`` (your
+    own driver: ``FACTORY(env, seed)`` imported from ``MODULE``, which must be importable
+    where the run executes); raises ``ValueError`` otherwise."""
+    if name.startswith("py:"):
+        import importlib
+
+        module, _, attr = name[3:].partition(":")
+        if not module or not attr:
+            raise ValueError(f"driver {name!r}: expected 'py:MODULE:FACTORY'")
+        try:
+            factory = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ValueError(f"driver {name!r}: {exc}") from None
+        return factory(env, seed)
     if name == "astar":
         return PlannerDriver(env)
     if name == "astar-occupancy":
@@ -133,5 +166,6 @@ def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
     if name.startswith("ppo:"):
         return PolicyDriver(name[4:])
     raise ValueError(
-        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo:PATH'"
+        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo:PATH', "
+        "'py:MODULE:FACTORY'"
     )

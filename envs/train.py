@@ -139,13 +139,16 @@ def train_ppo(
     return model
 
 
-def evaluate(env, driver, episodes: int, seed: int = 0, progress: bool = False) -> list[dict]:
+def evaluate(
+    env, driver, episodes: int, seed: int = 0, progress: bool = False, at_end=None
+) -> list[dict]:
     """Run ``episodes`` closed-loop episodes; one metrics dict per episode.
 
     Metrics: success, SPL (success weighted by shortest-path length over the path driven),
     time [s], collisions (steps in contact), path length [m], final distance [m], the
     driver's status (``reached`` on success) and the end cause
-    (:class:`~offroad.envs.outcome.EndCause`).
+    (:class:`~offroad.envs.outcome.EndCause`). ``at_end(env, tally)``, if given, is
+    called as each episode ends and returns more metrics for its row.
     """
     from tqdm import tqdm
 
@@ -174,6 +177,7 @@ def evaluate(env, driver, episodes: int, seed: int = 0, progress: bool = False) 
                 "final_distance": float(info.get("distance_to_goal", np.nan)),
                 "status": row_status(tally.success, getattr(driver, "status", None)),
                 "end_cause": str(tally.cause),
+                **(at_end(env, tally) if at_end is not None else {}),
             }
         )
     return rows

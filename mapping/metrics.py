@@ -4,6 +4,14 @@ Arrays in, numbers out, on any map and any ground truth: nothing here knows the
 simulator, so the same functions score maps built from real robot logs against a
 surveyed reference.
 
+2D fidelity (:func:`grid_fidelity`)
+-----------------------------------
+On the cells the map has observed (``known``), against the ground truth on the same
+grid: **occupancy agreement** (both above or both at or below 0.5), **lethal precision
+and recall** against the ground truth's own lethal mask (slope and step cells are lethal
+there too), **elevation RMSE** on the cells with an elevation on both sides, and the
+**coverage** of known cells among the cells near the driven path (``near``).
+
 3D voxel fidelity (:func:`voxel_fidelity`)
 ------------------------------------------
 * **Lattice.** Map and ground truth are scored on the map's own lattice: voxel
@@ -28,6 +36,105 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class GridFidelity:
+    """Scores of a 2D map against the ground truth (see the module docstring).
+
+    Attributes:
+        occupancy_agreement: Fraction of known cells whose occupancy agrees.
+        lethal_precision, lethal_recall: Of the map's lethal cells, on known cells.
+        elevation_rmse: Metres, on cells with an elevation on both sides.
+        coverage: Fraction of the ``near`` cells that are known.
+        known_cells: Cells the map has observed.
+    """
+
+    occupancy_agreement: float
+    lethal_precision: float
+    lethal_recall: float
+    elevation_rmse: float
+    coverage: float
+    known_cells: int
+
+
+def grid_fidelity(
+    occupancy: np.ndarray,
+    lethal: np.ndarray,
+    elevation: np.ndarray,
+    elevation_valid: np.ndarray,
+    known: np.ndarray,
+    truth_occupancy: np.ndarray,
+    truth_lethal: np.ndarray,
+    truth_elevation: np.ndarray,
+    truth_elevation_valid: np.ndarray,
+    near: np.ndarray,
+) -> GridFidelity:
+    """Score a 2D map against the ground truth on one grid.
+
+    Args:
+        occupancy, truth_occupancy: ``[nx, ny]`` occupancy probability.
+        lethal, truth_lethal: ``[nx, ny]`` bool lethal masks.
+        elevation, truth_elevation: ``[nx, ny]`` heights, metres.
+        elevation_valid, truth_elevation_valid: ``[nx, ny]`` bool, where each height is
+            defined.
+        known: ``[nx, ny]`` bool, the map's observed cells.
+        near: ``[nx, ny]`` bool, the cells whose coverage is scored (for example within
+            a radius of the driven path).
+
+    Returns:
+        The scores (NaN where a denominator is zero).
+
+    Raises:
+        ValueError: if the shapes disagree.
+    """
+    arrays = {
+        "occupancy": occupancy,
+        "lethal": lethal,
+        "elevation": elevation,
+        "elevation_valid": elevation_valid,
+        "known": known,
+        "truth_occupancy": truth_occupancy,
+        "truth_lethal": truth_lethal,
+        "truth_elevation": truth_elevation,
+        "truth_elevation_valid": truth_elevation_valid,
+        "near": near,
+    }
+    shape = np.shape(occupancy)
+    for name, a in arrays.items():
+        if np.shape(a) != shape or len(shape) != 2:
+            raise ValueError(f"{name} has shape {np.shape(a)}, expected {shape} (2D)")
+    k = np.asarray(known, dtype=bool)
+    occ = np.asarray(occupancy) > 0.5
+    t_occ = np.asarray(truth_occupancy) > 0.5
+    leth = np.asarray(lethal, dtype=bool) & k
+    t_leth = np.asarray(truth_lethal, dtype=bool) & k
+    both = np.asarray(elevation_valid, bool) & np.asarray(truth_elevation_valid, bool) & k
+    diff = (np.asarray(elevation, float) - np.asarray(truth_elevation, float))[both]
+    nr = np.asarray(near, dtype=bool)
+    tp = int(np.count_nonzero(leth & t_leth))
+    return GridFidelity(
+        occupancy_agreement=_ratio(int(np.count_nonzero((occ == t_occ) & k)), int(k.sum())),
+        lethal_precision=_ratio(tp, int(leth.sum())),
+        lethal_recall=_ratio(tp, int(t_leth.sum())),
+        elevation_rmse=float(np.sqrt(np.mean(diff**2))) if diff.size else float("nan"),
+        coverage=_ratio(int(np.count_nonzero(k & nr)), int(nr.sum())),
+        known_cells=int(k.sum()),
+    )
+
+
+def near_path(shape: tuple[int, int], path_index: np.ndarray, radius_cells: float) -> np.ndarray:
+    """``[nx, ny]`` bool: cells within ``radius_cells`` of any cell of ``path_index``
+    (``[K, 2]`` int, the driven path's cells)."""
+    from scipy.ndimage import distance_transform_edt
+
+    mask = np.ones(shape, dtype=bool)
+    idx = np.asarray(path_index, dtype=np.int64).reshape(-1, 2)
+    ok = (idx >= 0).all(axis=1) & (idx[:, 0] < shape[0]) & (idx[:, 1] < shape[1])
+    mask[idx[ok, 0], idx[ok, 1]] = False
+    if mask.all():
+        return np.zeros(shape, dtype=bool)
+    return distance_transform_edt(mask) <= radius_cells
 
 
 def lattice_pose(position_world, resolution: float) -> tuple[float, float, float, float]:

@@ -574,7 +574,7 @@ class VoxelGrid3D(_LogOddsGrid):
                box spanned by the voxel's returns, widened by ``surface_margin`` metres,
                and not within ``surface_protect`` voxels of its own return
                (:mod:`offroad.mapping.surface3d`). Keeps the ground and partly filled
-               voxels that a sparse LiDAR's grazing beams clear; +6 bytes per voxel.
+               voxels that a sparse LiDAR's grazing beams clear; +8 bytes per voxel.
     ========== ============================================================================
 
     Args:

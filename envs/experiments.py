@@ -81,8 +81,12 @@ class RunSpec(BaseModel):
         """The condition it belongs to (what its seeds are aggregated over)."""
         if self.kind == "scenario":
             return f"{self.scenario}/{self.driver}"
-        extra = ",".join(f"{k}={v}" for k, v in sorted({**self.world, **self.env}.items()))
-        return f"{self.driver}/{self.mode}" + (f"/{extra}" if extra else "")
+        parts = [f"{k}={v}" for k, v in sorted(self.env.items())]
+        if self.world:
+            text = json.dumps(self.world, sort_keys=True)
+            short = hashlib.sha256(text.encode()).hexdigest()[:8]
+            parts.append(f"world={text}" if len(text) <= 40 else f"world#{short}")
+        return f"{self.driver}/{self.mode}" + (f"/{','.join(parts)}" if parts else "")
 
 
 class SeedRange(Section):
@@ -382,20 +386,38 @@ def ray_available() -> bool:
 
 def init_ray(address: str | None = None, num_cpus: int | None = None):
     """Connect to ``address`` (or ``RAY_ADDRESS``), or start a local Ray: one CPU per
-    core, dashboard off, quiet, bound to the loopback address. Returns ``ray``."""
+    core, dashboard off, quiet, and bound to the loopback address only (Ray binds to the
+    machine's network interface by default). Returns the ``ray`` module."""
+    address = address or os.environ.get("RAY_ADDRESS")
+    if not address:
+        # read by Ray when imported: a local Ray then binds to 127.0.0.1
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     import ray
 
     if ray.is_initialized():
         return ray
-    address = address or os.environ.get("RAY_ADDRESS")
-    quiet = {"include_dashboard": False, "log_to_driver": False, "logging_level": "ERROR"}
     if address:
         ray.init(address=address, logging_level="ERROR", log_to_driver=False)
-    else:
-        # a local Ray binds to 127.0.0.1 with this setting, not to the network interface
-        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
-        ray.init(num_cpus=num_cpus or os.cpu_count() or 1, **quiet)
+        return ray
+    _keep_local_ray_on_loopback()
+    ray.init(
+        num_cpus=num_cpus or os.cpu_count() or 1,
+        include_dashboard=False,
+        log_to_driver=False,
+        logging_level="ERROR",
+    )
     return ray
+
+
+def _keep_local_ray_on_loopback() -> None:
+    """Where Ray was imported before ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` was set,
+    apply the setting it read at import (its node address lookup reads it per call)."""
+    try:
+        from ray._private import ray_constants
+    except ImportError:
+        return
+    if getattr(ray_constants, "ENABLE_RAY_CLUSTER", False):
+        ray_constants.ENABLE_RAY_CLUSTER = False
 
 
 def _run_serial(specs: list[RunSpec], emit: Callable[[RunSpec, dict], None]) -> None:

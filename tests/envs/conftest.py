@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+
+# Ray reads this when imported: a local Ray or a test cluster then binds to 127.0.0.1,
+# never to the machine's network interface.
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 
 from offroad.envs.presets import SMALL_WORLD
 

@@ -38,7 +38,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--seed", type=int, default=700, help="first episode seed")
     args = parser.parse_args()
-    specs = [RunSpec(seed=args.seed + k, driver="astar", mode="online") for k in range(args.episodes)]
+    specs = [
+        RunSpec(seed=args.seed + k, driver="astar", mode="online") for k in range(args.episodes)
+    ]
     # compile the kernels once, so that no backend pays the first run's compile
     run_sweep(specs[:1], tempfile.mkdtemp(), backend="serial")
     results = {

@@ -939,6 +939,13 @@ class VoxelGrid3D(_LogOddsGrid):
             - (self._mark.nbytes if marks_in_extents else 0)
         )
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        if np.shares_memory(self._mark, self._extents):
+            # a view into the extent records: the copy makes its own at its next scan
+            state["_mark"] = np.zeros(0, dtype=np.uint8)
+        return state
+
     def _next_scan_id(self) -> int:
         if self._scan_id >= 255 and self._extents.shape[0]:
             # scan ids start again: the per-scan bytes of the extent records too

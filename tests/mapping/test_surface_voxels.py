@@ -198,3 +198,16 @@ def test_config_defaults_to_the_surface_mode():
     assert cfg.voxels.mode == "surface"
     v = VoxelGrid3D.from_config(cfg.voxels, cfg, None)
     assert v.mode == "surface" and v.surface_protect == VoxelConfig().surface_protect
+
+
+def test_a_pickled_copy_goes_on_as_the_original():
+    import pickle
+
+    v = grid("surface", discretize=True)
+    drive(v, [0.0, 0.5])
+    w = pickle.loads(pickle.dumps(v))
+    assert w.nbytes == v.nbytes
+    drive(v, [1.0])
+    drive(w, [1.0])
+    np.testing.assert_array_equal(v.logodds, w.logodds)
+    np.testing.assert_array_equal(v._extents, w._extents)

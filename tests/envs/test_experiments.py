@@ -64,15 +64,20 @@ def test_ray_cluster_gives_the_serial_metrics(loopback_ray, tmp_path):
 
 
 def test_failed_and_hung_runs_are_recorded_and_the_rest_finish(loopback_ray, tmp_path):
-    specs = [quick(1), quick(2, "py:sweep_drivers:broken"), quick(3, "py:sweep_drivers:sleepy")]
-    rows = run_sweep(specs, tmp_path, backend="ray", timeout_s=20)
+    # the run that finishes uses the random driver: nothing to compile in a fresh worker
+    specs = [
+        quick(1, "random"),
+        quick(2, "py:sweep_drivers:broken"),
+        quick(3, "py:sweep_drivers:sleepy"),
+    ]
+    rows = run_sweep(specs, tmp_path, backend="ray", timeout_s=45)
     by_driver = {r["spec"]["driver"]: r for r in rows}
-    assert by_driver["astar"]["status"] == "ok"
+    assert by_driver["random"]["status"] == "ok"
     broken = by_driver["py:sweep_drivers:broken"]
     assert broken["status"] == "error" and "does not build" in broken["error"]
     assert "RuntimeError" in broken["traceback"]
     hung = by_driver["py:sweep_drivers:sleepy"]
-    assert hung["status"] == "timeout" and hung["wall_s"] >= 20
+    assert hung["status"] == "timeout" and hung["wall_s"] >= 45
     assert len(ResultStore(tmp_path).rows()) == 3
 
 

@@ -167,6 +167,15 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return _cmd_run(args)
 
 
+def _picked_runs(sc, driver) -> list[int]:
+    """The indices of the scenario's runs with this driver (every run for None)."""
+    picked = [i for i, r in enumerate(sc.runs) if driver in (None, r.driver.name)]
+    if not picked and driver is not None:
+        known = sorted({r.driver.name for r in sc.runs})
+        raise ValueError(f"scenario {sc.name!r} has no run with driver {driver!r} ({known})")
+    return picked
+
+
 def _scenario_specs(names, driver):
     from offroad.envs.experiments import RunSpec
     from offroad.envs.scenario import load_scenario
@@ -174,13 +183,9 @@ def _scenario_specs(names, driver):
     specs = []
     for name in names:
         sc = load_scenario(name)
-        picked = [i for i, r in enumerate(sc.runs) if driver in (None, r.driver.name)]
-        if not picked and driver is not None:
-            known = sorted({r.driver.name for r in sc.runs})
-            raise ValueError(f"scenario {name!r} has no run with driver {driver!r} ({known})")
         specs += [
             RunSpec(kind="scenario", scenario=sc.name, run=i, driver=sc.runs[i].driver.name)
-            for i in picked
+            for i in _picked_runs(sc, driver)
         ]
     return specs
 
@@ -201,15 +206,8 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
 
         sc = load_scenario(args.name)
         traces = [
-            run_scenario(sc, i, out=args.out, record=True)
-            for i, r in enumerate(sc.runs)
-            if args.driver in (None, r.driver.name)
+            run_scenario(sc, i, out=args.out, record=True) for i in _picked_runs(sc, args.driver)
         ]
-        if not traces:
-            known = sorted({r.driver.name for r in sc.runs})
-            raise ValueError(
-                f"scenario {sc.name!r} has no run with driver {args.driver!r} ({known})"
-            )
     else:
         from offroad.envs.experiments import run_sweep
 

@@ -152,8 +152,9 @@ class SweepConfig(Section):
             raise ValueError("a sweep needs episodes or scenarios")
         if self.drivers is not None and not self.drivers:
             raise ValueError("drivers must not be empty")
-        if len(self.specs()) > MAX_RUNS:
-            raise ValueError(f"at most {MAX_RUNS} runs, got {len(self.specs())}")
+        n_runs = len(self.specs())
+        if n_runs > MAX_RUNS:
+            raise ValueError(f"at most {MAX_RUNS} runs, got {n_runs}")
         return self
 
     @field_validator("scenarios")
@@ -600,7 +601,8 @@ def write_reports(rows: list[dict], out: str | Path) -> dict[str, Path]:
         f.update(r["metrics"])
         f.update({"wall_s": r["wall_s"], "version": r["version"], "error": r["error"]})
         flat.append(f)
-    for name, table in (("results.csv", flat), ("aggregates.csv", aggregate(rows))):
+    agg = aggregate(rows)
+    for name, table in (("results.csv", flat), ("aggregates.csv", agg)):
         buf = io.StringIO()
         fields = list(dict.fromkeys(k for t in table for k in t))
         w = csv.DictWriter(buf, fieldnames=fields)
@@ -609,9 +611,9 @@ def write_reports(rows: list[dict], out: str | Path) -> dict[str, Path]:
         paths[name] = out / name
         atomic_write_bytes(paths[name], buf.getvalue().encode())
     paths["aggregates.md"] = out / "aggregates.md"
-    atomic_write_bytes(paths["aggregates.md"], aggregates_markdown(aggregate(rows)).encode())
+    atomic_write_bytes(paths["aggregates.md"], aggregates_markdown(agg).encode())
     paths["aggregates.png"] = out / "aggregates.png"
-    atomic_write_bytes(paths["aggregates.png"], aggregates_plot(aggregate(rows)))
+    atomic_write_bytes(paths["aggregates.png"], aggregates_plot(agg))
     return paths
 
 

@@ -57,6 +57,13 @@ def surface_guard(margin_m: float, protect_voxels: int, resolution: float) -> Su
 
 
 @njit(cache=True, nogil=True, inline="always")
+def has_extent(extents, base):
+    """Whether the record at byte ``base`` holds returns (every axis is widened at
+    once, so the x bounds tell)."""
+    return np.int64(extents[base]) + np.int64(extents[base + 1]) >= 255
+
+
+@njit(cache=True, nogil=True, inline="always")
 def widen_axis(extents, base, axis, u):
     """Widen the extent at byte ``base`` along ``axis`` to the offset ``u`` in ``[0, 1)``
     (voxels) of a return in its voxel."""
@@ -73,7 +80,7 @@ def record_return(extents, idx, ux, uy, uz, scan_id):
     (voxels, each in ``[0, 1)``); a first return (the extent was empty) is marked with
     ``scan_id`` (:func:`forget_misses` reads the mark)."""
     base = idx * EXTENT_BYTES
-    if np.int64(extents[base + 4]) + np.int64(extents[base + 5]) < 255:
+    if not has_extent(extents, base):
         extents[base + FIRST_BYTE] = scan_id
     widen_axis(extents, base, 0, ux)
     widen_axis(extents, base, 1, uy)
@@ -116,13 +123,14 @@ def extent_bounds(extents, base, axis, c):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin, t_in=0.0, t_out=1.0):
+def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin, t_in, t_out):
     """Whether the segment ``g_o + t d``, ``t`` in ``[t_in, t_out]`` (grid coordinates),
     passes through the extent of voxel ``idx`` (cell ``(cx, cy, cz)``), widened by
-    ``margin`` voxels. A voxel without an extent counts as crossed (nothing is known about its
-    inside). The z slab is tested first: it rejects the beams passing over the ground."""
+    ``margin`` voxels. A voxel without an extent counts as crossed (nothing is known about
+    its inside). The z slab is tested first: it rejects the beams passing over the
+    ground."""
     base = idx * EXTENT_BYTES
-    if np.int64(extents[base]) + np.int64(extents[base + 1]) < 255:
+    if not has_extent(extents, base):
         return True
     lo, hi = extent_bounds(extents, base, 2, cz)
     t0, t1 = slab(g_o[2], d[2], inv_d[2], lo - margin, hi + margin, t_in, t_out)
@@ -145,32 +153,12 @@ def signed(walk):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def passes_over(extents, idx, cz, oz, dz, t_in, t_out, margin):
-    """Whether the beam part ``t`` in ``[t_in, t_out]`` through voxel ``idx`` (z cell
-    ``cz``) runs wholly above or below its extent along z (``oz``, ``dz``: beam start
-    and direction along z, grid coordinates): the quick test that rejects the beams
-    passing over the ground. False for a voxel without an extent."""
-    base = idx * EXTENT_BYTES + 4
-    lo_b = np.int64(extents[base])
-    hi_b = np.int64(extents[base + 1])
-    if lo_b + hi_b < 255:
-        return False
-    za = oz + t_in * dz
-    zb = oz + t_out * dz
-    lo = cz + (255 - lo_b) * (1.0 / 256.0) - margin
-    hi = cz + (hi_b + 1) * (1.0 / 256.0) + margin
-    return max(za, zb) < lo or min(za, zb) > hi
-
-
-@njit(cache=True, nogil=True, inline="always")
 def may_clear(extents, idx, c, chebyshev, protect, g_o, d, inv_d, margin, t_in, t_out):
     """Whether a beam may clear the occupied voxel ``idx`` (cell ``c``, ``chebyshev``
     voxels from the beam's last cell; see the module docstring): it lies farther than
     ``protect`` voxels from the beam's return (-1: no protection), and the beam part
     ``t`` in ``[t_in, t_out]`` inside it passes through its extent."""
     if chebyshev <= protect:
-        return False
-    if passes_over(extents, idx, c[2], g_o[2], d[2], t_in, t_out, margin):
         return False
     return crosses_extent(extents, idx, c[0], c[1], c[2], g_o, d, inv_d, margin, t_in, t_out)
 

@@ -116,6 +116,8 @@ def run_demo(
         "spl": tally.spl(shortest),
         "collision_steps": collisions,
         "max_tilt_deg": tally.max_tilt_deg,
+        "max_roll_deg": tally.max_roll_deg,
+        "max_pitch_deg": tally.max_pitch_deg,
         "final_distance_m": float(info["distance_to_goal"]),
         "wall_time_s": wall,
         "steps_per_s": tally.steps / wall if wall > 0 else 0.0,

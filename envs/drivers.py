@@ -84,8 +84,10 @@ class PlannerDriver:
         pose = info["pose"]
         pose2d = np.array([pose[0], pose[1], pose[5]])
         speed = float(obs["state"][0]) if "state" in obs else None
+        # the drop-off evidence goes with the traversability costs it is part of
+        hazard = env.drop_hazard() if self.costs == "traversability" else None
         cmd = self.driver.step(
-            grid, costmap, pose2d, info["goal"], float(info["time"]), speed=speed
+            grid, costmap, pose2d, info["goal"], float(info["time"]), speed=speed, hazard=hazard
         )
         self.last = cmd
         env.set_path(cmd.path_world)

@@ -43,6 +43,12 @@ class _Costmaps:
     def _invalidate(self) -> None:
         self._occ_costmap = None
 
+    def drop_hazard(self) -> np.ndarray | None:
+        """``[nx, ny]`` drop-off cost in [0, 1] of the map's drop-off layer (0: none, > 0:
+        suspected, 1: proven), or None where the maps have none (ground truth knows every
+        cell; a mapper without the ``dropoff`` layer)."""
+        return None
+
     def costmap(self, source: str = "traversability") -> np.ndarray:
         """``[nx, ny]`` uint8 Nav2 costs.
 
@@ -190,6 +196,10 @@ class OnlineMaps(_Costmaps):
 
     def _traversability_costmap(self) -> np.ndarray:
         return self.mapper.costmap()
+
+    def drop_hazard(self) -> np.ndarray | None:
+        layer = self.mapper.layers.get("dropoff")
+        return None if layer is None else layer.cost
 
     def observation_layers(self, pose2d=None, half_size=None) -> CropLayers:
         m = self.mapper

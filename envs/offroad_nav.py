@@ -434,6 +434,11 @@ class OffRoadNavEnv(gym.Env):
         """
         return self.maps.grid, self.maps.costmap(source)
 
+    def drop_hazard(self) -> np.ndarray | None:
+        """The online map's drop-off cost per cell (see
+        :meth:`offroad.envs.maps.OnlineMaps.drop_hazard`), or None."""
+        return self.maps.drop_hazard()
+
     def set_goal_distance(self, goal_distance: tuple[float, float]) -> None:
         """Goal distance range (metres) for the next sampled episodes (curriculum hook)."""
         lo, hi = float(goal_distance[0]), float(goal_distance[1])

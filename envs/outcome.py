@@ -72,6 +72,8 @@ class EpisodeTally:
         path_length: Distance driven, metres.
         collision_steps: Steps touching a rock or trunk.
         max_tilt_deg: Largest ``|roll|`` or ``|pitch|`` seen, degrees.
+        max_roll_deg: Largest ``|roll|`` seen, degrees.
+        max_pitch_deg: Largest ``|pitch|`` seen, degrees.
         steps: Steps taken.
         cause: The end cause once the episode has ended (see :meth:`step`).
         info: The latest info.
@@ -82,6 +84,8 @@ class EpisodeTally:
         self.path_length = 0.0
         self.collision_steps = 0
         self.max_tilt_deg = 0.0
+        self.max_roll_deg = 0.0
+        self.max_pitch_deg = 0.0
         self.steps = 0
         self.cause: EndCause | None = None
         self.info = reset_info
@@ -96,8 +100,10 @@ class EpisodeTally:
             xy = np.asarray(info["pose"][:2], dtype=float)
             self.path_length += float(np.hypot(*(xy - self.poses[-1])))
             self.poses.append(xy.copy())
-            tilt = float(np.degrees(np.max(np.abs(info["pose"][3:5]))))
-            self.max_tilt_deg = max(self.max_tilt_deg, tilt)
+            roll, pitch = np.degrees(np.abs(np.asarray(info["pose"][3:5], dtype=float)))
+            self.max_roll_deg = max(self.max_roll_deg, float(roll))
+            self.max_pitch_deg = max(self.max_pitch_deg, float(pitch))
+            self.max_tilt_deg = max(self.max_roll_deg, self.max_pitch_deg)
         self.collision_steps += int(info.get("collision", False))
         self.cause = end_cause(terminated, truncated, info, driver_status)
         return self.cause is not None

@@ -41,6 +41,8 @@ Expected outcomes (all optional, all must hold):
 | ``max_path_length: L`` | the driven path is at most L m |
 | ``max_tilt_deg: A`` | roll and pitch stay within ±A degrees (the robot avoided steep ground) |
 | ``peak_tilt_at_least_deg: A`` | roll or pitch reached A degrees (it drove onto steep ground) |
+| ``end_cause: C`` | the episode ended by C (``goal``, ``no_path``, ``stuck``, ``rolled_over``, ...) |
+| ``reason_contains: S`` | the driver's last reason contains S |
 
 A region is ``{box: [xmin, ymin, xmax, ymax]}`` or ``{circle: [x, y, r]}`` (metres).
 """
@@ -114,6 +116,8 @@ class Expect(_Model):
     max_path_length: Positive | None = None
     max_tilt_deg: Annotated[float, Field(gt=0.0, lt=90.0)] | None = None
     peak_tilt_at_least_deg: Annotated[float, Field(gt=0.0, lt=90.0)] | None = None
+    end_cause: EndCause | None = None
+    reason_contains: str | None = None
 
 
 class DriverSettings(_Model):
@@ -283,6 +287,10 @@ def evaluate_run(run: Run, trace: dict) -> tuple[bool, str]:
         fails.append(f"tilted {trace['max_tilt_deg']:.1f} deg > {e.max_tilt_deg} deg")
     if e.peak_tilt_at_least_deg is not None and trace["max_tilt_deg"] < e.peak_tilt_at_least_deg:
         fails.append(f"peak tilt {trace['max_tilt_deg']:.1f} deg < {e.peak_tilt_at_least_deg} deg")
+    if e.end_cause is not None and trace["end_cause"] != str(e.end_cause):
+        fails.append(f"ended by {trace['end_cause']}, not {e.end_cause}")
+    if e.reason_contains is not None and e.reason_contains not in trace["reason"]:
+        fails.append(f"driver reason {trace['reason']!r} lacks {e.reason_contains!r}")
     return (not fails), ("; ".join(fails) if fails else "all expectations met")
 
 
@@ -353,6 +361,8 @@ def run_scenario(
         "path_length": tally.path_length,
         "time": info["time"],
         "max_tilt_deg": tally.max_tilt_deg,
+        "max_roll_deg": tally.max_roll_deg,
+        "max_pitch_deg": tally.max_pitch_deg,
         "success_time": success_time,
         "no_path_time": no_path_time,
         "status": row_status(tally.success, status),

@@ -145,7 +145,8 @@ def evaluate(
     """Run ``episodes`` closed-loop episodes; one metrics dict per episode.
 
     Metrics: success, SPL (success weighted by shortest-path length over the path driven),
-    time [s], collisions (steps in contact), path length [m], final distance [m], the
+    time [s], collisions (steps in contact), peak roll and pitch [deg], path length [m],
+    final distance [m], the
     driver's status (``reached`` on success) and the end cause
     (:class:`~offroad.envs.outcome.EndCause`). ``at_end(env, tally)``, if given, is
     called as each episode ends and returns more metrics for its row.
@@ -172,6 +173,8 @@ def evaluate(
                 "spl": tally.spl(shortest),
                 "time": float(info["time"]),
                 "collisions": tally.collision_steps,
+                "max_roll_deg": tally.max_roll_deg,
+                "max_pitch_deg": tally.max_pitch_deg,
                 "path_length": tally.path_length,
                 "shortest_path": float(shortest),
                 "final_distance": float(info.get("distance_to_goal", np.nan)),

@@ -61,6 +61,7 @@ if TYPE_CHECKING:
 BUILTIN_MODULES = (
     "offroad.mapping.occupancy",
     "offroad.mapping.elevation",
+    "offroad.mapping.dropoff",
     "offroad.mapping.semantic",
     "offroad.mapping.traversability",
     "offroad.mapping.costmap",

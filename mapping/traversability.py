@@ -60,8 +60,12 @@ from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 
 #: The inputs of a recompute, flat (``nx * ny``): elevation ``mean`` (float64, metres),
 #: fused return ``count`` (uint32, 0 = no data), occupancy ``occ`` (int8: -1 unknown, 0
-#: free, 1 occupied) and majority ``label`` (int16, -1 none).
-TraversabilityInputs = namedtuple("TraversabilityInputs", ["mean", "count", "occ", "label"])
+#: free, 1 occupied), majority ``label`` (int16, -1 none), and the drop-off layer's cost
+#: floor ``drop_cost`` (float32 in [0, 1], 0: no hazard) and ``drop_lethal`` (bool), read
+#: on cells without elevation data (:mod:`offroad.mapping.dropoff`).
+TraversabilityInputs = namedtuple(
+    "TraversabilityInputs", ["mean", "count", "occ", "label", "drop_cost", "drop_lethal"]
+)
 
 #: The cost model of a recompute: per-label tables ``cost_lut`` (float64 in [0, 1]),
 #: ``lethal_lut`` and ``passable_lut`` (bool); cell size ``res`` (metres); window radii
@@ -118,7 +122,7 @@ def _recompute_kernel(touched, n_window, nx, ny, inputs, model, state, done_id):
         ``(cells changed, cells recomputed, index of the first out-of-range touched
         cell or -1)``; nothing is written when an index is out of range.
     """
-    mean, count, occ, label = inputs
+    mean, count, occ, label, drop_cost, drop_lethal = inputs
     cost_lut, lethal_lut, passable_lut, res, rs, rh, min_cells, crit, weights = model
     slope, rough, step, cost, lethal, unknown, fitted, done, changed, grade = state
     for t in range(touched.shape[0]):  # nothing is written for a bad index
@@ -338,15 +342,21 @@ def _recompute_kernel(touched, n_window, nx, ny, inputs, model, state, done_id):
         if has_lab:
             wsum += weights[3]
             tsum += weights[3] * (1.0 - min(max(cost_lut[lab], 0.0), 1.0))
-        is_unknown = not (fit or has_lab or occupied)
-        if is_lethal or is_unknown or wsum <= 0.0:
+        # a suspected drop on a cell without data of its own: a floor, like the label
+        floor = np.float64(drop_cost[k]) if count[k] == 0 else 0.0
+        if floor > 0.0 and drop_lethal[k]:
+            is_lethal = True
+        is_unknown = not (fit or has_lab or occupied or floor > 0.0)
+        if is_lethal or is_unknown:
             c_val = 1.0
+        elif wsum <= 0.0:
+            c_val = floor if floor > 0.0 else 1.0
         else:
             c_val = 1.0 - tsum / wsum
             if has_lab:
                 # the semantic cost is a floor: geometry never dilutes it
                 c_val = max(c_val, cost_lut[lab])
-            c_val = min(max(c_val, 0.0), 1.0)
+            c_val = min(max(c_val, floor, 0.0), 1.0)
         # report a change only when it shows in the graded (Nav2) cost
         if (
             lethal[k] != is_lethal
@@ -461,7 +471,7 @@ class TraversabilityMap:
     """
 
     inputs = ("elevation",)
-    optional_inputs = ("occupancy2d", "semantics2d")
+    optional_inputs = ("occupancy2d", "semantics2d", "dropoff")
     _OUTPUTS = {n: n for n in ("slope", "roughness", "step", "cost", "lethal", "unknown")}
 
     def __init__(
@@ -527,6 +537,7 @@ class TraversabilityMap:
         self._changed = np.empty(n, dtype=np.int64)
         self._grade = np.empty(n, dtype=np.int64)
         self._done_id = 0
+        self._no_drop: tuple[np.ndarray, np.ndarray] | None = None
         self.last_recomputed = 0
         self.deferred = bool(deferred)
         # deferred: cells whose inputs changed since they were computed (mark bit 1:
@@ -565,7 +576,7 @@ class TraversabilityMap:
         elev = ctx.changed("elevation")
         cells = np.zeros(0, np.int64) if elev is None else elev
         # occupancy and label changes: only the cell itself
-        parts = [ctx.changed("occupancy2d"), ctx.changed("semantics2d")]
+        parts = [ctx.changed(n) for n in ("occupancy2d", "semantics2d", "dropoff")]
         parts = [c for c in parts if c is not None]
         other = np.concatenate(parts) if parts else None
         if self.deferred:
@@ -605,6 +616,7 @@ class TraversabilityMap:
         elevation = ctx.outputs("elevation")
         occupancy = ctx.outputs("occupancy2d")
         semantics = ctx.outputs("semantics2d")
+        dropoff = ctx.outputs("dropoff")
         return self.update(
             cells,
             elevation["mean"],
@@ -612,6 +624,7 @@ class TraversabilityMap:
             None if occupancy is None else occupancy["state"],
             None if semantics is None else semantics["label"],
             touched_cells=other,
+            dropoff=None if dropoff is None else (dropoff["cost"], dropoff["lethal"]),
         )
 
     @property
@@ -657,6 +670,7 @@ class TraversabilityMap:
         occupancy_state: np.ndarray | None = None,
         labels: np.ndarray | None = None,
         touched_cells: np.ndarray | None = None,
+        dropoff: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Recompute the cells within the window radius of ``touched``.
 
@@ -667,8 +681,10 @@ class TraversabilityMap:
             elevation_count: ``[nx, ny]`` returns per cell (0 = no data).
             occupancy_state: ``[nx, ny]`` int8 (-1 unknown, 0 free, 1 occupied) or None.
             labels: ``[nx, ny]`` majority label per cell (-1 none) or None.
-            touched_cells: Flat indices of cells whose occupancy state or label changed
-                (only these cells are recomputed: those inputs are not windowed).
+            touched_cells: Flat indices of cells whose occupancy state, label or drop
+                hazard changed (only these cells are recomputed: those inputs are not
+                windowed).
+            dropoff: ``(cost, lethal)`` ``[nx, ny]`` of the drop-off layer, or None.
 
         Returns:
             Flat indices of the cells whose lethal or unknown state, or graded cost
@@ -680,6 +696,8 @@ class TraversabilityMap:
             ("elevation_count", elevation_count),
             ("occupancy_state", occupancy_state),
             ("labels", labels),
+            ("dropoff cost", None if dropoff is None else dropoff[0]),
+            ("dropoff lethal", None if dropoff is None else dropoff[1]),
         ):
             if a is not None and np.shape(a) != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {np.shape(a)}")
@@ -701,11 +719,23 @@ class TraversabilityMap:
             self._done[:] = 0
             self._done_id = 1
         changed = self._changed
+        if dropoff is None:
+            if self._no_drop is None:  # one zero pair, same argument types as a layer's
+                self._no_drop = (
+                    _read_only(np.zeros(self.grid.size, np.float32), np.float32),
+                    _read_only(np.zeros(self.grid.size, np.bool_), np.bool_),
+                )
+            drop_cost, drop_lethal = self._no_drop
+        else:
+            drop_cost = _read_only(dropoff[0], np.float32)
+            drop_lethal = _read_only(dropoff[1], np.bool_)
         inputs = TraversabilityInputs(
             _read_only(elevation_mean, np.float64),
             _read_only(elevation_count, np.uint32),
             occ,
             lab,
+            drop_cost,
+            drop_lethal,
         )
         model = TraversabilityModel(
             self.semantic_cost,
@@ -740,10 +770,17 @@ class TraversabilityMap:
         self.last_recomputed = int(n_rec)
         return changed[:n_changed].copy()
 
-    def update_all(self, elevation_mean, elevation_count, occupancy_state=None, labels=None):
+    def update_all(
+        self, elevation_mean, elevation_count, occupancy_state=None, labels=None, dropoff=None
+    ):
         """Recompute every cell (e.g. after loading a map)."""
         return self.update(
-            np.arange(self.grid.size), elevation_mean, elevation_count, occupancy_state, labels
+            np.arange(self.grid.size),
+            elevation_mean,
+            elevation_count,
+            occupancy_state,
+            labels,
+            dropoff=dropoff,
         )
 
     def _view(self, a: np.ndarray) -> np.ndarray:

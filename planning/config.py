@@ -69,6 +69,9 @@ class FollowerConfig(_Section):
     min_approach_linear_velocity: float = Field(0.05, ge=0.0)
     max_angular_vel: float = Field(2.0, gt=0.0)
     use_interpolation: bool = True
+    use_hazard_regulated_linear_velocity_scaling: bool = True
+    hazard_scaling_dist: float = Field(2.0, gt=0.0, description="metres")
+    regulated_hazard_min_speed: float = Field(0.2, ge=0.0, description="m/s")
 
 
 class DriverConfig(_Section):

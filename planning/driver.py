@@ -18,8 +18,10 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
+from scipy import ndimage
 
 from offroad.mapping.grid import GridSpec
+from offroad.planning.astar import AStarPlanner
 from offroad.planning.costs import nav2_to_cost
 from offroad.planning.follower import RegulatedPurePursuit
 from offroad.planning.planner import GridPlanner
@@ -142,6 +144,7 @@ class PlanningDriver:
         self._no_path_reason = ""
         self._last_v = 0.0
         self._planner_used = ""
+        self._plan_hazard: np.ndarray | None = None
 
     @property
     def path_world(self) -> np.ndarray:
@@ -170,6 +173,7 @@ class PlanningDriver:
         goal,
         t: float,
         speed: float | None = None,
+        hazard: np.ndarray | None = None,
     ) -> DriveCommand:
         """One control step.
 
@@ -180,6 +184,12 @@ class PlanningDriver:
             goal: Goal ``(x, y)``, world frame, metres.
             t: Time, seconds (monotone).
             speed: Measured forward speed, m/s (default: the last command).
+            hazard: ``[nx, ny]`` drop-off cost of each cell in [0, 1] on ``spec`` (0:
+                none, > 0: a suspected drop, 1: a proven one), e.g.
+                :attr:`offroad.mapping.dropoff.DropoffLayer.cost`; None: no drop-off
+                layer. The follower slows near suspected drops on the path, the driver
+                replans when the path's drop evidence changes (an edge resolved), and a
+                ``no_path`` whose every route crosses a proven drop says so.
 
         Returns:
             The command and status.
@@ -200,6 +210,12 @@ class PlanningDriver:
         if goal_t != self._goal:
             self.reset()
             self._goal = goal_t
+        if hazard is not None:
+            hazard = np.asarray(hazard)
+            if hazard.shape != tuple(spec.shape):
+                raise ValueError(
+                    f"hazard has shape {hazard.shape} but the grid has shape {spec.shape}"
+                )
         cost = nav2_to_cost(costmap, self.unknown_cost, self.inscribed_is_lethal)
         speed = self._last_v if speed is None else float(speed)
 
@@ -243,16 +259,74 @@ class PlanningDriver:
             )
 
         replanned = False
-        if self._needs_replan(spec, cost, t):
+        ahead = self._hazard_ahead(spec, hazard)
+        if self._needs_replan(spec, cost, t) or (ahead is not None and ahead[1]):
             replanned = True
-            self._replan(spec, cost, pose, goal_t, t)
+            self._replan(spec, cost, pose, goal_t, t, hazard)
+            ahead = self._hazard_ahead(spec, hazard)
         if self._plan is None or not self._plan.found:
             self._anchor = None
             return self._out(0.0, 0.0, DriverStatus.NO_PATH, self._no_path_reason, replanned)
 
         pose_cost = self._cost_at(spec, cost, pose)
-        v, omega = self.follower.compute_velocity(pose, speed, pose_cost=pose_cost)
+        v, omega = self.follower.compute_velocity(
+            pose, speed, pose_cost=pose_cost, hazard_dist=math.inf if ahead is None else ahead[0]
+        )
         return self._out(v, omega, DriverStatus.DRIVING, "following path", replanned)
+
+    # ------------------------------------------------------------ drop-offs
+    def _hazard_ahead(self, spec: GridSpec, hazard: np.ndarray | None):
+        """``(path distance to the first suspected drop ahead, m; whether the drop
+        evidence of the path cells ahead changed since the plan)``, within twice the
+        hazard scaling distance; None without a layer or a path. A change (an edge
+        resolved, a drop proven) triggers a replan."""
+        if hazard is None or len(self._path) == 0 or self._plan_hazard is None:
+            return None
+        i = min(self.follower.progress_index, len(self._path) - 1)
+        along = self._path_along[i:] - self._path_along[i]
+        n = int(np.searchsorted(along, 2.0 * self.follower.hazard_scaling_dist, "right"))
+        idx, ok = self._path_cells[i : i + n], self._path_ok[i : i + n]
+        h = np.zeros(n, np.float32)
+        h[ok] = hazard[idx[ok, 0], idx[ok, 1]]
+        hit = np.flatnonzero(h > 0.0)
+        dist = float(along[hit[0]]) if hit.size else math.inf
+        changed = not np.array_equal(h, self._plan_hazard[i : i + n])
+        return dist, changed
+
+    def _remember_path_hazard(self, spec: GridSpec, hazard: np.ndarray | None) -> None:
+        """Keep the path's cells and their drop evidence at plan time."""
+        if hazard is None or len(self._path) == 0:
+            self._plan_hazard = None
+            return
+        seg = np.linalg.norm(np.diff(self._path, axis=0), axis=1)
+        self._path_along = np.concatenate([[0.0], np.cumsum(seg)])
+        self._path_cells, self._path_ok = spec.world_to_index(self._path)
+        h = np.zeros(len(self._path), np.float32)
+        ok = self._path_ok
+        h[ok] = hazard[self._path_cells[ok, 0], self._path_cells[ok, 1]]
+        self._plan_hazard = h
+
+    def _drop_reason(self, spec, cost, pose, goal, hazard) -> str:
+        """Why no route exists when every one crosses a proven drop, or ``""``."""
+        if hazard is None:
+            return ""
+        proven = hazard >= 1.0
+        if not proven.any():
+            return ""
+        # the proven drops and their inflation ring, passable: is there a path then?
+        ring = max(1, int(math.ceil(self.follower.inscribed_radius / spec.resolution)))
+        near = ndimage.binary_dilation(proven, iterations=ring + 1)
+        relaxed = np.where(near & ~np.isfinite(cost), 1.0, cost)
+        try:
+            found = AStarPlanner().plan(spec, relaxed, pose, goal).found
+        except OutsideMapError:
+            return ""
+        if not found:
+            return ""
+        return (
+            f"every route crosses a drop-off that cannot be descended "
+            f"({int(proven.sum())} cells proven past the critical drop)"
+        )
 
     # ------------------------------------------------------------ planning
     def _needs_replan(self, spec: GridSpec, cost: np.ndarray, t: float) -> bool:
@@ -274,7 +348,7 @@ class PlanningDriver:
         idx = idx[ok]
         return bool(np.any(~np.isfinite(cost[idx[:, 0], idx[:, 1]])))
 
-    def _replan(self, spec, cost, pose, goal, t) -> None:
+    def _replan(self, spec, cost, pose, goal, t, hazard=None) -> None:
         self._last_plan_t = t
         try:
             result = self.planner.plan(spec, cost, pose, goal)
@@ -283,16 +357,18 @@ class PlanningDriver:
             return
         self._planner_used = result.stats.get("planner", "")
         if not result.found:
-            self._set_no_path(result.reason)
+            self._set_no_path(self._drop_reason(spec, cost, pose, goal, hazard) or result.reason)
             return
         self._plan = result
         self._path = self._post_process(spec, cost, result.points_world, pose)
         self.follower.set_path(self._path)
+        self._remember_path_hazard(spec, hazard)
 
     def _set_no_path(self, reason: str) -> None:
         self._plan = None
         self._path = np.zeros((0, 2))
         self._no_path_reason = reason
+        self._plan_hazard = None
         self.follower.clear()
 
     def _post_process(self, spec, cost, points, pose) -> np.ndarray:

@@ -46,6 +46,12 @@ class RegulatedPurePursuit:
             it, ``v`` is reduced so the commanded curvature is kept.
         use_interpolation: Interpolate the lookahead point on the path segment crossing
             the lookahead circle (``use_interpolation``).
+        use_hazard_regulated_linear_velocity_scaling: Slow down as the path nears a
+            suspected drop-off (an unseen cell below an occlusion edge), as cost
+            regulation does near obstacles: ``v * d / hazard_scaling_dist`` at path
+            distance ``d``.
+        hazard_scaling_dist: Path distance to a suspected drop below which to slow, m.
+        regulated_hazard_min_speed: Floor of the hazard-regulated speed, m/s.
     """
 
     def __init__(
@@ -73,6 +79,9 @@ class RegulatedPurePursuit:
         min_approach_linear_velocity: float = 0.05,
         max_angular_vel: float = 2.0,
         use_interpolation: bool = True,
+        use_hazard_regulated_linear_velocity_scaling: bool = True,
+        hazard_scaling_dist: float = 2.0,
+        regulated_hazard_min_speed: float = 0.2,
     ) -> None:
         positive = {
             "desired_linear_vel": desired_linear_vel,
@@ -85,6 +94,7 @@ class RegulatedPurePursuit:
             "rotate_to_heading_angular_vel": rotate_to_heading_angular_vel,
             "max_angular_accel": max_angular_accel,
             "max_angular_vel": max_angular_vel,
+            "hazard_scaling_dist": hazard_scaling_dist,
         }
         for name, val in positive.items():
             if not (math.isfinite(val) and val > 0.0):
@@ -118,6 +128,15 @@ class RegulatedPurePursuit:
         self.min_approach_linear_velocity = float(min_approach_linear_velocity)
         self.max_angular_vel = float(max_angular_vel)
         self.use_interpolation = bool(use_interpolation)
+        self.use_hazard_regulated_linear_velocity_scaling = bool(
+            use_hazard_regulated_linear_velocity_scaling
+        )
+        self.hazard_scaling_dist = float(hazard_scaling_dist)
+        if not (math.isfinite(regulated_hazard_min_speed) and regulated_hazard_min_speed >= 0):
+            raise ValueError(
+                f"regulated_hazard_min_speed must be >= 0, got {regulated_hazard_min_speed!r}"
+            )
+        self.regulated_hazard_min_speed = float(regulated_hazard_min_speed)
         self.clear()
 
     # ------------------------------------------------------------ path
@@ -210,6 +229,7 @@ class RegulatedPurePursuit:
         pose_cost: float = 0.0,
         angular_speed: float | None = None,
         dt: float = 0.05,
+        hazard_dist: float = math.inf,
     ) -> tuple[float, float]:
         """Velocity command for the current pose.
 
@@ -222,6 +242,8 @@ class RegulatedPurePursuit:
             angular_speed: Current yaw rate, rad/s (for the rotate-in-place accel limit);
                 ``None`` uses the last commanded one.
             dt: Control period, s.
+            hazard_dist: Path distance from the robot to the nearest suspected drop-off,
+                m (``inf``: none ahead).
 
         Returns:
             ``(v, omega)``: forward speed [m/s] and yaw rate [rad/s].
@@ -258,6 +280,11 @@ class RegulatedPurePursuit:
             self._last_omega = float(omega)
             return 0.0, float(omega)
         v = self._regulated_speed(curvature, pose_cost, float(self._cum[-1] - self._cum[i]))
+        if self.use_hazard_regulated_linear_velocity_scaling and hazard_dist < (
+            self.hazard_scaling_dist
+        ):
+            scaled = self.desired_linear_vel * max(hazard_dist, 0.0) / self.hazard_scaling_dist
+            v = min(v, max(scaled, self.regulated_hazard_min_speed))
         omega = v * curvature
         if abs(omega) > self.max_angular_vel:
             omega = math.copysign(self.max_angular_vel, omega)

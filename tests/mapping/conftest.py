@@ -67,6 +67,40 @@ def lidar():
     class _L:
         beam_directions = staticmethod(beam_directions)
         cast = staticmethod(cast)
+        cast_heightfield = staticmethod(cast_heightfield)
         TERRAIN, ROCK, BUSH, TRUNK, CANOPY = TERRAIN, ROCK, BUSH, TRUNK, CANOPY
 
     return _L
+
+
+def cast_heightfield(origin, directions, height, max_range=20.0, step=0.02):
+    """Ray-cast a terrain ``z = height(x, y)`` (vectorised in ``x``, ``y``), metres.
+
+    Marches every ray in ``step`` and bisects the first crossing below the surface to
+    1e-6 m, so vertical faces (steps, pit walls) are hit where they stand.
+
+    Returns:
+        ``(points [N, 3], hit [N] bool)``; no-returns end at ``max_range``.
+    """
+    o = np.asarray(origin, dtype=float)
+    d = np.asarray(directions, dtype=float)
+    ts = np.arange(step, max_range + step, step)
+    t_hit = np.full(d.shape[0], np.inf)
+    for lo in range(0, d.shape[0], 2048):
+        dd = d[lo : lo + 2048]
+        p = o + dd[:, None, :] * ts[None, :, None]
+        below = p[..., 2] < height(p[..., 0], p[..., 1])
+        first = np.argmax(below, axis=1)
+        ok = below[np.arange(dd.shape[0]), first]
+        a = np.where(first > 0, ts[np.maximum(first - 1, 0)], 0.0)
+        b = ts[first]
+        for _ in range(30):
+            m = 0.5 * (a + b)
+            q = o + dd * m[:, None]
+            under = q[:, 2] < height(q[:, 0], q[:, 1])
+            b = np.where(under, m, b)
+            a = np.where(under, a, m)
+        t_hit[lo : lo + 2048] = np.where(ok, b, np.inf)
+    hit = t_hit <= max_range
+    t = np.where(hit, t_hit, max_range)
+    return o + d * t[:, None], hit

@@ -182,12 +182,14 @@ def test_layers_update_after_the_layers_they_read(lidar):
         "occupancy2d",
         "voxels",
         "elevation",
+        "dropoff",
         "semantics2d",
         "traversability",
         "costmap",
     }
     for reader, inputs in (
-        ("traversability", ("elevation", "occupancy2d", "semantics2d")),
+        ("dropoff", ("elevation", "occupancy2d")),
+        ("traversability", ("elevation", "occupancy2d", "semantics2d", "dropoff")),
         ("costmap", ("traversability",)),
     ):
         assert all(order.index(i) < order.index(reader) for i in inputs)

@@ -256,7 +256,14 @@ def test_incremental_layers_match_full_recompute(lidar):
         roughness_critical=float(tr.critical[1]),
         step_critical=float(tr.critical[2]),
     )
-    full.update_all(m.elevation.mean, m.elevation.count, m.occupancy2d.state(), m.semantics2d.label)
+    drop = m.layers["dropoff"]
+    full.update_all(
+        m.elevation.mean,
+        m.elevation.count,
+        m.occupancy2d.state(),
+        m.semantics2d.label,
+        dropoff=(drop.cost, drop.lethal),
+    )
     for name in ("slope", "roughness", "step", "cost", "lethal", "unknown"):
         np.testing.assert_array_equal(getattr(tr, name), getattr(full, name), err_msg=name)
     assert tr.lethal.any() and (~tr.unknown).sum() > 1000

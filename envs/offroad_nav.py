@@ -24,6 +24,7 @@ from offroad.envs.observations import (
 from offroad.envs.rewards import RewardConfig, StepOutcome, reward_keys
 from offroad.mapping import limits
 from offroad.mapping.config import MapperConfig
+from offroad.mapping.config_base import validate_mapping
 from offroad.sim.config import LidarConfig, WorldConfig
 
 OBSERVATION_MODES = ("online", "ground_truth", "lidar")
@@ -48,6 +49,25 @@ def default_goal_distance(world_size: float) -> tuple[float, float]:
     """The env's default start-to-goal distance range for a square world of edge
     ``world_size`` metres: 0.3 to 0.6 times the edge (30-60 m on the default 100 m)."""
     return (0.3 * world_size, 0.6 * world_size)
+
+
+def env_mapper(config: MapperConfig | dict | None) -> MapperConfig:
+    """``config`` itself, :func:`default_env_mapper` for None, or for a dict that default
+    with the dict's sections overriding its own (merged key by key, validated)."""
+    if isinstance(config, MapperConfig):
+        return config
+    base = default_env_mapper()
+    if config is None:
+        return base
+    if not isinstance(config, dict):
+        raise TypeError(f"mapper_config must be a MapperConfig or a dict, got {config!r}")
+    merged = base.model_dump()
+    for key, value in config.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return validate_mapping(MapperConfig, merged, "mapper_config")
 
 
 def default_env_mapper() -> MapperConfig:
@@ -133,7 +153,8 @@ class OffRoadNavEnv(gym.Env):
     ``ground_truth`` (privileged maps from the world's geometry, no LiDAR), ``lidar``
     (raw ranges; the env still maintains online maps for drivers that plan on them).
     Online maps use ``mapper_config``, by default :func:`default_env_mapper` (every 2D
-    layer, no 3D voxels).
+    layer, no 3D voxels); a dict overrides sections of that default, e.g.
+    ``{"dropoff": {"enabled": False}}`` (how sweeps and scenarios vary the mapper).
 
     ## Reward
     The weighted sum of named terms (:mod:`offroad.envs.rewards`), weighted by name by
@@ -172,7 +193,7 @@ class OffRoadNavEnv(gym.Env):
         grid_size: int = 64,
         grid_resolution: float = 0.25,
         map_resolution: float = 0.2,
-        mapper_config: MapperConfig | None = None,
+        mapper_config: MapperConfig | dict | None = None,
         goal_distance: tuple[float, float] | None = None,
         goal_tolerance: float = 1.0,
         control_dt: float = 0.1,
@@ -223,7 +244,7 @@ class OffRoadNavEnv(gym.Env):
         self.world_config = world_config if world_config is not None else default_env_world()
         self.observation_mode = observation_mode
         self.map_resolution = float(map_resolution)
-        self.mapper_config = mapper_config if mapper_config is not None else default_env_mapper()
+        self.mapper_config = env_mapper(mapper_config)
         if goal_distance is None:
             goal_distance = default_goal_distance(self.world_config.terrain.size)
         self.goal_distance = (float(goal_distance[0]), float(goal_distance[1]))

@@ -17,7 +17,7 @@ A scenario file (``assets/scenarios/NAME.yaml``)::
       lidar_columns: 360        # azimuth columns (default: the env's, 360)
       time_limit: 80            # seconds
       observation_mode: online
-    runs:                       # one closed-loop run per driver setting
+    runs:                       # one closed-loop run per driver (and mapper) setting
       - driver: {costs: traversability}
         expect:
           reach_goal: {within: 60}
@@ -155,7 +155,18 @@ class DriverSettings(_Model):
 
 class Run(_Model):
     driver: DriverSettings = DriverSettings()
+    mapper: dict[str, Any] = {}
+    """Sections of the env's online mapper to override (``MapperConfig`` keys), e.g.
+    ``{dropoff: {enabled: false}}``."""
     expect: Expect = Expect()
+
+    @field_validator("mapper")
+    @classmethod
+    def _valid_mapper(cls, v: dict[str, Any]) -> dict[str, Any]:
+        from offroad.envs.offroad_nav import env_mapper
+
+        env_mapper(v)  # raises naming the key and the value
+        return v
 
 
 class Mission(_Model):
@@ -321,6 +332,7 @@ def run_scenario(
         world_config=cfg,
         observation_mode=m.observation_mode,
         goal_tolerance=m.goal_tolerance,
+        mapper_config=run.mapper or None,
         render_mode="rgb_array" if record else None,
     )
     obs, info = env.reset(seed=cfg.seed, options={"world_config": cfg})

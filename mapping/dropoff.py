@@ -18,9 +18,12 @@ the edge:
 * ``depth = z_edge - z_beam``: the ground there lies at least this far below the edge.
   At ``min_drop`` or more the cell is a *suspected drop* (``shadow``): the edge hides
   lower ground;
-* ``excess = depth - s * tan(descent_slope)``: how far the ground lies below even the
-  steepest descent the robot drives down from the edge. Ground that falls no faster
-  never gives any, so a gentle downhill stays drivable.
+* ``excess = depth - s * tan(fall)``: how far the ground lies below the descent assumed
+  from the edge. ``fall`` is the edge's own fall away from the sensor, measured over
+  ``edge_base`` behind it, clamped to ``[descent_slope, max_descent]``: past a level edge
+  (a step, a pit's rim) the ground is assumed to fall at ``descent_slope``, past the crest
+  of a drivable downhill at the downhill's own slope. Ground that falls no faster gives no
+  excess, so a gentle downhill stays drivable.
 
 The ground somewhere between the edge and a cell lies at least that low, so every cell of
 the run nearer the edge takes the largest evidence of the cells beyond it, as far as the
@@ -37,9 +40,10 @@ Once a cell has elevation data its evidence is dropped: the step and slope facto
 :mod:`offroad.mapping.traversability` judge it then.
 
 Limits: water surfaces, overhangs and drops hidden behind obstacles are not seen. A drop
-is proven only by a beam steeper than ``descent_slope`` past the edge; with a VLP-16's
-lowest beam at -15 deg on level ground, that is about 1.6 m behind an edge seen from 2 m.
-Until then the shadow is a suspected drop: costly, slowed for, never lethal.
+is proven only by a beam falling faster than the assumed descent past the edge: with a
+VLP-16 0.6 m over level ground (lowest ring -15 deg), a vertical step of height ``h``
+when ``h * (1 - tan 7 deg / tan 15 deg) >= drop_critical``, from about 0.28 m. A lower
+step stays a suspected drop: costly and slowed for, not lethal.
 """
 
 from __future__ import annotations
@@ -58,7 +62,10 @@ from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 #: The parameters of one evidence pass: ``lower`` ``[2]`` float64 grid corner (world
 #: frame, metres), ``resolution`` (metres), ``nx``, ``ny`` (cells); ``max_range``
 #: (metres, longer returns are skipped); ``lookback`` (metres walked back from a return);
-#: ``tan_descent`` (tangent of the steepest descent); ``min_drop`` and ``drop_critical``
+#: ``tan_descent`` (tangent of the descent assumed past a level edge) and
+#: ``tan_max_descent`` (of the steepest edge fall assumed to go on); ``edge_base``
+#: (metres behind an edge over which its fall is measured); ``min_drop`` and
+#: ``drop_critical``
 #: (metres); ``shadow_cost`` (cost floor of a suspected drop, in [0, 1]).
 DropoffParams = namedtuple(
     "DropoffParams",
@@ -70,6 +77,8 @@ DropoffParams = namedtuple(
         "max_range",
         "lookback",
         "tan_descent",
+        "tan_max_descent",
+        "edge_base",
         "min_drop",
         "drop_critical",
         "shadow_cost",
@@ -96,8 +105,14 @@ class DropoffConfig(Section):
     0.12-0.15 m safely, not 0.35 m."""
     min_drop: float = Field(0.05, gt=0.0, le=5.0, allow_inf_nan=False)
     """Smallest evidence (metres) that makes a suspected drop (above the elevation noise)."""
-    descent_slope_deg: float = Field(10.0, ge=0.0, lt=80.0, allow_inf_nan=False)
-    """Steepest slope the robot descends, degrees: ground falling no faster never counts."""
+    descent_slope_deg: float = Field(7.0, ge=0.0, lt=80.0, allow_inf_nan=False)
+    """Descent assumed past a level edge, degrees: unseen ground that falls no faster from
+    the edge is no evidence of a drop. Past an edge that already falls away (measured over
+    ``edge_base`` behind it), its own fall is assumed instead, up to ``max_descent_deg``."""
+    max_descent_deg: float = Field(20.0, ge=0.0, lt=80.0, allow_inf_nan=False)
+    """Steepest edge fall assumed to go on past the edge, degrees (the drivable slope)."""
+    edge_base: float = Field(0.6, gt=0.0, le=5.0, allow_inf_nan=False)
+    """Baseline behind an edge over which its fall is measured, metres."""
     lookback: float = Field(8.0, gt=0.0, le=50.0, allow_inf_nan=False)
     """How far each return is walked back towards the sensor, metres."""
     shadow_cost: float = Field(0.6, ge=0.0, le=1.0, allow_inf_nan=False)
@@ -105,6 +120,11 @@ class DropoffConfig(Section):
 
     @model_validator(mode="after")
     def _check(self) -> DropoffConfig:
+        if self.descent_slope_deg > self.max_descent_deg:
+            raise ValueError(
+                f"descent_slope_deg ({self.descent_slope_deg!r}) must not exceed "
+                f"max_descent_deg ({self.max_descent_deg!r})"
+            )
         if self.min_drop > self.drop_critical:
             raise ValueError(
                 f"min_drop ({self.min_drop!r}) must not exceed drop_critical "
@@ -135,6 +155,43 @@ def _grade(state, params, k, stamp_id, n_changed):
             state.changed[n_changed] = k
             n_changed += 1
     return n_changed
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _edge_fall(cx, cy, tx, ty, dtx, dty, step_x, step_y, t_mid, length, z_edge, mean, count,
+               params):
+    """Tangent of the descent assumed past an edge cell: the edge's own fall away from the
+    sensor, measured from the farthest mapped cell within ``edge_base`` behind it on the
+    walk (at least half of it away), clamped to ``[tan_descent, tan_max_descent]`` (``tan_descent`` where none).
+
+    The walk's DDA state (cells, along the walk towards the sensor) continues from the
+    edge cell ``(cx, cy)``; ``t_mid`` is the walk distance of the edge cell's middle.
+    """
+    nx = params.nx
+    ny = params.ny
+    base = params.edge_base / params.resolution  # cells
+    z_back = np.nan
+    t_back = 0.0
+    while True:
+        t_enter = min(tx, ty)
+        if t_enter >= length or t_enter - t_mid >= base:
+            break
+        if tx < ty:
+            cx += step_x
+            tx += dtx
+        else:
+            cy += step_y
+            ty += dty
+        if cx < 0 or cx >= nx or cy < 0 or cy >= ny:
+            break
+        kb = cx * ny + cy
+        if count[kb] > 0:
+            z_back = mean[kb]
+            t_back = 0.5 * (t_enter + min(min(tx, ty), length))
+    if np.isnan(z_back) or t_back - t_mid < 0.5 * base:
+        return params.tan_descent
+    fall = (z_back - z_edge) / ((t_back - t_mid) * params.resolution)
+    return min(max(fall, params.tan_descent), params.tan_max_descent)
 
 
 @njit(cache=True, nogil=True)
@@ -227,6 +284,8 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
                     break  # an obstacle's shadow says nothing about the ground
                 z_edge = mean[k]
                 t_mid = 0.5 * (t_enter + t_exit)
+                tan_fall = _edge_fall(cx, cy, tx, ty, dtx, dty, step_x, step_y, t_mid, length,
+                                      z_edge, mean, count, params)
                 deepest = -np.inf
                 worst = -np.inf
                 for r in range(n_run):  # from the far end of the run to the edge
@@ -234,7 +293,7 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
                     if depth < -params.drop_critical:
                         break  # the beam passed high over the rest: not in the shadow
                     deepest = max(deepest, depth)
-                    worst = max(worst, depth - (t_mid - run_t[r]) * res * params.tan_descent)
+                    worst = max(worst, depth - (t_mid - run_t[r]) * res * tan_fall)
                     if deepest >= params.min_drop:
                         kr = run_k[r]
                         grew = False
@@ -282,7 +341,9 @@ class DropoffLayer:
         grid: 2D grid geometry.
         drop_critical: Lethal drop, metres (> 0).
         min_drop: Smallest evidence of a suspected drop, metres, in (0, drop_critical].
-        descent_slope: Steepest slope the robot descends, radians, in [0, 80 deg).
+        descent_slope: Descent assumed past a level edge, radians, in [0, max_descent].
+        max_descent: Steepest edge fall assumed to go on, radians, in [0, 80 deg).
+        edge_base: Baseline behind an edge over which its fall is measured, metres (> 0).
         lookback: Metres walked back from each return (> 0).
         shadow_cost: Cost floor of a suspected drop, in [0, 1].
         max_range: Returns farther from the sensor are skipped, metres (> 0).
@@ -299,7 +360,9 @@ class DropoffLayer:
         grid: GridSpec,
         drop_critical: float = 0.15,
         min_drop: float = 0.05,
-        descent_slope: float = math.radians(10.0),
+        descent_slope: float = math.radians(7.0),
+        max_descent: float = math.radians(20.0),
+        edge_base: float = 0.6,
         lookback: float = 8.0,
         shadow_cost: float = 0.6,
         max_range: float = 50.0,
@@ -309,7 +372,9 @@ class DropoffLayer:
         checks = (
             ("drop_critical", drop_critical, 0.0 < drop_critical),
             ("min_drop", min_drop, 0.0 < min_drop <= drop_critical),
-            ("descent_slope", descent_slope, 0.0 <= descent_slope < math.radians(80.0)),
+            ("descent_slope", descent_slope, 0.0 <= descent_slope <= max_descent),
+            ("max_descent", max_descent, 0.0 <= max_descent < math.radians(80.0)),
+            ("edge_base", edge_base, 0.0 < edge_base),
             ("lookback", lookback, 0.0 < lookback),
             ("shadow_cost", shadow_cost, 0.0 <= shadow_cost <= 1.0),
             ("max_range", max_range, 0.0 < max_range),
@@ -326,6 +391,8 @@ class DropoffLayer:
             float(max_range),
             float(lookback),
             math.tan(descent_slope),
+            math.tan(max_descent),
+            float(edge_base),
             float(min_drop),
             float(drop_critical),
             float(shadow_cost),
@@ -354,6 +421,8 @@ class DropoffLayer:
             drop_critical=section.drop_critical,
             min_drop=section.min_drop,
             descent_slope=math.radians(section.descent_slope_deg),
+            max_descent=math.radians(section.max_descent_deg),
+            edge_base=section.edge_base,
             lookback=section.lookback,
             shadow_cost=section.shadow_cost,
             max_range=cfg.occupancy.max_range,

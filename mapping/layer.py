@@ -316,7 +316,9 @@ def is_registered(name: str) -> bool:
 
 
 def layer_sections() -> dict[str, type[BaseModel]]:
-    """Section name -> pydantic model of every registered layer that has a section."""
+    """Section name -> pydantic model of every registered layer that has a section (the
+    built-in layers loaded first, so their sections validate before any layer is built)."""
+    _load_builtins()
     return {s.section: s.config for s in _REGISTRY.values() if s.section is not None}
 
 

@@ -45,6 +45,9 @@ class RampConfig(Section):
     width: PositiveFloat = 6.0
     grade_deg: Annotated[float, Field(gt=0.0, lt=60.0)] = 15.0
     top_length: NonNegFloat = 4.0
+    side_blend: NonNegFloat = 2.0
+    """Width over which the sides blend into the terrain, metres; 0: vertical side edges
+    (a causeway-like ramp whose sides drop off)."""
 
 
 class HillConfig(Section):
@@ -121,8 +124,10 @@ class TerrainConfig(Section):
     random_rough: Annotated[int, Field(ge=0, le=50)] = 3
     random_mud: Annotated[int, Field(ge=0, le=50)] = 3
     random_water: Annotated[int, Field(ge=0, le=50)] = 2
-    pad_radius: PositiveFloat = 3.0
-    """Radius of the flat pads at the start and the goal, metres."""
+    pad_radius: NonNegFloat = 3.0
+    """Radius of the flat pads at the start and the goal, metres (each blends into the
+    terrain over 3 m more); 0: no pads, the terrain as its features make it (a scenario
+    that starts on a ledge keeps the ledge's edges)."""
 
     @model_validator(mode="after")
     def _check(self) -> TerrainConfig:

@@ -412,7 +412,8 @@ def _local_frame(gx, gy, center, yaw):
 
 
 def _apply_ramp(heights, gx, gy, ramp) -> np.ndarray:
-    """Planar ramp: up at the grade, a plateau, down at the grade; blended at the sides."""
+    """Planar ramp: up at the grade, a plateau, down at the grade; its sides blend into the
+    terrain over ``side_blend`` metres (vertical side edges at 0)."""
     along, lat = _local_frame(gx, gy, ramp.center, ramp.yaw)
     tan = math.tan(math.radians(ramp.grade_deg))
     rise = ramp.length * tan
@@ -420,7 +421,10 @@ def _apply_ramp(heights, gx, gy, ramp) -> np.ndarray:
     s = along + total / 2  # 0 at the foot of the ascent
     profile = np.clip(np.minimum(s, total - s) * tan, 0.0, rise)
     blend = 2.0
-    side = np.clip((ramp.width / 2 + blend - np.abs(lat)) / blend, 0.0, 1.0)
+    if ramp.side_blend > 0.0:
+        side = np.clip((ramp.width / 2 + ramp.side_blend - np.abs(lat)) / ramp.side_blend, 0, 1)
+    else:
+        side = (np.abs(lat) <= ramp.width / 2).astype(float)
     foot = np.clip(np.minimum(s, total - s) / blend + 1.0, 0.0, 1.0)
     weight = side * foot
     inside = weight > 0

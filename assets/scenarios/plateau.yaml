@@ -12,6 +12,7 @@ world:
     random_rough: 0
     random_mud: 0
     random_water: 0
+    pad_radius: 0.0
     ramps:
     - center: [-8, -5.0]
       yaw: 1.5707963

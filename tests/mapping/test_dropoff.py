@@ -41,9 +41,9 @@ def ditch(x, y):
     return np.where(x < 5.0, 0.0, np.where(x < 6.2, -0.6, 0.3))
 
 
-def downhill(x, y):
-    """Level to x = 4, then an 8 deg downhill: gentler than the steepest descent."""
-    return np.where(x < 4.0, 0.0, -(x - 4.0) * math.tan(math.radians(8.0)))
+def downhill(x, y, deg=6.0):
+    """Level to x = 4, then a downhill of ``deg`` degrees past a sharp crest."""
+    return np.where(x < 4.0, 0.0, -(x - 4.0) * math.tan(math.radians(deg)))
 
 
 def drive(lidar, height, xs, y0=0.0, cfg=None):
@@ -116,12 +116,14 @@ def test_a_plateau_edge_is_lethal_from_the_edge_on(lidar, x0):
     layer = m.layers["dropoff"]
     tr = m.layers["traversability"]
     # the steepest ring that clears the edge from x0 reaches the 1 m lower ground at
-    # x_return: depth 1 m there, past a 10 deg descent from the edge by `expected`, so
+    # x_return: depth 1 m there, past the descent assumed from the level edge by
+    # `expected`, so
     # every cell between the edge and that return is a proven drop (from the edge on)
     rings = np.tan(np.radians(-np.linspace(-15, 15, 16)))
     tan_ring = max(t for t in rings if t > 0 and x0 + SENSOR_HEIGHT / t > 5.0)
     x_return = x0 + (SENSOR_HEIGHT + 1.0) / tan_ring
-    expected = 1.0 - (x_return - 5.0) * math.tan(math.radians(10.0))
+    descent = math.radians(DropoffConfig().descent_slope_deg)
+    expected = 1.0 - (x_return - 5.0) * math.tan(descent)
     assert expected > 0.15  # past the critical drop: lethal
     lethal = row(layer.lethal, 5.05, x_return - 0.2)
     assert lethal.size > 10 and np.all(lethal)
@@ -162,18 +164,24 @@ def test_a_ditch_whose_far_side_is_hidden(lidar):
     assert np.all(row(layer.depth, 5.1, 6.0) <= 0.6 + 1e-4)
 
 
-def test_a_gentle_downhill_stays_drivable(lidar):
-    m = drive(lidar, downhill, [0.0, 1.0, 2.0, 3.0])
-    check_bounds(m, downhill)
+@pytest.mark.parametrize("deg", [6.0, 8.0])
+def test_a_gentle_downhill_stays_drivable(lidar, deg):
+    def hill(x, y):
+        return downhill(x, y, deg)
+
+    m = drive(lidar, hill, [0.0, 1.0, 2.0, 3.0])
+    check_bounds(m, hill)
     layer = m.layers["dropoff"]
     tr = m.layers["traversability"]
+    slope = np.abs(CELL_X + 0.1 - 6.0) < 2.0
+    # never a proven drop: the shadow past the crest is at most suspected, and drivable
     assert not np.any(layer.lethal)
     assert not np.any(tr.lethal[np.abs(CELL_X + 0.1) < 9.0][:, 45:55])
-    # beams that fall more gently than the slope prove no drop past the steepest descent:
-    # the slope's shadow is at most suspected, never near lethal, and drivable
-    assert np.nanmax(layer.hazard) < 0.5
-    slope = np.abs(CELL_X + 0.1 - 6.0) < 2.0
-    assert np.all(tr.cost[slope][:, 45:55] < 0.8)
+    assert np.all(tr.cost[slope][:, 45:55] < 1.0)
+    if deg < DropoffConfig().descent_slope_deg:
+        # gentler than the descent assumed past a level edge: hardly any excess at all
+        assert np.nanmax(layer.hazard) < 0.25
+        assert np.all(tr.cost[slope][:, 45:55] < 0.8)
     # the part of the slope the rings reach is seen and cheap
     seen = m.layers["elevation"].count[slope][:, 45:55] > 0
     assert seen.sum() > 10 and np.all(tr.cost[slope][:, 45:55][seen] < 0.5)

@@ -48,8 +48,9 @@ def bench_scenarios() -> list[str]:
     rows = [
         "### Drop-off scenarios, without and with the layer",
         "",
-        "| scenario | layer | result | end | max tilt [deg] | time [s] | verdict |",
-        "|---|---|---|---|---|---|---|",
+        "| scenario | layer | result | end | time [s] | path [m] | collisions | max tilt [deg] "
+        "| verdict |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in SCENARIOS:
         sc = load_scenario(name)
@@ -58,8 +59,8 @@ def bench_scenarios() -> list[str]:
             trace = run_scenario(sc.model_copy(update={"runs": runs}), 0)
             rows.append(
                 f"| {name} | {label} | {'pass' if trace['passed'] else 'FAIL'} | "
-                f"{trace['end_cause']} | {trace['max_tilt_deg']:.1f} | {trace['time']:.1f} | "
-                f"{trace['verdict']} |"
+                f"{trace['end_cause']} | {trace['time']:.1f} | {trace['path_length']:.1f} | "
+                f"{trace['collisions']} | {trace['max_tilt_deg']:.1f} | {trace['verdict']} |"
             )
     return rows
 

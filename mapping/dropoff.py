@@ -115,6 +115,9 @@ class DropoffConfig(Section):
     """Baseline behind an edge over which its fall is measured, metres."""
     lookback: float = Field(8.0, gt=0.0, le=50.0, allow_inf_nan=False)
     """How far each return is walked back towards the sensor, metres."""
+    max_range: float = Field(15.0, gt=0.0, le=500.0, allow_inf_nan=False)
+    """Returns farther from the sensor (horizontally) are not walked, metres: drops are
+    proven near the robot, and far beams are nearly level."""
     shadow_cost: float = Field(0.6, ge=0.0, le=1.0, allow_inf_nan=False)
     """Cost floor of a suspected drop (hazard 0); it rises to 1 at the critical drop."""
 
@@ -282,6 +285,8 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
             if count[k] > 0:
                 if has_occ and occ[k] == 1:
                     break  # an obstacle's shadow says nothing about the ground
+                if n_run == 0:
+                    break  # the return's neighbour is mapped: no unknown cell between
                 z_edge = mean[k]
                 t_mid = 0.5 * (t_enter + t_exit)
                 tan_fall = _edge_fall(cx, cy, tx, ty, dtx, dty, step_x, step_y, t_mid, length,
@@ -315,6 +320,11 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
             if n_run >= run_k.shape[0]:
                 break
     return n_changed
+
+
+def _flat(a, dtype) -> np.ndarray:
+    """``a`` flat and C-contiguous as ``dtype`` (a view where it already is)."""
+    return np.ascontiguousarray(a, dtype=dtype).ravel()
 
 
 @register_layer("dropoff", section="dropoff", config=DropoffConfig)
@@ -365,7 +375,7 @@ class DropoffLayer:
         edge_base: float = 0.6,
         lookback: float = 8.0,
         shadow_cost: float = 0.6,
-        max_range: float = 50.0,
+        max_range: float = 15.0,
     ):
         if grid.ndim != 2:
             raise ValueError(f"grid must be 2D, got shape {grid.shape}")
@@ -425,7 +435,7 @@ class DropoffLayer:
             edge_base=section.edge_base,
             lookback=section.lookback,
             shadow_cost=section.shadow_cost,
-            max_range=cfg.occupancy.max_range,
+            max_range=min(section.max_range, cfg.occupancy.max_range),
         )
 
     # ------------------------------------------------------------------ layer
@@ -434,14 +444,17 @@ class DropoffLayer:
         elevation = ctx.outputs("elevation")
         occupancy = ctx.outputs("occupancy2d")
         known = ctx.changed("elevation")
-        return self.update(
-            ctx.scan.points_world,
-            ctx.scan.hit,
-            ctx.scan.origin_world,
-            elevation["mean"],
-            elevation["count"],
-            None if occupancy is None else occupancy["state"],
-            known,
+        if known is None:
+            known = np.flatnonzero(~np.isnan(self._state.ceiling))
+        # the Mapper's own arrays: validated where they were made, passed as they are
+        return self._run(
+            _flat(ctx.scan.points_world, np.float64).reshape(-1, 3),
+            _flat(ctx.scan.hit, np.bool_),
+            _flat(ctx.scan.origin_world, np.float64),
+            _flat(elevation["mean"], np.float64),
+            _flat(elevation["count"], np.uint32),
+            np.zeros(0, np.int8) if occupancy is None else _flat(occupancy["state"], np.int8),
+            _flat(known, np.int64),
         )
 
     def update(
@@ -490,25 +503,18 @@ class DropoffLayer:
             known = np.ascontiguousarray(known_cells, dtype=np.int64).ravel()
             if known.size and (known.min() < 0 or known.max() >= self.grid.size):
                 raise ValueError(f"dropoff known_cells must lie in [0, {self.grid.size})")
-        occ = (
-            np.zeros(0, np.int8)
-            if occupancy_state is None
-            else np.ascontiguousarray(occupancy_state, dtype=np.int8).ravel()
-        )
+        occ = np.zeros(0, np.int8) if occupancy_state is None else _flat(occupancy_state, np.int8)
+        mean = _flat(elevation_mean, np.float64)
+        return self._run(points, hit, origin, mean, _flat(elevation_count, np.uint32), occ, known)
+
+    def _run(self, points, hit, origin, mean, count, occ, known) -> np.ndarray:
+        """One :func:`dropoff_pass` on flat arrays of the kernel's types."""
         self._pass_id += 1
         if self._pass_id >= 2**32 - 1:
             self._state.stamp[:] = 0
             self._pass_id = 1
         n = dropoff_pass(
-            points,
-            hit,
-            origin,
-            np.ascontiguousarray(elevation_mean, dtype=np.float64).ravel(),
-            np.ascontiguousarray(elevation_count, dtype=np.uint32).ravel(),
-            occ,
-            known,
-            self.params,
-            self._state,
+            points, hit, origin, mean, count, occ, known, self.params, self._state,
             np.uint32(self._pass_id),
         )
         return self._state.changed[:n].copy()

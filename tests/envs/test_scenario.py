@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 import yaml
 
@@ -144,3 +145,50 @@ def test_regions_and_table():
         ]
     )
     assert "| a | astar | FAIL | goal not reached |" in table
+
+
+def _trace(**kw):
+    base = {
+        "success_time": None,
+        "final_distance": 5.0,
+        "status": "no_path",
+        "reason": "every route crosses a drop-off that cannot be descended (9 cells)",
+        "collisions": 0,
+        "no_path_time": 3.0,
+        "poses": np.zeros((2, 2)),
+        "path_length": 1.0,
+        "max_tilt_deg": 1.0,
+        "end_cause": "no_path",
+    }
+    return {**base, **kw}
+
+
+def test_end_cause_and_reason_expectations_check_the_status_itself():
+    from offroad.envs.scenario import Run, evaluate_run
+
+    run = Run.model_validate(
+        {"expect": {"report_no_path": {"within": 10}, "end_cause": "no_path",
+                    "reason_contains": "drop-off"}}
+    )
+    assert evaluate_run(run, _trace()) == (True, "all expectations met")
+    # report_no_path alone also passes on stuck; end_cause does not
+    passed, verdict = evaluate_run(run, _trace(status="stuck", end_cause="stuck", reason="x"))
+    assert not passed
+    assert "ended by stuck, not no_path" in verdict and "lacks 'drop-off'" in verdict
+    with pytest.raises(ValueError, match="end_cause"):
+        Run.model_validate({"expect": {"end_cause": "fell_off"}})
+
+
+def test_a_run_can_override_the_mapper_and_bad_overrides_name_the_key(tmp_path):
+    from offroad.envs.offroad_nav import OffRoadNavEnv, env_mapper
+
+    world = {**BASE["world"], "objects": {k: {"count": 0} for k in ("rocks", "bushes", "trees")}}
+    data = {**BASE, "world": world, "runs": [{"mapper": {"dropoff": {"enabled": False}}}]}
+    sc = load_scenario(_write(tmp_path, data))
+    assert env_mapper(sc.runs[0].mapper).dropoff.enabled is False
+    assert env_mapper(None).dropoff.enabled is True
+    bad = {**BASE, "world": world, "runs": [{"mapper": {"dropoff": {"shadow_cost": 7}}}]}
+    with pytest.raises(ValueError, match=r"dropoff\.shadow_cost.*got 7"):
+        load_scenario(_write(tmp_path, bad, "bad.yaml"))
+    with pytest.raises(ValueError, match="nosuch"):
+        OffRoadNavEnv(mapper_config={"nosuch": {}})

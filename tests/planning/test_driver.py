@@ -226,3 +226,72 @@ def test_config_from_yaml(tmp_path):
     p.write_text("driver:\n  not_a_key: 1\n")
     with pytest.raises(ValueError, match="not_a_key"):
         PlanningConfig.from_yaml(p)
+
+
+# ---------------------------------------------------------------------- drop-offs
+def _straight(spec, driver, hazard, t=0.0, pose=(1.0, 5.0, 0.0)):
+    return driver.step(spec, np.zeros(spec.shape, np.uint8), pose, (18.0, 5.0), t, hazard=hazard)
+
+
+def test_the_follower_slows_as_the_path_nears_a_suspected_drop():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    free = _straight(spec, make_driver(), None)
+    assert free.v == pytest.approx(1.0)
+    hazard = np.zeros(spec.shape, np.float32)
+    far = hazard.copy()
+    far[40:45, :] = 0.6  # 7 m ahead: beyond the 2 m scaling distance
+    assert _straight(spec, make_driver(), far).v == pytest.approx(1.0)
+    for i0 in (10, 13, 5, 6):  # the drop's first cell row: x from 0.2 * i0 m
+        near = hazard.copy()
+        near[i0 : i0 + 3, :] = 0.6
+        cmd = _straight(spec, make_driver(), near)
+        # v * d / 2 m (floor 0.2 m/s), d the path distance to the first path point in the
+        # drop: from its near edge to one path spacing (0.2 m) beyond
+        d = max(0.2 * i0 - 1.0, 0.0)
+        assert max(d / 2.0, 0.2) - 1e-6 <= cmd.v <= max((d + 0.21) / 2.0, 0.2) + 1e-6
+    off = PlanningConfig.model_validate(
+        {"follower": {"use_hazard_regulated_linear_velocity_scaling": False}}
+    )
+    near = hazard.copy()
+    near[10:13, :] = 0.6
+    assert _straight(spec, make_driver(off), near).v == pytest.approx(1.0)
+
+
+def test_the_driver_replans_when_the_drop_evidence_on_its_path_changes():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    driver = make_driver()
+    hazard = np.zeros(spec.shape, np.float32)
+    hazard[15:18, 20:30] = 0.6  # a suspected drop on the path, 2 m ahead
+    assert _straight(spec, driver, hazard, 0.0).replanned
+    assert not _straight(spec, driver, hazard, 0.1).replanned  # nothing changed
+    resolved = hazard.copy()
+    resolved[15:18, 20:30] = 0.0  # the edge was seen: no drop
+    cmd = _straight(spec, driver, resolved, 0.2)
+    assert cmd.replanned and cmd.v == pytest.approx(1.0)
+    # evidence off the path changes nothing
+    aside = resolved.copy()
+    aside[15:18, 0:3] = 1.0
+    assert not _straight(spec, driver, aside, 0.3).replanned
+    with pytest.raises(ValueError, match=r"hazard has shape \(3, 3\)"):
+        _straight(spec, driver, np.zeros((3, 3)), 0.4)
+
+
+def test_no_path_across_a_proven_drop_names_the_drop():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    drop = np.zeros(spec.shape, bool)
+    drop[50:53, :] = True  # a proven drop across the whole map at x = 10 m
+    costmap = inflate(drop, 0.2)
+    hazard = drop.astype(np.float32)
+    pose, goal = (1.0, 5.0, 0.0), (18.0, 5.0)
+    cmd = make_driver().step(spec, costmap, pose, goal, 0.0, hazard=hazard)
+    assert cmd.status is DriverStatus.NO_PATH
+    assert "drop-off that cannot be descended" in cmd.reason and "150 cells" in cmd.reason
+    # the same wall as an obstacle (no drop evidence): the planner's own reason
+    cmd = make_driver().step(spec, costmap, pose, goal, 0.0, hazard=np.zeros(spec.shape))
+    assert cmd.status is DriverStatus.NO_PATH and "drop-off" not in cmd.reason
+    # a goal walled off by rocks beyond the drop is no drop's fault either
+    rocks = drop.copy()
+    xx, yy = np.meshgrid(spec.axis_centers(0), spec.axis_centers(1), indexing="ij")
+    rocks |= np.abs(np.hypot(xx - 18.0, yy - 5.0) - 2.0) < 0.3
+    cmd = make_driver().step(spec, inflate(rocks, 0.2), pose, goal, 0.0, hazard=hazard)
+    assert cmd.status is DriverStatus.NO_PATH and "drop-off" not in cmd.reason

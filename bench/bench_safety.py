@@ -94,7 +94,9 @@ def bench_episodes(n: int, seed: int, backend: str) -> list[str]:
         lines.append(
             f"| {label} | {np.mean([m['success'] for m in ok]):.3f} | "
             f"{np.mean([m['spl'] for m in ok]):.3f} | "
-            + " | ".join(str(causes.count(c)) for c in ("rolled_over", "time_limit", "no_path", "stuck"))
+            + " | ".join(
+                str(causes.count(c)) for c in ("rolled_over", "time_limit", "no_path", "stuck")
+            )
             + f" | {len(rs) - len(ok)} | {np.percentile(pitch, 95):.1f} / {pitch.max():.1f} | "
             f"{np.percentile(roll, 95):.1f} / {roll.max():.1f} |"
         )
@@ -105,9 +107,11 @@ def bench_episodes(n: int, seed: int, backend: str) -> list[str]:
         and a["metrics"]["end_cause"] != b["metrics"]["end_cause"]
     ]
     if lost:
-        lines += ["", "Episodes that ended differently (seed: without -> with): " + ", ".join(
-            f"{s}: {x} -> {y}" for s, x, y in lost
-        )]
+        lines += [
+            "",
+            "Episodes that ended differently (seed: without -> with): "
+            + ", ".join(f"{s}: {x} -> {y}" for s, x, y in lost),
+        ]
     return lines
 
 

@@ -161,8 +161,9 @@ def _grade(state, params, k, stamp_id, n_changed):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _edge_fall(cx, cy, tx, ty, dtx, dty, step_x, step_y, t_mid, length, z_edge, mean, count,
-               params):
+def _edge_fall(
+    cx, cy, tx, ty, dtx, dty, step_x, step_y, t_mid, length, z_edge, mean, count, params
+):
     """Tangent of the descent assumed past an edge cell: the edge's own fall away from the
     sensor, measured from the farthest mapped cell within ``edge_base`` behind it on the
     walk (at least half of it away), clamped to ``[tan_descent, tan_max_descent]`` (``tan_descent`` where none).
@@ -289,8 +290,22 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
                     break  # the return's neighbour is mapped: no unknown cell between
                 z_edge = mean[k]
                 t_mid = 0.5 * (t_enter + t_exit)
-                tan_fall = _edge_fall(cx, cy, tx, ty, dtx, dty, step_x, step_y, t_mid, length,
-                                      z_edge, mean, count, params)
+                tan_fall = _edge_fall(
+                    cx,
+                    cy,
+                    tx,
+                    ty,
+                    dtx,
+                    dty,
+                    step_x,
+                    step_y,
+                    t_mid,
+                    length,
+                    z_edge,
+                    mean,
+                    count,
+                    params,
+                )
                 deepest = -np.inf
                 worst = -np.inf
                 for r in range(n_run):  # from the far end of the run to the edge
@@ -361,9 +376,7 @@ class DropoffLayer:
 
     inputs = ("elevation",)
     optional_inputs = ("occupancy2d",)
-    _OUTPUTS = {
-        n: n for n in ("ceiling", "depth", "excess", "shadow", "hazard", "cost", "lethal")
-    }
+    _OUTPUTS = {n: n for n in ("ceiling", "depth", "excess", "shadow", "hazard", "cost", "lethal")}
 
     def __init__(
         self,
@@ -380,14 +393,14 @@ class DropoffLayer:
         if grid.ndim != 2:
             raise ValueError(f"grid must be 2D, got shape {grid.shape}")
         checks = (
-            ("drop_critical", drop_critical, 0.0 < drop_critical),
+            ("drop_critical", drop_critical, drop_critical > 0.0),
             ("min_drop", min_drop, 0.0 < min_drop <= drop_critical),
             ("descent_slope", descent_slope, 0.0 <= descent_slope <= max_descent),
             ("max_descent", max_descent, 0.0 <= max_descent < math.radians(80.0)),
-            ("edge_base", edge_base, 0.0 < edge_base),
-            ("lookback", lookback, 0.0 < lookback),
+            ("edge_base", edge_base, edge_base > 0.0),
+            ("lookback", lookback, lookback > 0.0),
             ("shadow_cost", shadow_cost, 0.0 <= shadow_cost <= 1.0),
-            ("max_range", max_range, 0.0 < max_range),
+            ("max_range", max_range, max_range > 0.0),
         )
         for name, value, ok in checks:
             if not (math.isfinite(value) and ok):
@@ -514,7 +527,15 @@ class DropoffLayer:
             self._state.stamp[:] = 0
             self._pass_id = 1
         n = dropoff_pass(
-            points, hit, origin, mean, count, occ, known, self.params, self._state,
+            points,
+            hit,
+            origin,
+            mean,
+            count,
+            occ,
+            known,
+            self.params,
+            self._state,
             np.uint32(self._pass_id),
         )
         return self._state.changed[:n].copy()

@@ -167,8 +167,13 @@ def test_end_cause_and_reason_expectations_check_the_status_itself():
     from offroad.envs.scenario import Run, evaluate_run
 
     run = Run.model_validate(
-        {"expect": {"report_no_path": {"within": 10}, "end_cause": "no_path",
-                    "reason_contains": "drop-off"}}
+        {
+            "expect": {
+                "report_no_path": {"within": 10},
+                "end_cause": "no_path",
+                "reason_contains": "drop-off",
+            }
+        }
     )
     assert evaluate_run(run, _trace()) == (True, "all expectations met")
     # report_no_path alone also passes on stuck; end_cause does not

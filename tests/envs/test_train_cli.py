@@ -7,10 +7,9 @@ import numpy as np
 
 from offroad.envs.cli import build_parser, main
 from offroad.envs.demo import run_demo
-from offroad.envs.drivers import PolicyDriver
 from offroad.envs.offroad_nav import OffRoadNavEnv
 from offroad.envs.outcome import EndCause
-from offroad.envs.train import curriculum_distance, evaluate, train_ppo
+from offroad.envs.train import curriculum_distance, evaluate
 
 from .conftest import SMALL_KW
 
@@ -21,25 +20,48 @@ def test_curriculum_widens_goal_distance():
     assert curriculum_distance(0.9, (5, 10), (30, 60), 0.5) == (30, 60)
 
 
+_PPO_SMOKE = """
+import json, sys
+from pathlib import Path
+import numpy as np
+from offroad.envs.drivers import PolicyDriver
+from offroad.envs.offroad_nav import OffRoadNavEnv
+from offroad.envs.train import train_ppo
+from offroad.sim.config import WorldConfig
+kw = json.loads(sys.argv[1])
+kw["world_config"] = WorldConfig.model_validate(kw["world_config"])
+kw["goal_distance"] = tuple(kw["goal_distance"])
+out = Path(sys.argv[2])
+train_ppo(timesteps=256, out=out, env_kwargs=kw, n_steps=128, batch_size=64,
+          checkpoint_every=128, progress_bar=False)
+driver = PolicyDriver(out / "model.zip")
+env = OffRoadNavEnv(**kw)
+obs, info = env.reset(seed=0)
+a = driver.act(obs, info)
+env.step(a)
+print(json.dumps([float(v) for v in a]))
+"""
+
+
 def test_ppo_smoke_train_save_load_and_drive(tmp_path):
+    # in a fresh interpreter: torch's lazy imports (torch._dynamo, on the first
+    # optimizer) must not meet the native libraries the suite's earlier tests loaded
+    import subprocess
+    import sys
+
     kw = dict(SMALL_KW, observation_mode="ground_truth")
-    train_ppo(
-        timesteps=256,
-        out=tmp_path,
-        env_kwargs=kw,
-        n_steps=128,
-        batch_size=64,
-        checkpoint_every=128,
-        progress_bar=False,
+    kw["world_config"] = kw["world_config"].model_dump(mode="json")
+    proc = subprocess.run(
+        [sys.executable, "-c", _PPO_SMOKE, json.dumps(kw), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
+    assert proc.returncode == 0, proc.stderr[-2000:]
     assert (tmp_path / "model.zip").exists()
     assert list((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))
-    driver = PolicyDriver(tmp_path / "model.zip")
-    env = OffRoadNavEnv(**kw)
-    obs, info = env.reset(seed=0)
-    a = driver.act(obs, info)
+    a = np.array(json.loads(proc.stdout.strip().splitlines()[-1]))
     assert a.shape == (2,) and np.all(np.abs(a) <= 1.0)
-    env.step(a)
 
 
 def test_evaluate_reports_metrics():

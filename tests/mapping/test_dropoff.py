@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy import ndimage
 from pydantic import ValidationError
+from scipy import ndimage
 
 from offroad.mapping.config import MapperConfig
 from offroad.mapping.dropoff import DropoffConfig, DropoffLayer
@@ -69,7 +69,7 @@ def cell_ground_min(height, n=5):
 
 def row(a, x0, x1, y=0.0):
     """Cells of ``a`` on the line y from x0 to x1 (cell centres inside)."""
-    i = np.flatnonzero((CELL_X + 0.1 > x0) & (CELL_X + 0.1 < x1))
+    i = np.flatnonzero((x0 < CELL_X + 0.1) & (x1 > CELL_X + 0.1))
     j = int((y - GRID.origin[1]) // GRID.resolution)
     return np.asarray(a)[i, j]
 
@@ -239,9 +239,7 @@ def test_a_scan_with_no_beam_over_a_cell_leaves_its_ceiling_unknown():
 def test_bad_dropoff_config_names_the_key_and_the_value(key, value):
     with pytest.raises(ValidationError) as err:
         MapperConfig.model_validate({"dropoff": {key: value}})
-    assert key in str(err.value) and repr(value).strip("'") in str(err.value).replace(
-        "inf", "inf"
-    )
+    assert key in str(err.value) and repr(value).strip("'") in str(err.value).replace("inf", "inf")
 
 
 def test_min_drop_above_the_critical_drop_is_an_error():

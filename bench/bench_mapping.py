@@ -232,26 +232,45 @@ def bench_mapper(n_scans: int, source: str, threads: int) -> tuple[list[str], li
     return rows, memory
 
 
+def interleaved_updates(
+    configs: dict[str, MapperConfig], scans, n_scans: int, stage: str, warmup: int = 3
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Feed each scan of ``scans(warmup + n_scans)`` to one ``Mapper`` per config in turn
+    (the order alternating), so that the machine's drift hits them alike.
+
+    Returns:
+        ``(totals, stages)``: per config, the ``Mapper.update`` wall times and the
+        ``timings_s[stage]`` of the scans after the warm-up, seconds.
+    """
+    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
+    mappers = {name: Mapper.from_config(cfg, grid) for name, cfg in configs.items()}
+    names = list(mappers)
+    totals: dict[str, list[float]] = {n: [] for n in names}
+    stages: dict[str, list[float]] = {n: [] for n in names}
+    for k, (pts, origin, lab, hit, pose) in enumerate(scans(warmup + n_scans)):
+        for name in names if k % 2 else names[::-1]:
+            t = time.perf_counter()
+            stats = mappers[name].update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
+            dt = time.perf_counter() - t
+            if k >= warmup:
+                totals[name].append(dt)
+                stages[name].append(stats.timings_s.get(stage, 0.0))
+    for mapper in mappers.values():
+        mapper.close()
+    return (
+        {n: np.asarray(v) for n, v in totals.items()},
+        {n: np.asarray(v) for n, v in stages.items()},
+    )
+
+
 def bench_mapper_modes(n_scans: int, source: str) -> list[str]:
     """``Mapper.update`` (``threads=2``) with the voxel layer in each mode, the same scans
     fed to both mappers in turn, so that the machine's drift hits both alike."""
-    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
     modes = ("octomap", "surface")
-    mappers = {m: Mapper.from_config(MapperConfig(voxels={"mode": m}), grid) for m in modes}
-    totals: dict[str, list[float]] = {m: [] for m in modes}
-    voxels: dict[str, list[float]] = {m: [] for m in modes}
-    warmup = 3
     scans = synthetic_scans if source == "synthetic" else world_scans
-    for k, (pts, origin, lab, hit, pose) in enumerate(scans(warmup + n_scans)):
-        for m in modes if k % 2 else modes[::-1]:
-            t = time.perf_counter()
-            stats = mappers[m].update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
-            dt = time.perf_counter() - t
-            if k >= warmup:
-                totals[m].append(dt)
-                voxels[m].append(stats.timings_s["voxels"])
-    for mapper in mappers.values():
-        mapper.close()
+    totals, voxels = interleaved_updates(
+        {m: MapperConfig(voxels={"mode": m}) for m in modes}, scans, n_scans, "voxels"
+    )
     rows = [
         f"### Mapper.update by voxel mode, {source} scans, threads=2, {n_scans} scans "
         "(each scan to both mappers in turn)",

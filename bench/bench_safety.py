@@ -36,7 +36,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from offroad.envs.experiments import RunSpec, run_sweep  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_mapping import world_scans  # noqa: E402
+from bench_mapping import interleaved_updates, world_scans  # noqa: E402
 
 WITHOUT = {"dropoff": {"enabled": False}}
 SCENARIOS = ("pit", "plateau", "ramp_side_edge", "no_way_down")
@@ -117,28 +117,10 @@ def bench_episodes(n: int, seed: int, backend: str) -> list[str]:
 
 def bench_mapper_speed(n_scans: int) -> list[str]:
     from offroad.mapping.config import MapperConfig
-    from offroad.mapping.grid import GridSpec
-    from offroad.mapping.mapper import Mapper
 
-    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
-    mappers = {
-        "without": Mapper.from_config(MapperConfig.model_validate(WITHOUT), grid),
-        "with": Mapper.from_config(MapperConfig(), grid),
-    }
-    totals: dict[str, list[float]] = {k: [] for k in mappers}
-    layer = []
-    warmup = 3
-    for k, (pts, origin, lab, hit, pose) in enumerate(world_scans(warmup + n_scans)):
-        for name in list(mappers) if k % 2 else list(mappers)[::-1]:
-            t = time.perf_counter()
-            stats = mappers[name].update(pts, origin, labels=lab, hit=hit, robot_pose=pose)
-            dt = time.perf_counter() - t
-            if k >= warmup:
-                totals[name].append(dt)
-                if name == "with":
-                    layer.append(stats.timings_s["dropoff"])
-    for m in mappers.values():
-        m.close()
+    configs = {"without": MapperConfig.model_validate(WITHOUT), "with": MapperConfig()}
+    totals, stages = interleaved_updates(configs, world_scans, n_scans, "dropoff")
+    layer = stages["with"]
     rows = [
         f"### Mapper.update, VLP-16 scans (16 x 1800) of the default world, threads=2, "
         f"{n_scans} scans (each to both mappers in turn)",

@@ -41,7 +41,7 @@ Expected outcomes (all optional, all must hold):
 | ``max_path_length: L`` | the driven path is at most L m |
 | ``max_tilt_deg: A`` | roll and pitch stay within ±A degrees (the robot avoided steep ground) |
 | ``peak_tilt_at_least_deg: A`` | roll or pitch reached A degrees (it drove onto steep ground) |
-| ``end_cause: C`` | the episode ended by C (``goal``, ``no_path``, ``stuck``, ``rolled_over``, ...) |
+| ``end_cause: C`` | the episode ended by C (``goal``, ``no_path``, ``rolled_over``, ...) |
 | ``reason_contains: S`` | the driver's last reason contains S |
 
 A region is ``{box: [xmin, ymin, xmax, ymax]}`` or ``{circle: [x, y, r]}`` (metres).

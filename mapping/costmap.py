@@ -16,6 +16,7 @@ import yaml
 from numba import njit
 from scipy import ndimage
 
+from offroad.mapping.arrays import read_only_view
 from offroad.mapping.atomic import atomic_write_bytes
 from offroad.mapping.config import CostmapConfig
 from offroad.mapping.config_base import read_yaml, short_repr
@@ -320,9 +321,7 @@ class Costmap2D:
     @property
     def costmap(self) -> np.ndarray:
         """``[nx, ny]`` uint8 Nav2 costs (read-only view)."""
-        v = self._costmap.view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(self._costmap)
 
     def update(
         self, changed: np.ndarray, cost: np.ndarray, lethal: np.ndarray, unknown: np.ndarray

@@ -29,8 +29,8 @@ The ground somewhere between the edge and a cell lies at least that low, so ever
 the run nearer the edge takes the largest evidence of the cells beyond it, as far as the
 beam passed within ``drop_critical`` of the edge's height (its grazing shadow): the
 hazard starts at the edge, not where it was proven, and cells the beam passed high over
-(the ground round the sensor, between its rings) take none. Each cell keeps its largest evidence over
-the scans.
+(the ground round the sensor, between its rings) take none. Each cell keeps its largest
+evidence over the scans.
 
 On a suspected drop, ``hazard = min(max(excess, 0) / drop_critical, 1)`` in [0, 1], the
 traversal cost floor is ``shadow_cost + (1 - shadow_cost) * hazard`` and the cell is
@@ -55,6 +55,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field, model_validator
 
+from offroad.mapping.arrays import flat_array, read_only_view
 from offroad.mapping.config_base import Section
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
@@ -166,7 +167,8 @@ def _edge_fall(
 ):
     """Tangent of the descent assumed past an edge cell: the edge's own fall away from the
     sensor, measured from the farthest mapped cell within ``edge_base`` behind it on the
-    walk (at least half of it away), clamped to ``[tan_descent, tan_max_descent]`` (``tan_descent`` where none).
+    walk (at least half of it away), clamped to ``[tan_descent, tan_max_descent]``
+    (``tan_descent`` where none).
 
     The walk's DDA state (cells, along the walk towards the sensor) continues from the
     edge cell ``(cx, cy)``; ``t_mid`` is the walk distance of the edge cell's middle.
@@ -337,11 +339,6 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
     return n_changed
 
 
-def _flat(a, dtype) -> np.ndarray:
-    """``a`` flat and C-contiguous as ``dtype`` (a view where it already is)."""
-    return np.ascontiguousarray(a, dtype=dtype).ravel()
-
-
 @register_layer("dropoff", section="dropoff", config=DropoffConfig)
 class DropoffLayer:
     """Drop-off / negative-obstacle layer on a 2D :class:`GridSpec` (see the module).
@@ -461,13 +458,13 @@ class DropoffLayer:
             known = np.flatnonzero(~np.isnan(self._state.ceiling))
         # the Mapper's own arrays: validated where they were made, passed as they are
         return self._run(
-            _flat(ctx.scan.points_world, np.float64).reshape(-1, 3),
-            _flat(ctx.scan.hit, np.bool_),
-            _flat(ctx.scan.origin_world, np.float64),
-            _flat(elevation["mean"], np.float64),
-            _flat(elevation["count"], np.uint32),
-            np.zeros(0, np.int8) if occupancy is None else _flat(occupancy["state"], np.int8),
-            _flat(known, np.int64),
+            flat_array(ctx.scan.points_world, np.float64).reshape(-1, 3),
+            flat_array(ctx.scan.hit, np.bool_),
+            flat_array(ctx.scan.origin_world, np.float64),
+            flat_array(elevation["mean"], np.float64),
+            flat_array(elevation["count"], np.uint32),
+            np.zeros(0, np.int8) if occupancy is None else flat_array(occupancy["state"], np.int8),
+            flat_array(known, np.int64),
         )
 
     def update(
@@ -516,9 +513,15 @@ class DropoffLayer:
             known = np.ascontiguousarray(known_cells, dtype=np.int64).ravel()
             if known.size and (known.min() < 0 or known.max() >= self.grid.size):
                 raise ValueError(f"dropoff known_cells must lie in [0, {self.grid.size})")
-        occ = np.zeros(0, np.int8) if occupancy_state is None else _flat(occupancy_state, np.int8)
-        mean = _flat(elevation_mean, np.float64)
-        return self._run(points, hit, origin, mean, _flat(elevation_count, np.uint32), occ, known)
+        occ = (
+            np.zeros(0, np.int8)
+            if occupancy_state is None
+            else flat_array(occupancy_state, np.int8)
+        )
+        mean = flat_array(elevation_mean, np.float64)
+        return self._run(
+            points, hit, origin, mean, flat_array(elevation_count, np.uint32), occ, known
+        )
 
     def _run(self, points, hit, origin, mean, count, occ, known) -> np.ndarray:
         """One :func:`dropoff_pass` on flat arrays of the kernel's types."""
@@ -545,9 +548,7 @@ class DropoffLayer:
         return LayerOutputs(self, self._OUTPUTS)
 
     def _view(self, a: np.ndarray) -> np.ndarray:
-        v = a.reshape(self.grid.shape).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(a, self.grid.shape)
 
     @property
     def ceiling(self) -> np.ndarray:

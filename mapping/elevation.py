@@ -29,6 +29,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from offroad.mapping.arrays import read_only_view
 from offroad.mapping.config import ElevationConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
@@ -270,9 +271,7 @@ class ElevationMap:
         return touched
 
     def _view(self, a: np.ndarray) -> np.ndarray:
-        v = a.reshape(self.grid.shape).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(a, self.grid.shape)
 
     @property
     def mean(self) -> np.ndarray:

@@ -52,6 +52,7 @@ import numpy as np
 from numba import njit
 
 from offroad.mapping import records
+from offroad.mapping.arrays import read_only_view
 from offroad.mapping.blocks import BLOCK
 from offroad.mapping.config import OccupancyConfig, VoxelConfig
 from offroad.mapping.discretize import discretize_scan_3d
@@ -226,9 +227,7 @@ class _LogOddsGrid:
     @property
     def logodds(self) -> np.ndarray:
         """Log-odds per cell, float32, grid-shaped (read-only view; 0 where unknown)."""
-        v = self._logodds.reshape(self._spec.shape).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(self._logodds, self._spec.shape)
 
     def probability(self) -> np.ndarray:
         """Occupancy probability per cell, float32 (0.5 where unknown)."""
@@ -449,9 +448,7 @@ class OccupancyGrid2D(_LogOddsGrid):
     def tracked_state(self) -> np.ndarray:
         """int8 state per cell (-1 unknown, 0 free, 1 occupied) as of the latest
         :meth:`integrate` (read-only view; :meth:`state` computes it afresh)."""
-        v = self._state_for_readers().reshape(self._spec.shape).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(self._state_for_readers(), self._spec.shape)
 
     def outputs(self) -> LayerOutputs:
         """``logodds``, ``observed`` (:attr:`observed_flags`), ``state``
@@ -822,9 +819,7 @@ class VoxelGrid3D(_LogOddsGrid):
     @property
     def class_counts(self) -> np.ndarray:
         """``[nx, ny, nz, num_labels]`` uint8 label counts (read-only view)."""
-        v = self._counts.reshape(self._spec.shape + (self.num_labels,)).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(self._counts, self._spec.shape + (self.num_labels,))
 
     def labels(self) -> np.ndarray:
         """int16 majority label per voxel, -1 where not occupied or never labelled."""

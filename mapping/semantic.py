@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from offroad.mapping.arrays import read_only_view
 from offroad.mapping.label_counts import add_label
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 
@@ -252,16 +253,12 @@ class SemanticGrid2D:
     @property
     def label(self) -> np.ndarray:
         """int16 majority label per cell, -1 where none (read-only view)."""
-        v = self._label.reshape(self.grid.shape).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(self._label, self.grid.shape)
 
     @property
     def counts(self) -> np.ndarray:
         """``[nx, ny, num_labels]`` uint8 counts (read-only view)."""
-        v = self._counts.reshape(self.grid.shape + (self.num_labels,)).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(self._counts, self.grid.shape + (self.num_labels,))
 
     def reset(self) -> None:
         """Forget everything."""

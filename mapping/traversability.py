@@ -53,6 +53,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from offroad.mapping.arrays import flat_array, read_only_view
 from offroad.mapping.config import TraversabilityConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.labels import DEFAULT_COST, DEFAULT_LETHAL, DEFAULT_PASSABLE, as_lut
@@ -436,14 +437,9 @@ def _pend_take(mark, nx, ny, i0, i1, j0, j1, rd, box):
 
 
 def _read_only(a, dtype) -> np.ndarray:
-    """``a`` as a flat, C-contiguous, read-only array of ``dtype`` (a view where it can
-    be): every caller then passes the kernel the same argument types, so it compiles
-    once instead of once per caller's dtypes and flags."""
-    flat = np.ascontiguousarray(a, dtype=dtype).ravel()
-    if flat.flags.writeable:
-        flat = flat.view()
-        flat.flags.writeable = False
-    return flat
+    """``a`` flat, C-contiguous and read-only (see :func:`flat_array`): every caller then
+    passes the kernel the same argument types, so it compiles once."""
+    return flat_array(a, dtype, read_only=True)
 
 
 @register_layer("traversability", section="traversability", config=TraversabilityConfig)
@@ -784,9 +780,7 @@ class TraversabilityMap:
         )
 
     def _view(self, a: np.ndarray) -> np.ndarray:
-        v = a.reshape(self.grid.shape).view()
-        v.flags.writeable = False
-        return v
+        return read_only_view(a, self.grid.shape)
 
     @property
     def slope(self) -> np.ndarray:

@@ -565,12 +565,15 @@ class AStarPlanner(Serialized):
 
     def _search(self, spec, cost, min_cost, max_cost, passable, start, goal) -> PlanResult:
         radius_cells = self.snap_radius / spec.resolution
-        s, why = resolve_endpoint(cost, start, radius_cells, "start")
+        # the goal first, so that an impassable start snaps to a cell connected to it
+        gcell, goal_why = resolve_endpoint(cost, goal, radius_cells, "goal")
+        s, why = resolve_endpoint(
+            cost, start, radius_cells, "start", gcell, corner_cutting=self.corner_cutting
+        )
         if s is None:
             return PlanResult.no_path(why, 0, start, goal)
-        gcell, why = resolve_endpoint(cost, goal, radius_cells, "goal")
         if gcell is None:
-            return PlanResult.no_path(why, 0, s, goal)
+            return PlanResult.no_path(goal_why, 0, s, goal)
         nx, ny = cost.shape
         w = ny + 2
         g = self._buffers(cost.shape)[1]

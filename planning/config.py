@@ -96,6 +96,24 @@ class DriverConfig(_Section):
     stuck_timeout: float = Field(5.0, gt=0.0, description="seconds without progress")
     stuck_min_progress: float = Field(0.25, gt=0.0, description="metres that count as progress")
     stuck_min_rotation: float = Field(0.5, gt=0.0, description="radians that count as progress")
+    progress_window: float = Field(
+        15.0,
+        gt=0.0,
+        description="seconds: the robot must end each such window progress_min_distance from "
+        "where it began it, or it counts as stuck (catches rocking in place, e.g. sliding "
+        "back on a climb, that the stuck_timeout check resets on)",
+    )
+    progress_min_distance: float = Field(1.0, gt=0.0, description="metres")
+    keepout_radius: float = Field(
+        0.5,
+        ge=0.0,
+        description="metres; each stuck event makes a disk this wide on the path ahead "
+        "impassable to the planner for the rest of the episode (where the robot failed to "
+        "pass), so that the replan goes another way; 0 disables",
+    )
+    keepout_ahead: float = Field(
+        0.6, ge=0.0, description="metres along the path from the robot to the disk's centre"
+    )
     max_recoveries: int = Field(3, ge=0)
     backup_speed: float = Field(0.3, ge=0.0, description="m/s")
     backup_duration: float = Field(1.5, ge=0.0, description="seconds")

@@ -14,6 +14,7 @@ repairs only the changed cells.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -82,6 +83,13 @@ class PlanningDriver:
         stuck_timeout: Seconds without progress that count as stuck.
         stuck_min_progress: Translation that counts as progress, m.
         stuck_min_rotation: Rotation that counts as progress, rad.
+        progress_window: The robot must end each window of this many seconds at least
+            ``progress_min_distance`` from where it began it, or it counts as stuck
+            (rocking in place resets the ``stuck_timeout`` check but not this one), s.
+        progress_min_distance: Net translation per progress window, m.
+        keepout_radius: Radius of the disk on the path ahead that each stuck event makes
+            impassable to the planner for the rest of the episode, m (0: none).
+        keepout_ahead: Path distance from the robot to that disk's centre, m.
         max_recoveries: Recoveries before giving up (status ``stuck``).
         backup_speed: Reverse speed during a recovery, m/s.
         backup_duration: Reverse time, s (skipped if the cell behind is impassable).
@@ -102,6 +110,10 @@ class PlanningDriver:
     stuck_timeout: float = 5.0
     stuck_min_progress: float = 0.25
     stuck_min_rotation: float = 0.5
+    progress_window: float = 15.0
+    progress_min_distance: float = 1.0
+    keepout_radius: float = 0.5
+    keepout_ahead: float = 0.6
     max_recoveries: int = 3
     backup_speed: float = 0.3
     backup_duration: float = 1.5
@@ -109,7 +121,7 @@ class PlanningDriver:
     recovery_turn_duration: float = 1.5
 
     def __post_init__(self) -> None:
-        for name in ("replan_rate_hz", "goal_tolerance", "stuck_timeout"):
+        for name in ("replan_rate_hz", "goal_tolerance", "stuck_timeout", "progress_window"):
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0.0):
                 raise ValueError(f"{name} must be > 0, got {val!r}")
@@ -145,6 +157,8 @@ class PlanningDriver:
         self._last_v = 0.0
         self._planner_used = ""
         self._plan_hazard: np.ndarray | None = None
+        self._trail: deque[tuple[float, float, float]] = deque()
+        self._keepout: np.ndarray | None = None  # [nx, ny] bool, cells the robot failed at
 
     @property
     def path_world(self) -> np.ndarray:
@@ -217,6 +231,11 @@ class PlanningDriver:
                     f"hazard has shape {hazard.shape} but the grid has shape {spec.shape}"
                 )
         cost = nav2_to_cost(costmap, self.unknown_cost, self.inscribed_is_lethal)
+        if self._keepout is not None:
+            if self._keepout.shape != cost.shape:
+                self._keepout = None  # a new grid: the old cells mean nothing on it
+            else:
+                cost[self._keepout] = np.inf
         speed = self._last_v if speed is None else float(speed)
 
         if self._gave_up_reason:
@@ -249,6 +268,7 @@ class PlanningDriver:
                     f"{self.max_recoveries} recoveries"
                 )
                 return self._out(0.0, 0.0, DriverStatus.STUCK, self._gave_up_reason)
+            self._keep_out(spec, cost)
             self._start_recovery(spec, cost, pose, t)
             cmd = self._recovery_command(t)
             return self._out(
@@ -357,7 +377,12 @@ class PlanningDriver:
             return
         self._planner_used = result.stats.get("planner", "")
         if not result.found:
-            self._set_no_path(self._drop_reason(spec, cost, pose, goal, hazard) or result.reason)
+            reason = self._drop_reason(spec, cost, pose, goal, hazard) or result.reason
+            if self._keepout is not None:
+                reason += (
+                    f" ({int(self._keepout.sum())} cells kept out where the robot made no progress)"
+                )
+            self._set_no_path(reason)
             return
         self._plan = result
         self._path = self._post_process(spec, cost, result.points_world, pose)
@@ -387,9 +412,23 @@ class PlanningDriver:
 
     # ------------------------------------------------------------ stuck / recovery
     def _is_stuck(self, pose: np.ndarray, t: float) -> bool:
-        if self._anchor is None:
+        """No translation or rotation for ``stuck_timeout``, or too little net translation
+        over the last ``progress_window``."""
+        fresh = self._anchor is None
+        if fresh:
             self._anchor = pose[:3].copy()
             self._anchor_t = t
+            self._trail.clear()
+        trail = self._trail
+        trail.append((t, float(pose[0]), float(pose[1])))
+        while len(trail) > 1 and trail[1][0] <= t - self.progress_window:
+            trail.popleft()
+        t0, x0, y0 = trail[0]
+        if t - t0 >= self.progress_window and (
+            math.hypot(pose[0] - x0, pose[1] - y0) < self.progress_min_distance
+        ):
+            return True
+        if fresh:
             return False
         moved = math.hypot(pose[0] - self._anchor[0], pose[1] - self._anchor[1])
         turned = abs((pose[2] - self._anchor[2] + math.pi) % (2 * math.pi) - math.pi)
@@ -398,6 +437,31 @@ class PlanningDriver:
             self._anchor_t = t
             return False
         return t - self._anchor_t > self.stuck_timeout
+
+    def _keep_out(self, spec: GridSpec, cost: np.ndarray) -> None:
+        """Make the disk ``keepout_ahead`` along the path impassable from now on (the
+        cost of this step included): the replan after the recovery goes another way."""
+        if self.keepout_radius <= 0.0 or len(self._path) == 0:
+            return
+        i = min(self.follower.progress_index, len(self._path) - 1)
+        seg = np.linalg.norm(np.diff(self._path[i:], axis=0), axis=1)
+        along = np.concatenate([[0.0], np.cumsum(seg)])
+        k = min(int(np.searchsorted(along, self.keepout_ahead)), len(along) - 1)
+        centre = self._path[i + k]
+        if self._keepout is None:
+            self._keepout = np.zeros(spec.shape, bool)
+        res, shape = spec.resolution, np.asarray(spec.shape[:2])
+        lo = np.clip(np.floor((centre - self.keepout_radius - spec.lower) / res), 0, shape - 1)
+        hi = np.clip(np.floor((centre + self.keepout_radius - spec.lower) / res), 0, shape - 1)
+        cx, cy = np.meshgrid(
+            np.arange(lo[0], hi[0] + 1, dtype=np.int64),
+            np.arange(lo[1], hi[1] + 1, dtype=np.int64),
+            indexing="ij",
+        )
+        centres = spec.lower + (np.stack([cx, cy], axis=-1) + 0.5) * res
+        inside = np.linalg.norm(centres - centre, axis=-1) <= self.keepout_radius
+        self._keepout[cx[inside], cy[inside]] = True
+        cost[self._keepout] = np.inf
 
     def _start_recovery(self, spec, cost, pose, t) -> None:
         self._recovery_t0 = t

@@ -837,7 +837,12 @@ class DStarLite(Serialized):
         if not np.isfinite(self._cost[goal]):
             return PlanResult.no_path(f"goal cell {goal} is impassable", 0, start, goal)
         s, why = resolve_endpoint(
-            self._cost, start, self.snap_radius / self.spec.resolution, "start"
+            self._cost,
+            start,
+            self.snap_radius / self.spec.resolution,
+            "start",
+            goal,
+            corner_cutting=self.corner_cutting,
         )
         if s is None:
             return PlanResult.no_path(why, 0, start, goal)

@@ -47,9 +47,20 @@ def check_cell(spec_shape: tuple[int, ...], cell, name: str) -> tuple[int, int]:
 
 
 def snap_to_free(
-    cost: np.ndarray, cell: tuple[int, int], radius_cells: float
+    cost: np.ndarray,
+    cell: tuple[int, int],
+    radius_cells: float,
+    toward: tuple[int, int] | None = None,
+    corner_cutting: bool = False,
 ) -> tuple[int, int] | None:
     """Nearest cell with finite cost within ``radius_cells`` (cell-centre distance).
+
+    With ``toward`` (a passable cell, the goal when snapping a start), the nearest cell
+    from which ``toward`` can be reached wins over a nearer one in a pocket cut off from it
+    (a robot whose own cell became impassable snaps to the open side, not into an enclosed
+    unknown cell); if no cell in the radius connects, the nearest one is used. Reachability
+    is the connectivity of the passable cells under the planners' move model: 4-connected
+    without ``corner_cutting`` (a diagonal move needs both side cells), 8-connected with it.
 
     Returns ``cell`` itself if it is passable, ``None`` if no passable cell is near enough.
     Ties go to the lowest ``(ix, iy)`` in C order, so the result is deterministic.
@@ -68,17 +79,36 @@ def snap_to_free(
     d2 = (gx * gx + gy * gy).astype(np.float64)
     d2[~np.isfinite(win)] = np.inf
     d2[d2 > radius_cells * radius_cells] = np.inf
-    k = int(np.argmin(d2))
-    if not np.isfinite(d2.flat[k]):
+    if not np.isfinite(d2).any():
         return None
+    if toward is not None and np.isfinite(cost[toward]):
+        linked = _connected_to(np.isfinite(cost), toward, corner_cutting)[x0:x1, y0:y1]
+        if np.isfinite(d2[linked]).any():
+            d2[~linked] = np.inf
+    k = int(np.argmin(d2))
     kx, ky = np.unravel_index(k, d2.shape)
     return int(x0 + kx), int(y0 + ky)
 
 
+def _connected_to(passable: np.ndarray, cell: tuple[int, int], corner_cutting: bool):
+    """``[nx, ny]`` bool: the passable cells in the connected component of ``cell``."""
+    from scipy import ndimage
+
+    structure = np.ones((3, 3), bool) if corner_cutting else None  # None: 4-connected
+    labels, _ = ndimage.label(passable, structure=structure)
+    return labels == labels[cell]
+
+
 def resolve_endpoint(
-    cost: np.ndarray, cell: tuple[int, int], snap_radius_cells: float, name: str
+    cost: np.ndarray,
+    cell: tuple[int, int],
+    snap_radius_cells: float,
+    name: str,
+    toward: tuple[int, int] | None = None,
+    corner_cutting: bool = False,
 ) -> tuple[tuple[int, int] | None, str]:
-    """Apply the snapping policy to a start or goal cell.
+    """Apply the snapping policy to a start or goal cell (``toward`` and
+    ``corner_cutting``: see :func:`snap_to_free`).
 
     Returns:
         ``(cell, reason)``: the (possibly snapped) cell and ``""``, or ``None`` and the
@@ -86,7 +116,7 @@ def resolve_endpoint(
     """
     if np.isfinite(cost[cell]):
         return cell, ""
-    snapped = snap_to_free(cost, cell, snap_radius_cells)
+    snapped = snap_to_free(cost, cell, snap_radius_cells, toward, corner_cutting)
     if snapped is None:
         if snap_radius_cells > 0:
             return None, (

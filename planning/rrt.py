@@ -267,12 +267,12 @@ class RRTStarPlanner(Serialized):
         start = world_to_cell(spec, start_world, "start")
         goal = world_to_cell(spec, goal_world, "goal")
         radius_cells = self.snap_radius / spec.resolution
-        s, why = resolve_endpoint(cost, start, radius_cells, "start")
+        gcell, goal_why = resolve_endpoint(cost, goal, radius_cells, "goal")
+        s, why = resolve_endpoint(cost, start, radius_cells, "start", gcell)
         if s is None:
             return self._no_path(why, 0, start, goal)
-        gcell, why = resolve_endpoint(cost, goal, radius_cells, "goal")
         if gcell is None:
-            return self._no_path(why, 0, s, goal)
+            return self._no_path(goal_why, 0, s, goal)
         samples = self._rng().random((self.max_iterations, 3))
         res = spec.resolution
         free_cells = float(np.count_nonzero(np.isfinite(cost)))

@@ -181,6 +181,78 @@ def test_stuck_detection_and_recoveries_then_give_up():
     assert all(c.status is DriverStatus.DRIVING and c.v >= 0 for c in before)
 
 
+def test_rocking_in_place_counts_as_stuck_after_the_progress_window():
+    # The robot slides back and forth over 0.6 m every 2 s, as on a climb it cannot make:
+    # each swing passes stuck_min_progress (0.25 m), so only the progress window sees it.
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    costmap = np.zeros(spec.shape, np.uint8)
+    cfg = DriverConfig(progress_window=15.0, progress_min_distance=1.0, keepout_radius=0.0)
+    driver = make_driver(PlanningConfig(driver=cfg))
+    t, first = 0.0, None
+    while t < 30.0 and first is None:
+        x = 2.0 + 0.6 * (round(t / 2.0) % 2)
+        cmd = driver.step(spec, costmap, (x, 5.0, 0.0), (18.0, 5.0), t)
+        if cmd.reason.startswith("recovering"):
+            first = t
+        t = round(t + DT, 6)
+    assert first == pytest.approx(15.0, abs=2 * DT)
+    # with a long window it is never stuck in the same time
+    driver = make_driver(PlanningConfig(driver=cfg.model_copy(update={"progress_window": 60.0})))
+    for k in range(600):
+        t = k * DT
+        x = 2.0 + 0.6 * (round(t / 2.0) % 2)
+        assert driver.step(spec, costmap, (x, 5.0, 0.0), (18.0, 5.0), t).reason == "following path"
+
+
+def _drive_past_an_unmapped_post(keepout_radius: float):
+    """Unicycle runs from (2, 5) to (18, 5) past a post the map does not show: the robot
+    cannot enter x in [6.0, 6.3] with |y - 5| < 0.3 (a spot it slips on, say)."""
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    costmap = np.zeros(spec.shape, np.uint8)
+    cfg = DriverConfig(keepout_radius=keepout_radius)
+    driver = make_driver(PlanningConfig(driver=cfg))
+    pose, t, cmd = np.array([2.0, 5.0, 0.0]), 0.0, None
+    while t < 120.0:
+        cmd = driver.step(spec, costmap, pose, (18.0, 5.0), t)
+        if cmd.status is not DriverStatus.DRIVING:
+            break
+        nxt = unicycle(pose, cmd.v, cmd.omega)
+        if not (6.0 <= nxt[0] <= 6.3 and abs(nxt[1] - 5.0) < 0.3):
+            pose = nxt
+        t = round(t + DT, 6)
+    return driver, cmd
+
+
+def test_a_stuck_event_keeps_the_planner_out_of_the_spot_ahead():
+    driver, cmd = _drive_past_an_unmapped_post(keepout_radius=0.5)
+    assert cmd.status is DriverStatus.REACHED, cmd.reason
+    assert 1 <= cmd.recoveries <= 3
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    kept = np.argwhere(driver._keepout)
+    assert len(kept)
+    centre = spec.lower + (kept.mean(axis=0) + 0.5) * 0.2
+    assert 6.0 < centre[0] < 7.5 and abs(centre[1] - 5.0) < 0.6  # on the path, just ahead
+    # without the keep-out the replans take the same straight line and it gives up
+    _, cmd = _drive_past_an_unmapped_post(keepout_radius=0.0)
+    assert cmd.status is DriverStatus.STUCK
+
+
+def test_kept_out_cells_block_every_later_plan_and_reset_forgets_them():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    costmap = np.zeros(spec.shape, np.uint8)
+    driver = make_driver()
+    driver.step(spec, costmap, (2.0, 5.0, 0.0), (18.0, 5.0), 0.0)
+    driver._keep_out(spec, np.zeros(spec.shape))
+    wall = driver._keepout.copy()
+    assert wall.any()
+    for t in (1.0, 2.0, 3.0):  # periodic replans
+        cmd = driver.step(spec, costmap, (2.0, 5.0, 0.0), (18.0, 5.0), t)
+        ix, ok = spec.world_to_index(cmd.path_world)
+        assert np.all(ok) and not wall[ix[:, 0], ix[:, 1]].any()
+    driver.reset()
+    assert driver._keepout is None
+
+
 def test_reset_forgets_the_last_episode():
     """After reset() a driver commands what a fresh one does: nothing of the previous
     episode (path, turn rate, recovery) carries over."""

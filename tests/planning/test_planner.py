@@ -99,3 +99,23 @@ def test_dstar_lite_repairs_a_cost_change_to_the_fresh_astar_cost():
     assert planner.plan(spec, blocked, (3.0, 2.5), (13.0, 4.0)).stats["planner"] == "dstar_lite"
     shifted = GridSpec((0.25, 0.0), 0.25, (60, 60))
     assert planner.plan(shifted, blocked, (3.0, 2.5), (13.0, 4.0)).stats["planner"] == "astar"
+
+
+@pytest.mark.parametrize("kind", sorted(PLANNERS))
+def test_an_impassable_start_snaps_to_the_side_the_goal_is_on(kind):
+    # The robot's cell (10, 10) is impassable. The nearest passable cell, (9, 10), is in a
+    # one-cell pocket walled off from the goal; (12, 10), farther, is on the open side.
+    cost = np.zeros((30, 21))
+    cost[7:12, 8:13] = np.inf
+    cost[9, 10] = 0.0  # the pocket
+    spec = GridSpec((0.0, 0.0), 0.25, cost.shape)
+    start, goal = spec.index_to_world((10, 10)), spec.index_to_world((27, 10))
+    config = GridPlannerConfig(kind=kind, snap_radius=0.6)
+    res = make_planner(config).plan(spec, cost, start, goal)
+    assert res.found, res.reason
+    assert tuple(res.cells[0]) == (12, 10)
+    # with no cell in the radius connected to the goal, the nearest one is still used
+    cost[12:14, 7:14] = np.inf
+    cost[7:14, 13] = np.inf
+    res = make_planner(config).plan(spec, cost, start, goal)
+    assert not res.found and res.start_cell == (9, 10)

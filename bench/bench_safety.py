@@ -1,7 +1,7 @@
 """Safety at drop-offs: the A* driver with and without the drop-off layer, side by side.
 
 Run: ``python bench/bench_safety.py [--episodes N] [--seed S] [--backend ray|serial]
-[--skip-episodes] [--skip-speed]`` (prints Markdown). "Without" is the mapper with its
+[--skip-episodes] [--skip-speed] [--out DIR]`` (prints Markdown). "Without" is the mapper with its
 ``dropoff`` section disabled (``{"dropoff": {"enabled": false}}``): traversability and the
 driver then behave as before the layer existed (unseen cells behind an edge are cheap
 unknown ground). Four parts, each measured in this run:
@@ -65,7 +65,7 @@ def bench_scenarios() -> list[str]:
     return rows
 
 
-def bench_episodes(n: int, seed: int, backend: str) -> list[str]:
+def bench_episodes(n: int, seed: int, backend: str, out: str | None = None) -> list[str]:
     conditions = {"without": {"mapper_config": WITHOUT}, "with": {}}
     specs = {
         label: [RunSpec(seed=seed + k, driver="astar", mode="online", env=env) for k in range(n)]
@@ -73,9 +73,11 @@ def bench_episodes(n: int, seed: int, backend: str) -> list[str]:
     }
     # compile the kernels once, so that no worker pays the first run's compile
     run_sweep(specs["with"][:1], tempfile.mkdtemp(), backend="serial")
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as scratch:
         t = time.perf_counter()
-        rows = run_sweep(specs["without"] + specs["with"], out, backend=backend, timeout_s=1800)
+        rows = run_sweep(
+            specs["without"] + specs["with"], out or scratch, backend=backend, timeout_s=1800
+        )
         wall = time.perf_counter() - t
     by_label = {"without": rows[:n], "with": rows[n:]}
     lines = [
@@ -112,6 +114,13 @@ def bench_episodes(n: int, seed: int, backend: str) -> list[str]:
             "Episodes that ended differently (seed: without -> with): "
             + ", ".join(f"{s}: {x} -> {y}" for s, x, y in lost),
         ]
+    for label, rs in by_label.items():
+        failed = [
+            f"{r['spec']['seed']} ({r['metrics'].get('end_cause', r['status'])})"
+            for r in rs
+            if not r["metrics"].get("success")
+        ]
+        lines += ["", f"Not reached {label} the layer: {', '.join(failed) or 'none'}"]
     return lines
 
 
@@ -184,6 +193,7 @@ def main() -> None:
     parser.add_argument("--skip-scenarios", action="store_true")
     parser.add_argument("--skip-episodes", action="store_true")
     parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--out", help="keep the episode sweep here (results.jsonl; resumable)")
     args = parser.parse_args()
     parts = []
     if not args.skip_scenarios:
@@ -192,7 +202,7 @@ def main() -> None:
         parts.append(bench_mapper_speed(args.scans))
         parts.append(bench_env_speed(args.steps, args.rounds))
     if not args.skip_episodes:
-        parts.append(bench_episodes(args.episodes, args.seed, args.backend))
+        parts.append(bench_episodes(args.episodes, args.seed, args.backend, args.out))
     for rows in parts:
         print("\n".join(rows) + "\n", flush=True)
 

@@ -34,15 +34,39 @@ def _env_kwargs(args: argparse.Namespace) -> dict:
     return kw
 
 
+def _record_options(args: argparse.Namespace, episodes: int):
+    """The ``--record`` target as :class:`~offroad.envs.recording.RecordOptions`, or None:
+    ``--record`` alone records into ``--out``, ``--record FILE.mcap`` one episode."""
+    target = getattr(args, "record", None)
+    if target is None:
+        return None
+    from offroad.envs.recording import RecordOptions, check_ros_extra
+
+    check_ros_extra()  # a missing extra fails before any run
+    if target == "":
+        return RecordOptions(args.out, args.record_map_hz)
+    if not target.endswith(".mcap"):
+        raise ValueError(f"--record {target}: a file to record into must end in .mcap")
+    if episodes != 1:
+        raise ValueError(
+            f"--record {target} names one file, but {episodes} episodes run; give --record "
+            "alone to write one file per episode into --out"
+        )
+    return RecordOptions(target, args.record_map_hz)
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from offroad.envs.demo import run_demo
 
+    record = _record_options(args, 1)
     run_demo(
         seed=args.seed,
         out=args.out,
         max_steps=args.max_steps,
         env_kwargs=_env_kwargs(args),
         third_person=not args.no_render,
+        record=None if record is None else record.path,
+        map_rate_hz=args.record_map_hz,
     )
     return 0
 
@@ -110,6 +134,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         num_cpus=args.jobs,
         address=args.address,
         progress=True,
+        record=_record_options(args, args.episodes),
     )
     failed = [r for r in rows if r["status"] != "ok"]
     if failed:
@@ -205,9 +230,22 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         from offroad.envs.scenario import run_scenario
 
         sc = load_scenario(args.name)
+        picked = _picked_runs(sc, args.driver)
+        ros = _record_options(args, len(picked))
         traces = [
-            run_scenario(sc, i, out=args.out, record=True) for i in _picked_runs(sc, args.driver)
+            run_scenario(
+                sc,
+                i,
+                out=args.out,
+                record=True,
+                ros_record=None if ros is None else ros.path,
+                map_rate_hz=args.record_map_hz,
+            )
+            for i in picked
         ]
+        for t in traces:
+            if "recording" in t:
+                print(f"wrote {t['recording']}")
     else:
         from offroad.envs.experiments import run_sweep
 
@@ -278,6 +316,19 @@ _count = _int_at_least(1)
 _seed = _int_at_least(0)
 
 
+def _positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     fmt = _HelpFormatter
     parser = argparse.ArgumentParser(prog="offroad", description=DESCRIPTION, formatter_class=fmt)
@@ -335,6 +386,24 @@ def build_parser() -> argparse.ArgumentParser:
             help="Ray cluster address (default: RAY_ADDRESS, else a local Ray on this machine)",
         )
 
+    def record_args(p, named: str) -> None:
+        p.add_argument(
+            "--record",
+            nargs="?",
+            const="",
+            metavar="FILE.mcap",
+            help=f"also write each episode as a ROS 2 bag (MCAP: /points, /tf, /odom, /map, "
+            f"/costmap, /plan, /goal_pose, /cmd_vel), {named} in --out; FILE.mcap names the "
+            "file where one episode runs",
+        )
+        p.add_argument(
+            "--record-map-hz",
+            type=_positive_float,
+            default=1.0,
+            metavar="HZ",
+            help="rate of the recorded /map and /costmap",
+        )
+
     snap = command("snapshot", "build a world, scan once, write images and the scan")
     world_args(snap, "out/snapshot", "world seed")
     snap.add_argument("--no-render", action="store_true", help="skip the MuJoCo render")
@@ -344,6 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     env_args(demo, "out/demo")
     demo.add_argument("--max-steps", type=_count, default=1500, help="step budget (0.1 s each)")
     demo.add_argument("--no-render", action="store_true", help="skip the third-person view")
+    record_args(demo, "SEED.mcap")
     demo.set_defaults(func=_cmd_demo)
 
     run = command("run", "run a driver for N episodes, write a metrics table (MD and CSV)")
@@ -352,6 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--episodes", type=_count, default=5, help="number of episodes")
     runner_args(run, default_backend="serial")
     run.add_argument("--jobs", type=_count, default=None, help="CPUs of a local Ray (ray backend)")
+    record_args(run, "SEED.mcap")
     run.set_defaults(func=_cmd_run)
 
     sw = command("sweep", "run a sweep file (scenarios x seeds x drivers x modes) on Ray")
@@ -397,6 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sc.add_argument("--out", default="out/scenarios", help="output folder (GIF, JSON, table)")
     sc.add_argument("--jobs", type=_count, default=1, help="parallel processes")
+    record_args(sc, "NAME-DRIVER.mcap (scenario run)")
     sc.set_defaults(func=_cmd_scenario)
     return parser
 

@@ -9,6 +9,7 @@ Writes into the output folder:
 | ``traversability.png`` | final traversability (green to orange cost, red lethal, black unknown) |
 | ``semantic_bev.png`` | final majority label per cell, in the class colours |
 | ``metrics.json`` | success, end cause, SPL, time, path length, collisions, driver status |
+| ``SEED.mcap`` | with ``record``: the episode as a ROS 2 bag (:mod:`offroad.envs.recording`) |
 """
 
 from __future__ import annotations
@@ -60,9 +61,16 @@ def run_demo(
     frame_every: int = 5,
     env_kwargs: dict | None = None,
     third_person: bool = True,
+    record: str | Path | None = None,
+    map_rate_hz: float = 1.0,
     log: Callable[[str], None] = print,
 ) -> dict:
-    """Run the demo episode; returns the metrics written to ``metrics.json``."""
+    """Run the demo episode; returns the metrics written to ``metrics.json``.
+
+    ``record``: also write the episode as a ROS 2 MCAP file (see
+    :mod:`offroad.envs.recording`): a ``.mcap`` file name, or a folder (``SEED.mcap``
+    there); ``map_rate_hz`` is the rate of its map topics.
+    """
     import imageio.v3 as iio
 
     from offroad.envs.drivers import PlannerDriver
@@ -74,7 +82,12 @@ def run_demo(
     env = OffRoadNavEnv(
         render_mode="rgb_array", render_third_person=third_person, **(env_kwargs or {})
     )
-    obs, info = env.reset(seed=seed)
+    stepper = env
+    if record is not None:
+        from offroad.envs.recording import RecordRos2
+
+        stepper = RecordRos2(env, record, map_rate_hz=map_rate_hz)
+    obs, info = stepper.reset(seed=seed)
     driver = PlannerDriver(env)
     shortest = env.shortest_path_length()
     log(
@@ -87,7 +100,7 @@ def run_demo(
     tally = EpisodeTally(info)
     t1 = time.perf_counter()
     for step in range(1, max_steps + 1):
-        obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
+        obs, _, terminated, truncated, info = stepper.step(driver.act(obs, info))
         ended = tally.step(terminated, truncated, info, driver.status)
         if step % frame_every == 0:
             frames.append(env.render())
@@ -127,7 +140,9 @@ def run_demo(
     written = [atomic_write_bytes(out / "episode.gif", buf.getvalue())]
     written += _map_pngs(env, out)
     written.append(atomic_write_bytes(out / "metrics.json", json.dumps(metrics, indent=2).encode()))
-    env.close()
+    stepper.close()
+    if stepper is not env:
+        written += stepper.written
     log(
         f"{'reached the goal' if success else f'did not reach the goal ({tally.cause})'} in "
         f"{metrics['time_s']:.1f} s simulated ({wall:.1f} s wall); path {length:.1f} m, "

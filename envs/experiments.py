@@ -30,12 +30,15 @@ import time
 import traceback
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from offroad.mapping.config_base import Section, load_yaml
+
+if TYPE_CHECKING:
+    from offroad.envs.recording import RecordOptions
 
 #: Most runs in one sweep file.
 MAX_RUNS = 100_000
@@ -223,14 +226,19 @@ def code_version() -> str:
 
 
 # ---------------------------------------------------------------------- one run
-def execute(spec: RunSpec) -> dict:
-    """Run one spec in this process; its metrics (JSON-safe) and end cause."""
+def execute(spec: RunSpec, record: RecordOptions | None = None) -> dict:
+    """Run one spec in this process; its metrics (JSON-safe) and end cause.
+
+    ``record``: also write the run as a ROS 2 recording (:mod:`offroad.envs.recording`)
+    into its folder (``SEED.mcap`` for an episode, ``NAME-DRIVER.mcap`` for a scenario
+    run) or, for one run, its ``.mcap`` file.
+    """
     if spec.kind == "scenario":
-        return _execute_scenario(spec)
-    return _execute_episode(spec)
+        return _execute_scenario(spec, record)
+    return _execute_episode(spec, record)
 
 
-def _execute_episode(spec: RunSpec) -> dict:
+def _execute_episode(spec: RunSpec, record: RecordOptions | None = None) -> dict:
     import gymnasium as gym
 
     from offroad import envs
@@ -244,6 +252,8 @@ def _execute_episode(spec: RunSpec) -> dict:
     if spec.world:
         kwargs["world_config"] = WorldConfig.model_validate(spec.world)
     env = gym.make(envs.ENV_ID, observation_mode=spec.mode, **kwargs)
+    if record is not None:
+        env = record.wrap(env)
     try:
         driver = make_driver_by_name(spec.driver, env, seed=spec.seed)
         at_end = (
@@ -257,11 +267,16 @@ def _execute_episode(spec: RunSpec) -> dict:
     return {k: _plain(v) for k, v in row.items() if k not in ("episode",)}
 
 
-def _execute_scenario(spec: RunSpec) -> dict:
+def _execute_scenario(spec: RunSpec, record: RecordOptions | None = None) -> dict:
     from offroad.envs.scenario import run_scenario
 
-    trace = run_scenario(spec.scenario, spec.run)
-    skip = ("poses", "scenario", "driver")
+    trace = run_scenario(
+        spec.scenario,
+        spec.run,
+        ros_record=None if record is None else record.path,
+        map_rate_hz=1.0 if record is None else record.map_rate_hz,
+    )
+    skip = ("poses", "scenario", "driver", "recording")
     row = {k: _plain(v) for k, v in trace.items() if k not in skip}
     row["success"] = bool(trace["status"] == "reached")
     return row
@@ -312,11 +327,11 @@ def _plain(v):
     return v if isinstance(v, (int, str, type(None), list, dict)) else str(v)
 
 
-def _run_row(spec: RunSpec) -> dict:
+def _run_row(spec: RunSpec, record: RecordOptions | None = None) -> dict:
     """The result row of one run: never raises (an error is a row)."""
     t = time.perf_counter()
     try:
-        metrics = execute(spec)
+        metrics = execute(spec, record)
         status, error, tb = "ok", None, None
     except Exception as exc:  # a run that raises is recorded, the sweep goes on
         metrics, status = {}, "error"
@@ -421,9 +436,11 @@ def _keep_local_ray_on_loopback() -> None:
         ray_constants.ENABLE_RAY_CLUSTER = False
 
 
-def _run_serial(specs: list[RunSpec], emit: Callable[[RunSpec, dict], None]) -> None:
+def _run_serial(
+    specs: list[RunSpec], emit: Callable[[RunSpec, dict], None], record: RecordOptions | None
+) -> None:
     for spec in specs:
-        emit(spec, _run_row(spec))
+        emit(spec, _run_row(spec, record))
 
 
 def _run_ray(
@@ -432,6 +449,7 @@ def _run_ray(
     timeout_s: float,
     address: str | None,
     num_cpus: int | None,
+    record: RecordOptions | None,
 ) -> None:
     ray = init_ray(address, num_cpus)
     from ray.exceptions import GetTimeoutError, RayError, TaskCancelledError
@@ -443,7 +461,7 @@ def _run_ray(
     while queue or running:
         while queue and len(running) < slots:  # submit as slots free: the clock is fair
             spec = queue.pop(0)
-            running[remote.remote(spec)] = (spec, time.monotonic())
+            running[remote.remote(spec, record)] = (spec, time.monotonic())
         ready, _ = ray.wait(list(running), num_returns=1, timeout=0.2)
         for ref in ready:
             spec, t0 = running.pop(ref)
@@ -482,6 +500,7 @@ def run_sweep(
     address: str | None = None,
     num_cpus: int | None = None,
     progress: bool = False,
+    record: RecordOptions | None = None,
     say: Callable[[str], None] = print,
 ) -> list[dict]:
     """Run every spec not yet in ``OUT/results.jsonl``; every row of the sweep.
@@ -494,6 +513,8 @@ def run_sweep(
         address: Ray cluster address (default: ``RAY_ADDRESS``, else a local Ray).
         num_cpus: CPUs of a local Ray (default: the machine's cores).
         progress: Show a progress bar of finished runs, failures apart.
+        record: Record each run as a ROS 2 bag (see :func:`execute`; on a cluster, into a
+            folder every node can write to).
         say: Where one-line notices go.
 
     Returns:
@@ -531,9 +552,9 @@ def run_sweep(
 
     if todo:
         if backend == "ray":
-            _run_ray(todo, emit, timeout_s, address, num_cpus)
+            _run_ray(todo, emit, timeout_s, address, num_cpus, record)
         else:
-            _run_serial(todo, emit)
+            _run_serial(todo, emit, record)
     bar.close()
     by_key = {r["key"]: r for r in store.rows()}
     return [by_key[s.key()] for s in specs if s.key() in by_key]

@@ -312,10 +312,15 @@ def run_scenario(
     out: str | Path | None = None,
     record: bool = False,
     frame_every: int = 5,
+    ros_record: str | Path | None = None,
+    map_rate_hz: float = 1.0,
 ) -> dict:
     """Run one of the scenario's runs closed-loop; returns its trace and verdict.
 
     With ``out``, writes ``NAME-DRIVER.gif`` (if ``record``) and ``NAME-DRIVER.json``.
+    With ``ros_record``, writes the run as a ROS 2 MCAP file
+    (:mod:`offroad.envs.recording`): a ``.mcap`` file name, or a folder
+    (``NAME-DRIVER.mcap`` there).
     """
     import json
 
@@ -335,7 +340,13 @@ def run_scenario(
         mapper_config=run.mapper or None,
         render_mode="rgb_array" if record else None,
     )
-    obs, info = env.reset(seed=cfg.seed, options={"world_config": cfg})
+    stepper = env
+    if ros_record is not None:
+        from offroad.envs.recording import RecordRos2
+
+        stem = f"{scenario.name}-{run.driver.name}"
+        stepper = RecordRos2(env, ros_record, name=lambda _: stem, map_rate_hz=map_rate_hz)
+    obs, info = stepper.reset(seed=cfg.seed, options={"world_config": cfg})
     check_buildable(scenario, env.world, env.ground_truth_maps())
     if run.driver.kind == "random":
         driver = RandomDriver(seed=cfg.seed)
@@ -352,7 +363,7 @@ def run_scenario(
     success_time = no_path_time = None
     status = reason = ""
     for k in range(1, steps + 1):
-        obs, _, terminated, truncated, info = env.step(driver.act(obs, info))
+        obs, _, terminated, truncated, info = stepper.step(driver.act(obs, info))
         status = str(getattr(driver, "status", "") or "")
         reason = driver.last.reason if getattr(driver, "last", None) else ""
         ended = tally.step(terminated, truncated, info, status)
@@ -404,7 +415,9 @@ def run_scenario(
         summary = {k: v for k, v in trace.items() if k != "poses"}
         summary["path_world"] = trace["poses"].round(3).tolist()
         atomic_write_bytes(json_path, json.dumps(summary, indent=2).encode())
-    env.close()
+    stepper.close()
+    if stepper is not env:
+        trace["recording"] = str(stepper.written[-1])
     return trace
 
 

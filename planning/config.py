@@ -109,7 +109,8 @@ class DriverConfig(_Section):
         ge=0.0,
         description="metres; each stuck event makes a disk this wide on the path ahead "
         "impassable to the planner for the rest of the episode (where the robot failed to "
-        "pass), so that the replan goes another way; 0 disables",
+        "pass), so that the replan goes another way (forgotten if they block every "
+        "route); 0 disables",
     )
     keepout_ahead: float = Field(
         0.6, ge=0.0, description="metres along the path from the robot to the disk's centre"

@@ -88,7 +88,8 @@ class PlanningDriver:
             (rocking in place resets the ``stuck_timeout`` check but not this one), s.
         progress_min_distance: Net translation per progress window, m.
         keepout_radius: Radius of the disk on the path ahead that each stuck event makes
-            impassable to the planner for the rest of the episode, m (0: none).
+            impassable to the planner for the rest of the episode, m (0: none). Kept-out
+            disks that block every route are forgotten.
         keepout_ahead: Path distance from the robot to that disk's centre, m.
         max_recoveries: Recoveries before giving up (status ``stuck``).
         backup_speed: Reverse speed during a recovery, m/s.
@@ -230,11 +231,12 @@ class PlanningDriver:
                 raise ValueError(
                     f"hazard has shape {hazard.shape} but the grid has shape {spec.shape}"
                 )
-        cost = nav2_to_cost(costmap, self.unknown_cost, self.inscribed_is_lethal)
+        cost = map_cost = nav2_to_cost(costmap, self.unknown_cost, self.inscribed_is_lethal)
         if self._keepout is not None:
             if self._keepout.shape != cost.shape:
                 self._keepout = None  # a new grid: the old cells mean nothing on it
             else:
+                cost = map_cost.copy()
                 cost[self._keepout] = np.inf
         speed = self._last_v if speed is None else float(speed)
 
@@ -283,6 +285,11 @@ class PlanningDriver:
         if self._needs_replan(spec, cost, t) or (ahead is not None and ahead[1]):
             replanned = True
             self._replan(spec, cost, pose, goal_t, t, hazard)
+            if self._keepout is not None and not (self._plan and self._plan.found):
+                # the kept-out spots block every route: forget them rather than give up
+                self._keepout = None
+                cost = map_cost
+                self._replan(spec, cost, pose, goal_t, t, hazard)
             ahead = self._hazard_ahead(spec, hazard)
         if self._plan is None or not self._plan.found:
             self._anchor = None
@@ -377,12 +384,7 @@ class PlanningDriver:
             return
         self._planner_used = result.stats.get("planner", "")
         if not result.found:
-            reason = self._drop_reason(spec, cost, pose, goal, hazard) or result.reason
-            if self._keepout is not None:
-                reason += (
-                    f" ({int(self._keepout.sum())} cells kept out where the robot made no progress)"
-                )
-            self._set_no_path(reason)
+            self._set_no_path(self._drop_reason(spec, cost, pose, goal, hazard) or result.reason)
             return
         self._plan = result
         self._path = self._post_process(spec, cost, result.points_world, pose)

@@ -253,6 +253,23 @@ def test_kept_out_cells_block_every_later_plan_and_reset_forgets_them():
     assert driver._keepout is None
 
 
+def test_kept_out_spots_that_block_every_route_are_forgotten():
+    spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
+    obstacles = np.zeros(spec.shape, bool)
+    obstacles[45:55, :] = True
+    obstacles[45:55, 22:28] = False  # the one gap, at y = 5 m
+    costmap = inflate(obstacles, 0.2)
+    driver = make_driver()
+    first = driver.step(spec, costmap, (2.0, 5.0, 0.0), (18.0, 5.0), 0.0)
+    assert first.status is DriverStatus.DRIVING
+    driver._keepout = np.zeros(spec.shape, bool)
+    driver._keepout[45:55, 20:30] = True  # as if the robot had failed in the gap
+    cmd = driver.step(spec, costmap, (2.0, 5.0, 0.0), (18.0, 5.0), 1.0)
+    assert cmd.status is DriverStatus.DRIVING and driver._keepout is None
+    ix, ok = spec.world_to_index(cmd.path_world)
+    assert np.all(ok) and np.all(costmap[ix[:, 0], ix[:, 1]] < 253)
+
+
 def test_reset_forgets_the_last_episode():
     """After reset() a driver commands what a fresh one does: nothing of the previous
     episode (path, turn rate, recovery) carries over."""

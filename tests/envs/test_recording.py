@@ -224,3 +224,23 @@ def test_scenario_run_records_name_driver_mcap(tmp_path, capsys):
     topics, _ = read_back(path)
     assert len(topics["/points"]) == len(topics["/odom"]) >= 10
     assert not list(tmp_path.glob("*.part"))
+
+
+def test_run_records_one_file_per_episode_named_by_seed(tmp_path):
+    import yaml
+
+    from offroad.envs.presets import SMALL_WORLD
+
+    cfg = tmp_path / "world.yaml"
+    cfg.write_text(yaml.safe_dump(SMALL_WORLD.model_dump(mode="json")))
+    out = tmp_path / "out"
+    argv = ["run", "--episodes", "2", "--seed", "3", "--config", str(cfg)]
+    argv += ["--goal-distance", "4", "6", "--out", str(out), "--record", "--record-map-hz", "5"]
+    assert cli.main(argv) == 0
+    assert sorted(p.name for p in out.glob("*.mcap")) == ["3.mcap", "4.mcap"]
+    for seed in (3, 4):
+        topics, meta = read_back(out / f"{seed}.mcap")
+        assert meta["offroad.episode"]["seed"] == str(seed)
+        n = len(topics["/odom"])
+        assert len(topics["/points"]) == n and len(topics["/cmd_vel"]) == n - 1
+        assert len(topics["/map"]) == 1 + (n - 1) // 2  # 5 Hz at 0.1 s steps

@@ -247,6 +247,15 @@ class McapEpisodeWriter:
         """A message object of ``msgtype`` (``"sensor_msgs/msg/PointCloud2"``)."""
         return self.types.types[msgtype](**fields)
 
+    def xyz(self, msgtype: str, v) -> Any:
+        """A ``geometry_msgs`` ``Point`` or ``Vector3`` from ``v[:3]``."""
+        return self.msg(msgtype, x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    def quaternion(self, wxyz) -> Any:
+        """A ``geometry_msgs/Quaternion`` (xyzw fields) from a wxyz quaternion."""
+        w, x, y, z = (float(c) for c in wxyz)
+        return self.msg("geometry_msgs/msg/Quaternion", x=x, y=y, z=z, w=w)
+
     def write(self, topic: str, message: Any, stamp_ns: int) -> None:
         """Serialise ``message`` (CDR) and append it to ``topic`` at ``stamp_ns``."""
         msgtype = TOPICS[topic]
@@ -403,36 +412,16 @@ class RecordRos2(gym.Wrapper):
 
     def _pose_msg(self, position, wxyz):
         w = self._writer
-        p = w.msg(
-            "geometry_msgs/msg/Point",
-            x=float(position[0]),
-            y=float(position[1]),
-            z=float(position[2]),
+        return w.msg(
+            "geometry_msgs/msg/Pose",
+            position=w.xyz("geometry_msgs/msg/Point", position),
+            orientation=w.quaternion(wxyz),
         )
-        q = w.msg(
-            "geometry_msgs/msg/Quaternion",
-            x=float(wxyz[1]),
-            y=float(wxyz[2]),
-            z=float(wxyz[3]),
-            w=float(wxyz[0]),
-        )
-        return w.msg("geometry_msgs/msg/Pose", position=p, orientation=q)
 
     def _transform(self, stamp_ns, parent, child, translation, wxyz):
         w = self._writer
-        t = w.msg(
-            "geometry_msgs/msg/Vector3",
-            x=float(translation[0]),
-            y=float(translation[1]),
-            z=float(translation[2]),
-        )
-        q = w.msg(
-            "geometry_msgs/msg/Quaternion",
-            x=float(wxyz[1]),
-            y=float(wxyz[2]),
-            z=float(wxyz[3]),
-            w=float(wxyz[0]),
-        )
+        t = w.xyz("geometry_msgs/msg/Vector3", translation)
+        q = w.quaternion(wxyz)
         return w.msg(
             "geometry_msgs/msg/TransformStamped",
             header=self._header(stamp_ns, parent),
@@ -467,11 +456,10 @@ class RecordRos2(gym.Wrapper):
         a = np.clip(np.asarray(action, float).ravel(), -1.0, 1.0)
         robot = base.world.robot
         v, omega = float(a[0]) * robot.max_speed, float(a[1]) * robot.max_yaw_rate
-        zero = {"x": 0.0, "y": 0.0, "z": 0.0}
         msg = w.msg(
             "geometry_msgs/msg/Twist",
-            linear=w.msg("geometry_msgs/msg/Vector3", **{**zero, "x": v}),
-            angular=w.msg("geometry_msgs/msg/Vector3", **{**zero, "z": omega}),
+            linear=w.xyz("geometry_msgs/msg/Vector3", (v, 0.0, 0.0)),
+            angular=w.xyz("geometry_msgs/msg/Vector3", (0.0, 0.0, omega)),
         )
         w.write("/cmd_vel", msg, _ns(t))
 
@@ -497,9 +485,6 @@ class RecordRos2(gym.Wrapper):
 
     def _write_odom(self, state, ns: int) -> None:
         w = self._writer
-        vec = lambda v: w.msg(  # noqa: E731
-            "geometry_msgs/msg/Vector3", x=float(v[0]), y=float(v[1]), z=float(v[2])
-        )
         zeros36 = np.zeros(36, np.float64)
         msg = w.msg(
             "nav_msgs/msg/Odometry",
@@ -514,8 +499,8 @@ class RecordRos2(gym.Wrapper):
                 "geometry_msgs/msg/TwistWithCovariance",
                 twist=w.msg(
                     "geometry_msgs/msg/Twist",
-                    linear=vec(state.linear_velocity),
-                    angular=vec(state.angular_velocity),
+                    linear=w.xyz("geometry_msgs/msg/Vector3", state.linear_velocity),
+                    angular=w.xyz("geometry_msgs/msg/Vector3", state.angular_velocity),
                 ),
                 covariance=zeros36.copy(),
             ),

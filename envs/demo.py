@@ -22,35 +22,55 @@ from pathlib import Path
 
 import numpy as np
 
-from offroad.envs.images import colorize_labels, raster_to_image, save_png
+from offroad.envs.images import colorize_labels
 from offroad.envs.outcome import EpisodeTally, row_status
 from offroad.envs.render import cost_colors
 from offroad.mapping.atomic import atomic_write_bytes
 
 
-def _map_pngs(env, out: Path) -> list[Path]:
+def _map_pngs(env, out: Path, overlay) -> list[Path]:
+    """The final maps as figures: title, legend, metre scale, robot, paths and goal."""
+    from offroad.envs.figures import (
+        OCCUPANCY_LEGEND,
+        TRAVERSABILITY_LEGEND,
+        class_legend,
+        map_figure,
+    )
+    from offroad.sim.semantics import color_lut
+
     maps = env.maps
+    grid = maps.grid
     prob = maps.occupancy()
     known = maps.known()
     occ = np.where(known, 255 - np.rint(prob * 255), 128).astype(np.uint8)
     cost, lethal, unknown = maps.traversability()
-    paths = [
-        save_png(out / "occupancy.png", raster_to_image(np.stack([occ] * 3, axis=-1))),
-        save_png(
-            out / "traversability.png", raster_to_image(cost_colors(cost, lethal, unknown, known))
-        ),
-    ]
-    from offroad.sim.semantics import color_lut
-
     if hasattr(maps, "mapper") and maps.mapper.semantics2d is not None:
         labels = np.asarray(maps.mapper.semantics2d.label)
     else:
         labels = maps.labels
     labels = np.where(labels < 0, 0, labels).astype(np.int64)
-    paths.append(
-        save_png(out / "semantic_bev.png", raster_to_image(colorize_labels(labels, color_lut())))
-    )
-    return paths
+    where = "online map" if not maps.privileged else "ground truth"
+    figures = {
+        "occupancy.png": (
+            np.stack([occ] * 3, axis=-1),
+            f"Occupancy probability ({where}, final)",
+            OCCUPANCY_LEGEND,
+        ),
+        "traversability.png": (
+            cost_colors(cost, lethal, unknown, known),
+            f"Traversability cost ({where}, final)",
+            TRAVERSABILITY_LEGEND,
+        ),
+        "semantic_bev.png": (
+            colorize_labels(labels, color_lut()),
+            f"Semantic classes, majority per cell ({where}, final)",
+            class_legend(),
+        ),
+    }
+    return [
+        atomic_write_bytes(out / name, map_figure(image, grid, title, legend, overlay))
+        for name, (image, title, legend) in figures.items()
+    ]
 
 
 def run_demo(
@@ -96,14 +116,22 @@ def run_demo(
         f"{info['goal'][1]:.1f}), {info['distance_to_goal']:.1f} m away "
         f"(ground-truth path {shortest:.1f} m)"
     )
-    frames = [env.render()]
+    from offroad.envs.figures import cost_legend, legend_strip, with_strip
+
+    first = env.render()
+    strip = legend_strip(
+        first.shape[1],
+        cost_legend(),
+        "costmap: robot yellow, plan blue, driven path white, goal ring",
+    )
+    frames = [with_strip(first, strip)]
     tally = EpisodeTally(info)
     t1 = time.perf_counter()
     for step in range(1, max_steps + 1):
         obs, _, terminated, truncated, info = stepper.step(driver.act(obs, info))
         ended = tally.step(terminated, truncated, info, driver.status)
         if step % frame_every == 0:
-            frames.append(env.render())
+            frames.append(with_strip(env.render(), strip))
         if step % 100 == 0:
             log(
                 f"t={info['time']:6.1f} s  distance to goal {info['distance_to_goal']:5.1f} m  "
@@ -112,7 +140,7 @@ def run_demo(
         if ended:
             break
     tally.out_of_steps()
-    frames.append(env.render())
+    frames.append(with_strip(env.render(), strip))
     wall = time.perf_counter() - t1
     success = tally.success
     length, collisions = tally.path_length, tally.collision_steps
@@ -138,7 +166,16 @@ def run_demo(
     buf = io.BytesIO()
     iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
     written = [atomic_write_bytes(out / "episode.gif", buf.getvalue())]
-    written += _map_pngs(env, out)
+    from offroad.envs.figures import Overlay
+
+    state = env.world.robot_state()
+    overlay = Overlay(
+        pose2d=state.pose2d,
+        driven=np.asarray(tally.poses)[:, :2] if len(tally.poses) else None,
+        plan=env.path_world,
+        goal=env.goal,
+    )
+    written += _map_pngs(env, out, overlay)
     written.append(atomic_write_bytes(out / "metrics.json", json.dumps(metrics, indent=2).encode()))
     stepper.close()
     if stepper is not env:

@@ -287,6 +287,7 @@ class OffRoadNavEnv(gym.Env):
         """Costmap drawn by :meth:`render` (drivers set the one they plan on)."""
         self._episode_config: WorldConfig | None = None
         self._last_scan = None
+        self._trail: list[np.ndarray] = []
         self._gt: GroundTruthMaps | None = None
         self._shortest: float | None = None
         self._camera = None
@@ -331,6 +332,7 @@ class OffRoadNavEnv(gym.Env):
         self.path_world = None
         self._steps = 0
         state = self.world.robot_state()
+        self._trail = [state.position[:2].copy()]
         self._sense(state)
         self._prev_distance = self._distance(state)
         info = self._info(state, self.rewards.zero(), success=False)
@@ -358,6 +360,7 @@ class OffRoadNavEnv(gym.Env):
             return obs, 0.0, False, True, info
 
         state = self.world.robot_state()
+        self._trail.append(state.position[:2].copy())
         self._sense(state)
         distance = self._distance(state)
         success = distance <= self.goal_tolerance
@@ -498,7 +501,12 @@ class OffRoadNavEnv(gym.Env):
 
         state = self.world.robot_state()
         image = map_view(
-            self.maps, state.pose2d, self.goal, self.path_world, costs=self.render_costs
+            self.maps,
+            state.pose2d,
+            self.goal,
+            self.path_world,
+            costs=self.render_costs,
+            driven_world=np.asarray(self._trail),
         )
         if self.render_third_person:
             from offroad.envs.render import side_by_side

@@ -42,10 +42,17 @@ def nav2_colors(costmap: np.ndarray, known: np.ndarray) -> np.ndarray:
 
 
 def map_view(
-    maps, pose2d, goal, path_world=None, size: int = 480, costs: str = "traversability"
+    maps,
+    pose2d,
+    goal,
+    path_world=None,
+    size: int = 480,
+    costs: str = "traversability",
+    driven_world=None,
 ) -> np.ndarray:
     """``[size, size, 3]`` uint8 image of the whole map (the Nav2 costmap of ``costs``),
-    north up, with the robot, the path and the goal."""
+    north up, with the robot (yellow), the plan (blue), the path driven so far (white),
+    the goal (white ring) and a metre scale bar (bottom left)."""
     rgb = raster_to_image(nav2_colors(maps.costmap(costs), maps.known()))
     img = Image.fromarray(rgb).resize((size, size), Image.NEAREST)
     grid = maps.grid
@@ -56,6 +63,8 @@ def map_view(
         return np.column_stack([p[:, 0] * scale[0], size - p[:, 1] * scale[1]])
 
     draw = ImageDraw.Draw(img)
+    if driven_world is not None and len(driven_world) > 1:
+        draw.line([tuple(p) for p in px(driven_world)], fill=(255, 255, 255), width=2)
     if path_world is not None and len(path_world) > 1:
         draw.line([tuple(p) for p in px(path_world)], fill=(60, 140, 255), width=3)
     g = px(goal)[0]
@@ -65,7 +74,20 @@ def map_view(
     c, s = np.cos(yaw), np.sin(yaw)
     tri = body @ np.array([[c, s], [-s, c]]) + [x, y]
     draw.polygon([tuple(p) for p in px(tri)], fill=(255, 230, 0), outline=(0, 0, 0))
+    _scale_bar(draw, size, float(grid.shape[0] * grid.resolution))
     return np.asarray(img)
+
+
+def _scale_bar(draw: ImageDraw.ImageDraw, size: int, span_m: float) -> None:
+    """A round-length bar with its length in metres, bottom left."""
+    target = span_m / 5.0
+    base = 10.0 ** np.floor(np.log10(target))
+    length = max(m * base for m in (1, 2, 5) if m * base <= target)
+    px = length / span_m * size
+    x0, y0 = 10, size - 14
+    draw.rectangle([x0 - 4, y0 - 14, x0 + px + 4, y0 + 8], fill=(0, 0, 0))
+    draw.rectangle([x0, y0, x0 + px, y0 + 4], fill=(255, 255, 255))
+    draw.text((x0, y0 - 13), f"{length:g} m", fill=(255, 255, 255))
 
 
 def side_by_side(left: np.ndarray, right: np.ndarray) -> np.ndarray:

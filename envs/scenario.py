@@ -359,7 +359,18 @@ def run_scenario(
     driver.reset()
     steps = int(math.ceil(m.time_limit / env.control_dt))
     tally = EpisodeTally(info)
-    frames = [env.render()] if record else []
+    frames, strip = [], None
+    if record:
+        from offroad.envs.figures import cost_legend, legend_strip, with_strip
+
+        first = env.render()
+        strip = legend_strip(
+            first.shape[1],
+            cost_legend(),
+            f"{scenario.name} ({run.driver.name}): robot yellow, plan blue, driven path "
+            "white, goal ring",
+        )
+        frames.append(with_strip(first, strip))
     success_time = no_path_time = None
     status = reason = ""
     for k in range(1, steps + 1):
@@ -368,7 +379,7 @@ def run_scenario(
         reason = driver.last.reason if getattr(driver, "last", None) else ""
         ended = tally.step(terminated, truncated, info, status)
         if record and k % frame_every == 0:
-            frames.append(env.render())
+            frames.append(with_strip(env.render(), strip))
         if info["success"]:
             success_time = info["time"]
         if tally.cause in (EndCause.NO_PATH, EndCause.STUCK):
@@ -408,7 +419,7 @@ def run_scenario(
 
             import imageio.v3 as iio
 
-            frames.append(env.render())
+            frames.append(with_strip(env.render(), strip))
             buf = io.BytesIO()
             iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
             atomic_write_bytes(gif_path, buf.getvalue())

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from offroad.envs.images import colorize_labels, draw_points, hillshade, raster_to_image, save_png
+from offroad.envs.figures import Overlay, class_legend, map_figure
+from offroad.envs.images import colorize_labels, draw_points, hillshade, save_png
 from offroad.mapping.atomic import atomic_write_bytes
 from offroad.mapping.grid import GridSpec
 from offroad.sim.config import WorldConfig
@@ -54,7 +55,16 @@ def snapshot(
     steps.append(("ground-truth rasters", time.perf_counter() - t, f"{grid.shape} cells"))
 
     t = time.perf_counter()
-    path = save_png(out / "bev.png", raster_to_image(bev))
+    start = np.array(world.start, float)
+    overlay = Overlay(pose2d=start[:3], goal=np.asarray(world.goal, float))
+    png = map_figure(
+        bev,
+        grid,
+        f"Ground-truth semantic classes, hill-shaded (seed {seed})",
+        class_legend(),
+        overlay,
+    )
+    path = atomic_write_bytes(out / "bev.png", png)
     steps.append(("write BEV", time.perf_counter() - t, str(path)))
 
     t = time.perf_counter()
@@ -72,7 +82,19 @@ def snapshot(
     img = draw_points(terrain_grey, grid, scan.points_world, color_lut()[scan.point_labels], 1)
     sensor = np.array([scan.origin_world])
     img = draw_points(img, grid, sensor, np.array([[255, 0, 0]], np.uint8), 3)
-    path = save_png(out / "scan.png", raster_to_image(img))
+    legend = (
+        ("sensor", (255, 0, 0)),
+        *class_legend()[1:],
+        ("ground (hill-shaded)", (120, 120, 120)),
+    )
+    png = map_figure(
+        img,
+        grid,
+        f"One {world.lidar.pattern.name} sweep: returns by class, world frame (seed {seed})",
+        legend,
+        Overlay(goal=np.asarray(world.goal, float)),
+    )
+    path = atomic_write_bytes(out / "scan.png", png)
     steps.append(("write scan PNG", time.perf_counter() - t, str(path)))
 
     t = time.perf_counter()

@@ -1,0 +1,222 @@
+"""Figures people can read: map PNGs with a title, a colour legend, a metre scale and the
+robot, the driven path, the plan and the goal; a legend strip for animation frames.
+
+matplotlib (Agg, through ``matplotlib.figure.Figure``: no pyplot state, no display).
+Rasters are ``[nx, ny, 3]`` uint8 on a :class:`~offroad.mapping.grid.GridSpec`; figures
+put north up with world axes in metres.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import numpy as np
+
+from offroad.envs.images import raster_to_image
+from offroad.envs.render import nav2_palette
+from offroad.mapping.grid import GridSpec
+
+#: Legend of a Nav2 costmap as :func:`offroad.envs.render.nav2_colors` paints it.
+COST_LEGEND: tuple[tuple[str, int], ...] = (
+    ("free (cost 0)", 0),
+    ("cost 0.5", 126),
+    ("costly (cost 1)", 252),
+    ("inscribed (robot would touch)", 253),
+    ("lethal", 254),
+    ("known free only", 255),
+)
+
+#: Legend of a traversability raster as :func:`offroad.envs.render.cost_colors` paints it.
+TRAVERSABILITY_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("free (cost 0)", (40, 170, 70)),
+    ("cost 0.5", (135, 160, 50)),
+    ("costly (cost 1)", (230, 150, 30)),
+    ("lethal", (150, 20, 20)),
+    ("free space only (no elevation)", (70, 70, 70)),
+    ("never observed", (0, 0, 0)),
+)
+
+#: Legend of an occupancy raster painted white (free) to black (occupied), grey unknown.
+OCCUPANCY_LEGEND: tuple[tuple[str, tuple[int, int, int]], ...] = (
+    ("free (p = 0)", (255, 255, 255)),
+    ("p = 0.25", (191, 191, 191)),
+    ("p = 0.75", (64, 64, 64)),
+    ("occupied (p = 1)", (0, 0, 0)),
+    ("unknown (p = 0.5)", (128, 128, 128)),
+)
+
+PLAN_COLOR = (60, 140, 255)
+DRIVEN_COLOR = (255, 255, 255)
+GOAL_COLOR = (255, 60, 200)
+ROBOT_COLOR = (255, 230, 0)
+
+
+def cost_legend() -> tuple[tuple[str, tuple[int, int, int]], ...]:
+    """:data:`COST_LEGEND` with its colours."""
+    palette = nav2_palette()
+    entries = [(name, tuple(int(c) for c in palette[v])) for name, v in COST_LEGEND]
+    return (*entries, ("never observed", (0, 0, 0)))
+
+
+def class_legend() -> tuple[tuple[str, tuple[int, int, int]], ...]:
+    """Each semantic class's name and colour (``NONE`` as "no data")."""
+    from offroad.sim.semantics import CLASS_TABLE, SemanticClass
+
+    names = {SemanticClass.NONE: "no data"}
+    return tuple(
+        (names.get(c, c.name.lower().replace("_", " ")), tuple(int(v) for v in info.color))
+        for c, info in CLASS_TABLE.items()
+        if c != SemanticClass.ROBOT
+    )
+
+
+@dataclass
+class Overlay:
+    """What is drawn over a map, world frame (ENU), metres and radians.
+
+    Attributes:
+        pose2d: Robot ``(x, y, yaw)``.
+        driven: ``[K, 2]`` the path driven so far.
+        plan: ``[K, 2]`` the current plan.
+        goal: ``(x, y)``.
+    """
+
+    pose2d: np.ndarray | None = None
+    driven: np.ndarray | None = None
+    plan: np.ndarray | None = None
+    goal: np.ndarray | None = None
+
+
+def _rgb(c) -> tuple[float, float, float]:
+    return tuple(v / 255.0 for v in c)
+
+
+def _scale_length(span_m: float) -> float:
+    """A round scale-bar length, about a fifth of ``span_m``."""
+    target = span_m / 5.0
+    base = 10.0 ** np.floor(np.log10(target))
+    return float(max(m * base for m in (1, 2, 5) if m * base <= target))
+
+
+def map_figure(
+    image_xy: np.ndarray,
+    grid: GridSpec,
+    title: str,
+    legend: tuple[tuple[str, tuple[int, int, int]], ...],
+    overlay: Overlay | None = None,
+    dpi: int = 100,
+) -> bytes:
+    """PNG bytes: ``image_xy`` (``[nx, ny, 3]`` uint8 on ``grid``) north up on world axes
+    in metres, with ``title``, the colour ``legend``, a scale bar and the ``overlay``."""
+    from matplotlib import patheffects
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Polygon
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    fig = Figure(figsize=(9.0, 6.6), dpi=dpi)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    (x0, y0), (x1, y1) = grid.lower[:2], grid.upper[:2]
+    ax.imshow(raster_to_image(image_xy), extent=(x0, x1, y0, y1), interpolation="nearest")
+    ax.set_title(title)
+    ax.set_xlabel("x (east) [m]")
+    ax.set_ylabel("y (north) [m]")
+    handles = [Patch(facecolor=_rgb(c), edgecolor="0.4", label=name) for name, c in legend]
+    outline = [patheffects.withStroke(linewidth=3.2, foreground="black")]
+    o = overlay or Overlay()
+    if o.driven is not None and len(o.driven) > 1:
+        d = np.asarray(o.driven, float)
+        ax.plot(d[:, 0], d[:, 1], color=_rgb(DRIVEN_COLOR), lw=1.6, path_effects=outline, zorder=3)
+        handles.append(
+            Line2D(
+                [], [], color=_rgb(DRIVEN_COLOR), lw=2, path_effects=outline, label="driven path"
+            )
+        )
+    if o.plan is not None and len(o.plan) > 1:
+        p = np.asarray(o.plan, float)
+        ax.plot(p[:, 0], p[:, 1], color=_rgb(PLAN_COLOR), lw=1.6, ls="--", zorder=4)
+        handles.append(Line2D([], [], color=_rgb(PLAN_COLOR), lw=2, ls="--", label="plan"))
+    if o.goal is not None:
+        g = np.asarray(o.goal, float).ravel()
+        ax.plot(g[0], g[1], marker="*", ms=16, color=_rgb(GOAL_COLOR), mec="black", ls="", zorder=5)
+        handles.append(
+            Line2D(
+                [], [], marker="*", ms=12, color=_rgb(GOAL_COLOR), mec="black", ls="", label="goal"
+            )
+        )
+    if o.pose2d is not None:
+        x, y, yaw = (float(v) for v in np.asarray(o.pose2d, float).ravel()[:3])
+        size = max(0.012 * (x1 - x0), 0.6)
+        body = np.array([[1.0, 0.0], [-0.6, 0.55], [-0.6, -0.55]]) * size
+        c, s = np.cos(yaw), np.sin(yaw)
+        tri = body @ np.array([[c, s], [-s, c]]) + [x, y]
+        ax.add_patch(Polygon(tri, closed=True, fc=_rgb(ROBOT_COLOR), ec="black", lw=0.8, zorder=6))
+        handles.append(Patch(facecolor=_rgb(ROBOT_COLOR), edgecolor="black", label="robot"))
+    length = _scale_length(x1 - x0)
+    ax.add_artist(
+        AnchoredSizeBar(
+            ax.transData,
+            length,
+            f"{length:g} m",
+            "lower right",
+            pad=0.5,
+            color="white",
+            frameon=True,
+            size_vertical=(y1 - y0) / 150,
+        )
+    ).patch.set(facecolor="black", alpha=0.6)
+    ax.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False
+    )
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def legend_strip(
+    width: int, legend: tuple[tuple[str, tuple[int, int, int]], ...], title: str = ""
+) -> np.ndarray:
+    """``[H, width, 3]`` uint8: a title and a row of colour swatches, to put under
+    animation frames (compose it once, stack it under every frame)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    dpi = 100
+    ncol = max(1, min(len(legend), width // 190))
+    rows = 1 + (len(legend) - 1) // ncol
+    fig = Figure(figsize=(width / dpi, 0.12 + 0.2 * rows + (0.2 if title else 0.0)), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    handles = [Patch(facecolor=_rgb(c), edgecolor="0.4", label=n) for n, c in legend]
+    fig.legend(
+        handles=handles,
+        loc="center",
+        ncol=ncol,
+        fontsize=7,
+        frameon=False,
+        title=title or None,
+        title_fontsize=8,
+        borderaxespad=0.0,
+        borderpad=0.1,
+        labelspacing=0.2,
+    )
+    canvas.draw()
+    strip = np.asarray(canvas.buffer_rgba())[..., :3]
+    if strip.shape[1] != width:  # rounding of the figure size in inches
+        from PIL import Image
+
+        strip = np.asarray(Image.fromarray(strip).resize((width, strip.shape[0])))
+    return np.ascontiguousarray(strip)
+
+
+def with_strip(frame: np.ndarray, strip: np.ndarray) -> np.ndarray:
+    """``frame`` with ``strip`` (:func:`legend_strip`) stacked under its left part."""
+    h, w = strip.shape[:2]
+    out = np.full((frame.shape[0] + h, frame.shape[1], 3), 255, np.uint8)
+    out[: frame.shape[0]] = frame[..., :3]
+    out[frame.shape[0] :, :w] = strip
+    return out

@@ -34,39 +34,58 @@ def _env_kwargs(args: argparse.Namespace) -> dict:
     return kw
 
 
-def _record_options(args: argparse.Namespace, episodes: int):
-    """The ``--record`` target as :class:`~offroad.envs.recording.RecordOptions`, or None:
-    ``--record`` alone records into ``--out``, ``--record FILE.mcap`` one episode."""
-    target = getattr(args, "record", None)
+def _record_target(option: str, target: str | None, suffix: str, out: str, episodes: int):
+    """A recording target: ``""`` (the option alone) is ``out``, a file must end in
+    ``suffix`` and needs one episode."""
     if target is None:
+        return None
+    if target == "":
+        return out
+    if not target.endswith(suffix):
+        raise ValueError(f"{option} {target}: a file to record into must end in {suffix}")
+    if episodes != 1:
+        raise ValueError(
+            f"{option} {target} names one file, but {episodes} episodes run; give {option} "
+            "alone to write one file per episode into --out"
+        )
+    return target
+
+
+def _record_options(args: argparse.Namespace, episodes: int, in_process: bool = True):
+    """``--record``, ``--rrd`` and ``--viewer`` as
+    :class:`~offroad.envs.recording.RecordOptions`, or None when none is given."""
+    record, rrd = getattr(args, "record", None), getattr(args, "rrd", None)
+    viewer = getattr(args, "viewer", None) == "rerun"
+    if record is None and rrd is None and not viewer:
         return None
     from offroad.envs.recording import RecordOptions, check_ros_extra
 
-    check_ros_extra()  # a missing extra fails before any run
-    if target == "":
-        return RecordOptions(args.out, args.record_map_hz)
-    if not target.endswith(".mcap"):
-        raise ValueError(f"--record {target}: a file to record into must end in .mcap")
-    if episodes != 1:
-        raise ValueError(
-            f"--record {target} names one file, but {episodes} episodes run; give --record "
-            "alone to write one file per episode into --out"
-        )
-    return RecordOptions(target, args.record_map_hz)
+    if record is not None:
+        check_ros_extra()  # a missing extra fails before any run
+    if rrd is not None or viewer:
+        from offroad.envs.viewer import check_rerun
+
+        check_rerun()
+    if viewer and not in_process:
+        raise ValueError("--viewer rerun streams from this process: use --backend serial")
+    return RecordOptions(
+        mcap=_record_target("--record", record, ".mcap", args.out, episodes),
+        rrd=_record_target("--rrd", rrd, ".rrd", args.out, episodes),
+        viewer=viewer,
+        map_rate_hz=args.record_map_hz,
+    )
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from offroad.envs.demo import run_demo
 
-    record = _record_options(args, 1)
     run_demo(
         seed=args.seed,
         out=args.out,
         max_steps=args.max_steps,
         env_kwargs=_env_kwargs(args),
         third_person=not args.no_render,
-        record=None if record is None else record.path,
-        map_rate_hz=args.record_map_hz,
+        logs=_record_options(args, 1),
     )
     return 0
 
@@ -134,7 +153,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         num_cpus=args.jobs,
         address=args.address,
         progress=True,
-        record=_record_options(args, args.episodes),
+        record=_record_options(args, args.episodes, in_process=args.backend == "serial"),
     )
     failed = [r for r in rows if r["status"] != "ok"]
     if failed:
@@ -231,30 +250,22 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
 
         sc = load_scenario(args.name)
         picked = _picked_runs(sc, args.driver)
-        ros = _record_options(args, len(picked))
-        traces = [
-            run_scenario(
-                sc,
-                i,
-                out=args.out,
-                record=True,
-                ros_record=None if ros is None else ros.path,
-                map_rate_hz=args.record_map_hz,
-            )
-            for i in picked
-        ]
+        logs = _record_options(args, len(picked))
+        traces = [run_scenario(sc, i, out=args.out, record=True, logs=logs) for i in picked]
         for t in traces:
-            if "recording" in t:
-                print(f"wrote {t['recording']}")
+            for path in t.get("recordings", []):
+                print(f"wrote {path}")
     else:
         from offroad.envs.experiments import run_sweep
 
+        specs = _scenario_specs(list_scenarios(), args.driver)
         rows = run_sweep(
-            _scenario_specs(list_scenarios(), args.driver),
+            specs,
             args.out,
             backend="ray" if args.jobs > 1 else "serial",
             num_cpus=args.jobs,
             progress=True,
+            record=_record_options(args, len(specs), in_process=args.jobs <= 1),
         )
         traces = []
         for r in rows:
@@ -397,11 +408,26 @@ def build_parser() -> argparse.ArgumentParser:
             "file where one episode runs",
         )
         p.add_argument(
+            "--rrd",
+            nargs="?",
+            const="",
+            metavar="FILE.rrd",
+            help=f"also save each episode as a rerun recording (robot, trajectory, scan, "
+            f"voxels, maps, plan, goal on sim time), {named.replace('.mcap', '.rrd')} in "
+            "--out; FILE.rrd names the file where one episode runs; open with `rerun FILE`",
+        )
+        p.add_argument(
+            "--viewer",
+            choices=["rerun"],
+            help="stream each episode live to a rerun viewer spawned on this machine "
+            "(needs a display)",
+        )
+        p.add_argument(
             "--record-map-hz",
             type=_positive_float,
             default=1.0,
             metavar="HZ",
-            help="rate of the recorded /map and /costmap",
+            help="rate of the recorded maps (/map, /costmap, rerun map images and voxels)",
         )
 
     snap = command("snapshot", "build a world, scan once, write images and the scan")
@@ -468,7 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sc.add_argument("--out", default="out/scenarios", help="output folder (GIF, JSON, table)")
     sc.add_argument("--jobs", type=_count, default=1, help="parallel processes")
-    record_args(sc, "NAME-DRIVER.mcap (scenario run)")
+    record_args(sc, "NAME-DRIVER.mcap")
     sc.set_defaults(func=_cmd_scenario)
     return parser
 

@@ -9,7 +9,7 @@ Writes into the output folder:
 | ``traversability.png`` | final traversability (green to orange cost, red lethal, black unknown) |
 | ``semantic_bev.png`` | final majority label per cell, in the class colours |
 | ``metrics.json`` | success, end cause, SPL, time, path length, collisions, driver status |
-| ``SEED.mcap`` | with ``record``: the episode as a ROS 2 bag (:mod:`offroad.envs.recording`) |
+| ``SEED.mcap``, ``SEED.rrd`` | with ``logs``: the episode as a ROS 2 bag, a rerun recording |
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 
 from offroad.envs.images import colorize_labels
 from offroad.envs.outcome import EpisodeTally, row_status
+from offroad.envs.recording import RecordOptions, written_files
 from offroad.envs.render import cost_colors
 from offroad.mapping.atomic import atomic_write_bytes
 
@@ -81,15 +82,14 @@ def run_demo(
     frame_every: int = 5,
     env_kwargs: dict | None = None,
     third_person: bool = True,
-    record: str | Path | None = None,
-    map_rate_hz: float = 1.0,
+    logs: RecordOptions | None = None,
     log: Callable[[str], None] = print,
 ) -> dict:
     """Run the demo episode; returns the metrics written to ``metrics.json``.
 
-    ``record``: also write the episode as a ROS 2 MCAP file (see
-    :mod:`offroad.envs.recording`): a ``.mcap`` file name, or a folder (``SEED.mcap``
-    there); ``map_rate_hz`` is the rate of its map topics.
+    ``logs``: also record the episode (a ROS 2 bag, ``SEED.mcap``, and/or a rerun
+    recording, ``SEED.rrd``, or a live rerun viewer; see
+    :class:`~offroad.envs.recording.RecordOptions`).
     """
     import imageio.v3 as iio
 
@@ -102,11 +102,7 @@ def run_demo(
     env = OffRoadNavEnv(
         render_mode="rgb_array", render_third_person=third_person, **(env_kwargs or {})
     )
-    stepper = env
-    if record is not None:
-        from offroad.envs.recording import RecordRos2
-
-        stepper = RecordRos2(env, record, map_rate_hz=map_rate_hz)
+    stepper = env if logs is None else logs.wrap(env)
     obs, info = stepper.reset(seed=seed)
     driver = PlannerDriver(env)
     shortest = env.shortest_path_length()
@@ -178,8 +174,7 @@ def run_demo(
     written += _map_pngs(env, out, overlay)
     written.append(atomic_write_bytes(out / "metrics.json", json.dumps(metrics, indent=2).encode()))
     stepper.close()
-    if stepper is not env:
-        written += stepper.written
+    written += written_files(stepper)
     log(
         f"{'reached the goal' if success else f'did not reach the goal ({tally.cause})'} in "
         f"{metrics['time_s']:.1f} s simulated ({wall:.1f} s wall); path {length:.1f} m, "

@@ -270,13 +270,8 @@ def _execute_episode(spec: RunSpec, record: RecordOptions | None = None) -> dict
 def _execute_scenario(spec: RunSpec, record: RecordOptions | None = None) -> dict:
     from offroad.envs.scenario import run_scenario
 
-    trace = run_scenario(
-        spec.scenario,
-        spec.run,
-        ros_record=None if record is None else record.path,
-        map_rate_hz=1.0 if record is None else record.map_rate_hz,
-    )
-    skip = ("poses", "scenario", "driver", "recording")
+    trace = run_scenario(spec.scenario, spec.run, logs=record)
+    skip = ("poses", "scenario", "driver", "recordings")
     row = {k: _plain(v) for k, v in trace.items() if k not in skip}
     row["success"] = bool(trace["status"] == "reached")
     return row

@@ -201,19 +201,43 @@ def check_ros_extra() -> None:
 
 @dataclass(frozen=True)
 class RecordOptions:
-    """Where and how runs are recorded (what the runner hands each run).
+    """What to record of each run, and where (what the CLI and the runner hand a run).
 
     Attributes:
-        path: A folder (one file per episode) or, for one episode, a ``.mcap`` file.
-        map_rate_hz: Rate of ``/map`` and ``/costmap``, Hz.
+        mcap: ROS 2 bags (:class:`RecordRos2`): a folder (one file per episode) or, for
+            one episode, a ``.mcap`` file; None: none.
+        rrd: rerun recordings (:class:`offroad.envs.viewer.RerunLog`): a folder or, for
+            one episode, an ``.rrd`` file; None: none.
+        viewer: Stream to a live rerun viewer spawned on this machine.
+        map_rate_hz: Rate of the map topics and images, Hz.
     """
 
-    path: str
+    mcap: str | None = None
+    rrd: str | None = None
+    viewer: bool = False
     map_rate_hz: float = 1.0
 
-    def wrap(self, env: gym.Env, name: Callable[[int | None], str] | None = None):
-        """``env`` wrapped in a :class:`RecordRos2` with these options."""
-        return RecordRos2(env, self.path, name=name, map_rate_hz=self.map_rate_hz)
+    def wrap(self, env: gym.Env, name: Callable[[int | None], str] | None = None) -> gym.Env:
+        """``env`` wrapped in the recorders these options ask for."""
+        if self.mcap is not None:
+            env = RecordRos2(env, self.mcap, name=name, map_rate_hz=self.map_rate_hz)
+        if self.rrd is not None or self.viewer:
+            from offroad.envs.viewer import RerunLog
+
+            if self.rrd is not None:
+                env = RerunLog(env, self.rrd, name=name, map_rate_hz=self.map_rate_hz)
+            if self.viewer:
+                env = RerunLog(env, spawn=True, map_rate_hz=self.map_rate_hz)
+        return env
+
+
+def written_files(env: gym.Env) -> list[Path]:
+    """The files the recorders in ``env``'s wrapper chain have finished, outermost first."""
+    files: list[Path] = []
+    while isinstance(env, gym.Wrapper):
+        files += getattr(env, "written", [])
+        env = env.env
+    return files
 
 
 class McapEpisodeWriter:

@@ -59,6 +59,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from offroad.assets import ASSETS_DIR
 from offroad.envs.offroad_nav import DEFAULT_LIDAR_COLUMNS
 from offroad.envs.outcome import EndCause, EpisodeTally, row_status
+from offroad.envs.recording import RecordOptions, written_files
 from offroad.mapping.atomic import check_file_name
 from offroad.mapping.config_base import (
     Section,
@@ -312,15 +313,14 @@ def run_scenario(
     out: str | Path | None = None,
     record: bool = False,
     frame_every: int = 5,
-    ros_record: str | Path | None = None,
-    map_rate_hz: float = 1.0,
+    logs: RecordOptions | None = None,
 ) -> dict:
     """Run one of the scenario's runs closed-loop; returns its trace and verdict.
 
     With ``out``, writes ``NAME-DRIVER.gif`` (if ``record``) and ``NAME-DRIVER.json``.
-    With ``ros_record``, writes the run as a ROS 2 MCAP file
-    (:mod:`offroad.envs.recording`): a ``.mcap`` file name, or a folder
-    (``NAME-DRIVER.mcap`` there).
+    With ``logs``, also records the run (``NAME-DRIVER.mcap``, ``NAME-DRIVER.rrd`` or a
+    live viewer; see :class:`~offroad.envs.recording.RecordOptions`); the trace's
+    ``recordings`` lists the files.
     """
     import json
 
@@ -340,12 +340,8 @@ def run_scenario(
         mapper_config=run.mapper or None,
         render_mode="rgb_array" if record else None,
     )
-    stepper = env
-    if ros_record is not None:
-        from offroad.envs.recording import RecordRos2
-
-        stem = f"{scenario.name}-{run.driver.name}"
-        stepper = RecordRos2(env, ros_record, name=lambda _: stem, map_rate_hz=map_rate_hz)
+    stem = f"{scenario.name}-{run.driver.name}"
+    stepper = env if logs is None else logs.wrap(env, name=lambda _: stem)
     obs, info = stepper.reset(seed=cfg.seed, options={"world_config": cfg})
     check_buildable(scenario, env.world, env.ground_truth_maps())
     if run.driver.kind == "random":
@@ -427,8 +423,8 @@ def run_scenario(
         summary["path_world"] = trace["poses"].round(3).tolist()
         atomic_write_bytes(json_path, json.dumps(summary, indent=2).encode())
     stepper.close()
-    if stepper is not env:
-        trace["recording"] = str(stepper.written[-1])
+    if logs is not None:
+        trace["recordings"] = [str(p) for p in written_files(stepper)]
     return trace
 
 

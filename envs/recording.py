@@ -231,6 +231,17 @@ class RecordOptions:
         return env
 
 
+def episode_file(
+    target: Path, suffix: str, seed: int | None, name: Callable | None, index: int
+) -> Path:
+    """The file of one episode: ``target`` itself if it ends in ``suffix``, else
+    ``target/STEM{suffix}`` with ``STEM = name(seed)``, the seed, or ``episode-INDEX``."""
+    if target.suffix == suffix:
+        return target
+    stem = name(seed) if name else (str(seed) if seed is not None else "")
+    return target / f"{stem or f'episode-{index}'}{suffix}"
+
+
 def written_files(env: gym.Env) -> list[Path]:
     """The files the recorders in ``env``'s wrapper chain have finished, outermost first."""
     files: list[Path] = []
@@ -369,10 +380,7 @@ class RecordRos2(gym.Wrapper):
 
     # ------------------------------------------------------------------ files
     def _file_for(self, seed: int | None) -> Path:
-        if self.path.suffix == ".mcap":
-            return self.path
-        stem = self.name(seed) if self.name else (str(seed) if seed is not None else "")
-        return self.path / f"{stem or f'episode-{self._episodes}'}.mcap"
+        return episode_file(self.path, ".mcap", seed, self.name, self._episodes)
 
     def _finish(self) -> None:
         if self._writer is not None:

@@ -84,10 +84,9 @@ class RerunLog(gym.Wrapper):
         self._last_plan: np.ndarray | None = None
 
     def _file_for(self, seed: int | None) -> Path:
-        if self.rrd.suffix == ".rrd":
-            return self.rrd
-        stem = self.name(seed) if self.name else (str(seed) if seed is not None else "")
-        return self.rrd / f"{stem or f'episode-{self._episodes}'}.rrd"
+        from offroad.envs.recording import episode_file
+
+        return episode_file(self.rrd, ".rrd", seed, self.name, self._episodes)
 
     def _finish(self) -> None:
         if self._rec is None:

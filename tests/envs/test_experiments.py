@@ -84,7 +84,11 @@ def test_failed_and_hung_runs_are_recorded_and_the_rest_finish(loopback_ray, tmp
 def test_resume_runs_only_the_missing_runs(tmp_path, monkeypatch):
     ran = []
     real = experiments.execute
-    monkeypatch.setattr(experiments, "execute", lambda spec: ran.append(spec.seed) or real(spec))
+    monkeypatch.setattr(
+        experiments,
+        "execute",
+        lambda spec, record=None: ran.append(spec.seed) or real(spec, record),
+    )
     first = run_sweep([quick(1)], tmp_path, backend="serial")
     # an interrupted write leaves a torn last line
     with open(tmp_path / "results.jsonl", "a") as f:
@@ -100,7 +104,7 @@ def test_resume_runs_only_the_missing_runs(tmp_path, monkeypatch):
 
 def test_an_unwritable_out_fails_before_any_run(tmp_path, monkeypatch):
     ran = []
-    monkeypatch.setattr(experiments, "execute", lambda spec: ran.append(spec))
+    monkeypatch.setattr(experiments, "execute", lambda spec, record=None: ran.append(spec))
     blocker = tmp_path / "file"
     blocker.write_text("x")
     with pytest.raises(ValueError, match="not writable"):
@@ -110,7 +114,9 @@ def test_an_unwritable_out_fails_before_any_run(tmp_path, monkeypatch):
 
 def test_without_ray_the_runner_says_so_and_runs_serially(tmp_path, monkeypatch):
     monkeypatch.setattr(experiments, "ray_available", lambda: False)
-    monkeypatch.setattr(experiments, "execute", lambda spec: {"success": True, "end_cause": "goal"})
+    monkeypatch.setattr(
+        experiments, "execute", lambda spec, record=None: {"success": True, "end_cause": "goal"}
+    )
     said = []
     rows = run_sweep([quick(1)], tmp_path, say=said.append)
     assert len(said) == 1 and "serially" in said[0] and rows[0]["status"] == "ok"
@@ -139,7 +145,11 @@ def test_reports_and_intervals(tmp_path, monkeypatch):
     monkeypatch.setattr(
         experiments,
         "execute",
-        lambda spec: {"success": bool(next(outcomes)), "spl": 0.5, "end_cause": "goal"},
+        lambda spec, record=None: {
+            "success": bool(next(outcomes)),
+            "spl": 0.5,
+            "end_cause": "goal",
+        },
     )
     specs = [quick(s, d) for d in ("astar", "random") for s in range(20)]
     rows = run_sweep(specs, tmp_path, backend="serial")
@@ -188,7 +198,9 @@ def test_bad_sweep_files_name_the_file_and_field(tmp_path, text, field):
 def test_cli_sweep_writes_the_tables(tmp_path, monkeypatch):
     from offroad.envs.cli import main
 
-    monkeypatch.setattr(experiments, "execute", lambda spec: {"success": True, "end_cause": "goal"})
+    monkeypatch.setattr(
+        experiments, "execute", lambda spec, record=None: {"success": True, "end_cause": "goal"}
+    )
     path = tmp_path / "s.yaml"
     path.write_text("episodes: {seeds: [1, 2]}\ndrivers: [random]\n")
     assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--backend", "serial"]) == 0

@@ -414,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="FILE.rrd",
             help=f"also save each episode as a rerun recording (robot, trajectory, scan, "
             f"voxels, maps, plan, goal on sim time), {named.replace('.mcap', '.rrd')} in "
-            "--out; FILE.rrd names the file where one episode runs; open with `rerun FILE`",
+            "--out; FILE.rrd names the file where one episode runs; open it with: rerun FILE",
         )
         p.add_argument(
             "--viewer",

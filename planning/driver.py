@@ -122,10 +122,20 @@ class PlanningDriver:
     recovery_turn_duration: float = 1.5
 
     def __post_init__(self) -> None:
-        for name in ("replan_rate_hz", "goal_tolerance", "stuck_timeout", "progress_window"):
+        for name in (
+            "replan_rate_hz",
+            "goal_tolerance",
+            "stuck_timeout",
+            "progress_window",
+            "progress_min_distance",
+        ):
             val = getattr(self, name)
             if not (math.isfinite(val) and val > 0.0):
                 raise ValueError(f"{name} must be > 0, got {val!r}")
+        for name in ("keepout_radius", "keepout_ahead"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {val!r}")
         if not isinstance(self.planner, GridPlanner):
             raise TypeError(
                 f"planner must have plan(spec, cost, start, goal) and reset(), got "

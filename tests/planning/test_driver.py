@@ -253,6 +253,20 @@ def test_kept_out_cells_block_every_later_plan_and_reset_forgets_them():
     assert driver._keepout is None
 
 
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("progress_window", 0.0),
+        ("progress_min_distance", -1.0),
+        ("keepout_radius", float("nan")),
+        ("keepout_ahead", -0.1),
+    ],
+)
+def test_bad_progress_and_keepout_values_name_the_field(name, value):
+    with pytest.raises(ValueError, match=name):
+        PlanningDriver(planner=AStarPlanner(), follower=RegulatedPurePursuit(), **{name: value})
+
+
 def test_kept_out_spots_that_block_every_route_are_forgotten():
     spec = GridSpec((0.0, 0.0), 0.2, (100, 50))
     obstacles = np.zeros(spec.shape, bool)

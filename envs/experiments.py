@@ -598,9 +598,41 @@ def aggregate(rows: list[dict]) -> list[dict]:
     return out
 
 
+def results_parquet(flat: list[dict]) -> bytes | None:
+    """The flat result rows as a Parquet file (bytes), or None without ``pyarrow``.
+
+    A column is bool if every value is, int64 or float64 if every value is a number
+    (float64 as soon as one is a float), else string (non-strings as JSON); missing
+    values are nulls.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return None
+    names = list(dict.fromkeys(k for row in flat for k in row))
+    columns = {}
+    for name in names:
+        values = [row.get(name) for row in flat]
+        present = [v for v in values if v is not None]
+        if present and all(isinstance(v, bool) for v in present):
+            columns[name] = pa.array(values, pa.bool_())
+        elif present and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in present
+        ):
+            exact = all(isinstance(v, int) for v in present)
+            columns[name] = pa.array(values, pa.int64() if exact else pa.float64())
+        else:
+            text = [v if v is None or isinstance(v, str) else json.dumps(v) for v in values]
+            columns[name] = pa.array(text, pa.string())
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.table(columns), sink)
+    return sink.getvalue().to_pybytes()
+
+
 def write_reports(rows: list[dict], out: str | Path) -> dict[str, Path]:
-    """``results.csv`` (one row per run), ``aggregates.csv``, ``aggregates.md`` and
-    ``aggregates.png`` in ``out``; their paths."""
+    """``results.csv`` and, with ``pyarrow``, ``results.parquet`` (one row per run),
+    ``aggregates.csv``, ``aggregates.md`` and ``aggregates.png`` in ``out``; their paths."""
     import csv
     import io
 
@@ -626,6 +658,10 @@ def write_reports(rows: list[dict], out: str | Path) -> dict[str, Path]:
         w.writerows(table)
         paths[name] = out / name
         atomic_write_bytes(paths[name], buf.getvalue().encode())
+    parquet = results_parquet(flat)
+    if parquet is not None:
+        paths["results.parquet"] = out / "results.parquet"
+        atomic_write_bytes(paths["results.parquet"], parquet)
     paths["aggregates.md"] = out / "aggregates.md"
     atomic_write_bytes(paths["aggregates.md"], aggregates_markdown(agg).encode())
     paths["aggregates.png"] = out / "aggregates.png"

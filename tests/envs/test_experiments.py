@@ -162,6 +162,37 @@ def test_reports_and_intervals(tmp_path, monkeypatch):
         assert e["runs"] == 20 and e["success_lo"] <= e["success"] <= e["success_hi"]
         assert e["spl"] == e["spl_lo"] == e["spl_hi"] == 0.5
     assert bootstrap_ci(np.arange(10.0)) == bootstrap_ci(np.arange(10.0))
+    # the Parquet table holds what the CSV holds, with typed columns
+    import csv
+
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(paths["results.parquet"])
+    with open(paths["results.csv"], newline="") as f:
+        csv_rows = list(csv.DictReader(f))
+    assert table.num_rows == len(csv_rows) == 40
+    assert table.column_names == list(csv_rows[0])
+    assert str(table.schema.field("success").type) == "bool"
+    assert str(table.schema.field("spec_seed").type) == "int64"
+    assert str(table.schema.field("spl").type) == "double"
+    got = table.to_pylist()
+    assert [r["key"] for r in got] == [r["key"] for r in csv_rows]
+    assert [str(r["success"]) for r in got] == [r["success"] for r in csv_rows]
+
+
+def test_parquet_columns_take_the_type_every_value_fits():
+    parquet = experiments.results_parquet(
+        [{"a": 1, "b": True, "c": "x", "d": 1}, {"a": 2.5, "b": None, "c": {"k": 1}}]
+    )
+    import io
+
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(io.BytesIO(parquet))
+    assert table.to_pylist() == [
+        {"a": 1.0, "b": True, "c": "x", "d": 1},
+        {"a": 2.5, "b": None, "c": '{"k": 1}', "d": None},
+    ]
 
 
 def test_sweep_file_expands_every_combination(tmp_path):

@@ -14,7 +14,6 @@ Writes into the output folder:
 
 from __future__ import annotations
 
-import io
 import json
 import time
 from collections.abc import Callable
@@ -22,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from offroad.envs.images import colorize_labels
+from offroad.envs.figures import EpisodeFrames
+from offroad.envs.images import colorize_labels, occupancy_grey
 from offroad.envs.outcome import EpisodeTally, row_status
 from offroad.envs.recording import RecordOptions, written_files
 from offroad.envs.render import cost_colors
@@ -43,7 +43,7 @@ def _map_pngs(env, out: Path, overlay) -> list[Path]:
     grid = maps.grid
     prob = maps.occupancy()
     known = maps.known()
-    occ = np.where(known, 255 - np.rint(prob * 255), 128).astype(np.uint8)
+    occ = occupancy_grey(prob, known)
     cost, lethal, unknown = maps.traversability()
     if hasattr(maps, "mapper") and maps.mapper.semantics2d is not None:
         labels = np.asarray(maps.mapper.semantics2d.label)
@@ -91,8 +91,6 @@ def run_demo(
     recording, ``SEED.rrd``, or a live rerun viewer; see
     :class:`~offroad.envs.recording.RecordOptions`).
     """
-    import imageio.v3 as iio
-
     from offroad.envs.drivers import PlannerDriver
     from offroad.envs.offroad_nav import OffRoadNavEnv
 
@@ -112,22 +110,14 @@ def run_demo(
         f"{info['goal'][1]:.1f}), {info['distance_to_goal']:.1f} m away "
         f"(ground-truth path {shortest:.1f} m)"
     )
-    from offroad.envs.figures import cost_legend, legend_strip, with_strip
-
-    first = env.render()
-    strip = legend_strip(
-        first.shape[1],
-        cost_legend(),
-        "costmap: robot yellow, plan blue, driven path white, goal ring",
-    )
-    frames = [with_strip(first, strip)]
+    frames = EpisodeFrames(env, "costmap: robot yellow, plan blue, driven path white, goal ring")
     tally = EpisodeTally(info)
     t1 = time.perf_counter()
     for step in range(1, max_steps + 1):
         obs, _, terminated, truncated, info = stepper.step(driver.act(obs, info))
         ended = tally.step(terminated, truncated, info, driver.status)
         if step % frame_every == 0:
-            frames.append(with_strip(env.render(), strip))
+            frames.add()
         if step % 100 == 0:
             log(
                 f"t={info['time']:6.1f} s  distance to goal {info['distance_to_goal']:5.1f} m  "
@@ -136,7 +126,7 @@ def run_demo(
         if ended:
             break
     tally.out_of_steps()
-    frames.append(with_strip(env.render(), strip))
+    frames.add()
     wall = time.perf_counter() - t1
     success = tally.success
     length, collisions = tally.path_length, tally.collision_steps
@@ -159,9 +149,7 @@ def run_demo(
         "wall_time_s": wall,
         "steps_per_s": tally.steps / wall if wall > 0 else 0.0,
     }
-    buf = io.BytesIO()
-    iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
-    written = [atomic_write_bytes(out / "episode.gif", buf.getvalue())]
+    written = [atomic_write_bytes(out / "episode.gif", frames.gif(100 * frame_every))]
     from offroad.envs.figures import Overlay
 
     state = env.world.robot_state()

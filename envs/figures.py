@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from offroad.envs.images import raster_to_image
+from offroad.envs.images import raster_to_image, scale_bar_length
 from offroad.envs.render import nav2_palette
 from offroad.mapping.grid import GridSpec
 
@@ -92,13 +92,6 @@ def _rgb(c) -> tuple[float, float, float]:
     return tuple(v / 255.0 for v in c)
 
 
-def _scale_length(span_m: float) -> float:
-    """A round scale-bar length, about a fifth of ``span_m``."""
-    target = span_m / 5.0
-    base = 10.0 ** np.floor(np.log10(target))
-    return float(max(m * base for m in (1, 2, 5) if m * base <= target))
-
-
 def map_figure(
     image_xy: np.ndarray,
     grid: GridSpec,
@@ -155,7 +148,7 @@ def map_figure(
         tri = body @ np.array([[c, s], [-s, c]]) + [x, y]
         ax.add_patch(Polygon(tri, closed=True, fc=_rgb(ROBOT_COLOR), ec="black", lw=0.8, zorder=6))
         handles.append(Patch(facecolor=_rgb(ROBOT_COLOR), edgecolor="black", label="robot"))
-    length = _scale_length(x1 - x0)
+    length = scale_bar_length(x1 - x0)
     ax.add_artist(
         AnchoredSizeBar(
             ax.transData,
@@ -220,3 +213,32 @@ def with_strip(frame: np.ndarray, strip: np.ndarray) -> np.ndarray:
     out[: frame.shape[0]] = frame[..., :3]
     out[frame.shape[0] :, :w] = strip
     return out
+
+
+class EpisodeFrames:
+    """An episode's animation: ``env.render()`` frames over a legend strip of the costmap
+    colours, composed once; :meth:`gif` encodes them.
+
+    Args:
+        env: The ``OffRoadNavEnv`` (``render_mode="rgb_array"``); the first frame is
+            taken now.
+        title: The strip's title line.
+    """
+
+    def __init__(self, env, title: str) -> None:
+        self.env = env
+        first = env.render()
+        self.strip = legend_strip(first.shape[1], cost_legend(), title)
+        self.frames = [with_strip(first, self.strip)]
+
+    def add(self) -> None:
+        """Append the env's current frame."""
+        self.frames.append(with_strip(self.env.render(), self.strip))
+
+    def gif(self, frame_ms: float) -> bytes:
+        """The frames as a looping GIF, ``frame_ms`` milliseconds each."""
+        import imageio.v3 as iio
+
+        buf = io.BytesIO()
+        iio.imwrite(buf, np.stack(self.frames), extension=".gif", duration=frame_ms, loop=0)
+        return buf.getvalue()

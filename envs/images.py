@@ -62,6 +62,20 @@ def draw_points(
     return out
 
 
+def occupancy_grey(probability: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """``[nx, ny]`` uint8: occupancy probability white (free) to black (occupied), 128
+    where never observed."""
+    return np.where(known, 255 - np.rint(probability * 255), 128).astype(np.uint8)
+
+
+def scale_bar_length(span_m: float) -> float:
+    """A round scale-bar length (1, 2 or 5 times a power of ten), at most a fifth of
+    ``span_m``, metres."""
+    target = span_m / 5.0
+    base = 10.0 ** np.floor(np.log10(target))
+    return float(max(m * base for m in (1, 2, 5) if m * base <= target))
+
+
 def save_png(path: str | Path, image_rows: np.ndarray) -> Path:
     """Write an ``[H, W, 3]`` uint8 image as PNG, atomically."""
     img = Image.fromarray(np.asarray(image_rows, dtype=np.uint8))

@@ -50,6 +50,7 @@ A file is written under a temporary name and renamed when its episode ends (the 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -131,6 +132,24 @@ def occupancy_values(probability: np.ndarray, known: np.ndarray) -> np.ndarray:
     return v
 
 
+@functools.cache
+def _reflectivity_lut() -> np.ndarray:
+    """``[256]`` float32 :data:`REFLECTIVITY` by class id (0 for ids without one)."""
+    lut = np.zeros(256, np.float32)
+    for cls, value in REFLECTIVITY.items():
+        lut[int(cls)] = value
+    lut.flags.writeable = False
+    return lut
+
+
+def on_ground(terrain, xy: np.ndarray, lift: float = 0.0) -> np.ndarray:
+    """``[K, 3]`` world points: ``[K, 2]`` (or one ``(x, y)``) at the terrain height plus
+    ``lift``, metres."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    z = np.asarray(terrain.height_at(xy[:, 0], xy[:, 1]), float).reshape(-1)
+    return np.column_stack([xy, z + lift])
+
+
 def organised_cloud(scan, pattern, sweep_period: float) -> np.ndarray:
     """``[C, H]`` :data:`POINT_DTYPE` records of one sweep (sensor frame)."""
     c, h = pattern.shape
@@ -143,11 +162,8 @@ def organised_cloud(scan, pattern, sweep_period: float) -> np.ndarray:
     xyz[~hit] = np.nan
     cloud["x"], cloud["y"], cloud["z"] = xyz[..., 0], xyz[..., 1], xyz[..., 2]
     cloud["range"] = np.where(hit, ranges, np.float32(np.inf))
-    lut = np.zeros(256, np.float32)
-    for cls, value in REFLECTIVITY.items():
-        lut[int(cls)] = value
     cloud["label"] = np.where(hit, labels, 0)
-    cloud["intensity"] = lut[cloud["label"]]
+    cloud["intensity"] = _reflectivity_lut()[cloud["label"]]
     cloud["ring"] = np.arange(c, dtype=np.uint16)[:, None]
     cloud["t"] = (np.arange(h, dtype=np.float64) / h * sweep_period).astype(np.float32)[None, :]
     return cloud
@@ -474,12 +490,10 @@ class RecordRos2(gym.Wrapper):
 
     def _write_goal(self, base) -> None:
         w = self._writer
-        gx, gy = float(base.goal[0]), float(base.goal[1])
-        gz = float(np.asarray(base.world.terrain.height_at(gx, gy)).ravel()[0])
         msg = w.msg(
             "geometry_msgs/msg/PoseStamped",
             header=self._header(0, FRAME_MAP),
-            pose=self._pose_msg((gx, gy, gz), (1.0, 0.0, 0.0, 0.0)),
+            pose=self._pose_msg(on_ground(base.world.terrain, base.goal[:2])[0], (1, 0, 0, 0)),
         )
         w.write("/goal_pose", msg, 0)
 
@@ -571,8 +585,8 @@ class RecordRos2(gym.Wrapper):
     def _write_plan(self, base, path: np.ndarray, ns: int) -> None:
         w = self._writer
         poses = []
-        path = np.asarray(path, float).reshape(-1, 2)
-        z = np.asarray(base.world.terrain.height_at(path[:, 0], path[:, 1]), float).ravel()
+        points = on_ground(base.world.terrain, path)
+        path = points[:, :2]
         for k, (x, y) in enumerate(path):
             if k + 1 < len(path):
                 yaw = math.atan2(path[k + 1][1] - y, path[k + 1][0] - x)
@@ -585,7 +599,7 @@ class RecordRos2(gym.Wrapper):
                 w.msg(
                     "geometry_msgs/msg/PoseStamped",
                     header=self._header(ns, FRAME_MAP),
-                    pose=self._pose_msg((x, y, z[k]), q),
+                    pose=self._pose_msg(points[k], q),
                 )
             )
         msg = w.msg("nav_msgs/msg/Path", header=self._header(ns, FRAME_MAP), poses=poses)

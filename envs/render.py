@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image, ImageDraw
 
-from offroad.envs.images import raster_to_image
+from offroad.envs.images import raster_to_image, scale_bar_length
 
 
 def cost_colors(
@@ -80,9 +80,7 @@ def map_view(
 
 def _scale_bar(draw: ImageDraw.ImageDraw, size: int, span_m: float) -> None:
     """A round-length bar with its length in metres, bottom left."""
-    target = span_m / 5.0
-    base = 10.0 ** np.floor(np.log10(target))
-    length = max(m * base for m in (1, 2, 5) if m * base <= target)
+    length = scale_bar_length(span_m)
     px = length / span_m * size
     x0, y0 = 10, size - 14
     draw.rectangle([x0 - 4, y0 - 14, x0 + px + 4, y0 + 8], fill=(0, 0, 0))

@@ -355,18 +355,15 @@ def run_scenario(
     driver.reset()
     steps = int(math.ceil(m.time_limit / env.control_dt))
     tally = EpisodeTally(info)
-    frames, strip = [], None
+    frames = None
     if record:
-        from offroad.envs.figures import cost_legend, legend_strip, with_strip
+        from offroad.envs.figures import EpisodeFrames
 
-        first = env.render()
-        strip = legend_strip(
-            first.shape[1],
-            cost_legend(),
+        frames = EpisodeFrames(
+            env,
             f"{scenario.name} ({run.driver.name}): robot yellow, plan blue, driven path "
             "white, goal ring",
         )
-        frames.append(with_strip(first, strip))
     success_time = no_path_time = None
     status = reason = ""
     for k in range(1, steps + 1):
@@ -375,7 +372,7 @@ def run_scenario(
         reason = driver.last.reason if getattr(driver, "last", None) else ""
         ended = tally.step(terminated, truncated, info, status)
         if record and k % frame_every == 0:
-            frames.append(with_strip(env.render(), strip))
+            frames.add()
         if info["success"]:
             success_time = info["time"]
         if tally.cause in (EndCause.NO_PATH, EndCause.STUCK):
@@ -411,14 +408,8 @@ def run_scenario(
         gif_path = output_path(out, f"{stem}.gif", "scenario name")
         json_path = output_path(out, f"{stem}.json", "scenario name")
         if record:
-            import io
-
-            import imageio.v3 as iio
-
-            frames.append(with_strip(env.render(), strip))
-            buf = io.BytesIO()
-            iio.imwrite(buf, np.stack(frames), extension=".gif", duration=100 * frame_every, loop=0)
-            atomic_write_bytes(gif_path, buf.getvalue())
+            frames.add()
+            atomic_write_bytes(gif_path, frames.gif(100 * frame_every))
         summary = {k: v for k, v in trace.items() if k != "poses"}
         summary["path_world"] = trace["poses"].round(3).tolist()
         atomic_write_bytes(json_path, json.dumps(summary, indent=2).encode())

@@ -27,6 +27,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from offroad.envs.recording import episode_file, on_ground
+
 TIMELINE = "sim_time"
 
 
@@ -82,10 +84,11 @@ class RerunLog(gym.Wrapper):
         self._trail: list[np.ndarray] = []
         self._last_map_t = -math.inf
         self._last_plan: np.ndarray | None = None
+        from offroad.sim.semantics import color_lut
+
+        self._colors = color_lut()
 
     def _file_for(self, seed: int | None) -> Path:
-        from offroad.envs.recording import episode_file
-
         return episode_file(self.rrd, ".rrd", seed, self.name, self._episodes)
 
     def _finish(self) -> None:
@@ -121,13 +124,8 @@ class RerunLog(gym.Wrapper):
         self._last_plan = None
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.set_time(TIMELINE, duration=float(info.get("time", 0.0)))
-        g = np.asarray(base.goal, float)
-        gz = float(np.asarray(base.world.terrain.height_at(g[0], g[1])).ravel()[0])
-        rec.log(
-            "world/goal",
-            rr.Points3D([[g[0], g[1], gz + 0.3]], colors=[[255, 60, 200]], radii=0.4),
-            static=True,
-        )
+        goal = on_ground(base.world.terrain, base.goal[:2], lift=0.3)
+        rec.log("world/goal", rr.Points3D(goal, colors=[[255, 60, 200]], radii=0.4), static=True)
         self._log_state(base, float(info.get("time", 0.0)))
         return obs, info
 
@@ -144,8 +142,6 @@ class RerunLog(gym.Wrapper):
     # ------------------------------------------------------------------ logging
     def _log_state(self, base, t: float) -> None:
         import rerun as rr
-
-        from offroad.sim.semantics import color_lut
 
         rec = self._rec
         rec.set_time(TIMELINE, duration=t)
@@ -169,18 +165,14 @@ class RerunLog(gym.Wrapper):
         if scan is not None:
             rec.log(
                 "world/scan",
-                rr.Points3D(scan.points_world, colors=color_lut()[scan.point_labels], radii=0.03),
+                rr.Points3D(scan.points_world, colors=self._colors[scan.point_labels], radii=0.03),
             )
         path = getattr(base, "path_world", None)
         if path is not None and (
             self._last_plan is None or not np.array_equal(path, self._last_plan)
         ):
-            p = np.asarray(path, float).reshape(-1, 2)
-            zs = np.asarray(base.world.terrain.height_at(p[:, 0], p[:, 1]), float).ravel()
-            rec.log(
-                "world/plan",
-                rr.LineStrips3D([np.column_stack([p, zs + 0.1])], colors=[[60, 140, 255]]),
-            )
+            plan = on_ground(base.world.terrain, path, lift=0.1)
+            rec.log("world/plan", rr.LineStrips3D([plan], colors=[[60, 140, 255]]))
             self._last_plan = np.array(path, copy=True)
         if t - self._last_map_t >= self.map_period - 1e-9:
             self._log_maps(base)
@@ -189,15 +181,14 @@ class RerunLog(gym.Wrapper):
     def _log_maps(self, base) -> None:
         import rerun as rr
 
-        from offroad.envs.images import raster_to_image
+        from offroad.envs.images import occupancy_grey, raster_to_image
         from offroad.envs.render import nav2_colors
-        from offroad.sim.semantics import color_lut
 
         rec = self._rec
         maps = base.maps
         known = maps.known()
         rec.log("maps/costmap", rr.Image(raster_to_image(nav2_colors(maps.costmap(), known))))
-        occ = np.where(known, 255 - np.rint(maps.occupancy() * 255), 128).astype(np.uint8)
+        occ = occupancy_grey(maps.occupancy(), known)
         rec.log("maps/occupancy", rr.Image(raster_to_image(occ)))
         mapper = getattr(maps, "mapper", None)
         voxels = None if mapper is None else mapper.layers.get("voxels")
@@ -209,7 +200,7 @@ class RerunLog(gym.Wrapper):
                 rr.Boxes3D(
                     centers=centers,
                     half_sizes=np.full((len(centers), 3), half),
-                    colors=color_lut()[labels],
+                    colors=self._colors[labels],
                     fill_mode="solid",
                 ),
             )

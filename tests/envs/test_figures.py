@@ -13,13 +13,13 @@ from offroad.envs.figures import (
     ROBOT_COLOR,
     TRAVERSABILITY_LEGEND,
     Overlay,
-    _scale_length,
     class_legend,
     cost_legend,
     legend_strip,
     map_figure,
     with_strip,
 )
+from offroad.envs.images import scale_bar_length
 from offroad.mapping.grid import GridSpec
 
 
@@ -50,7 +50,7 @@ def test_the_overlay_and_every_legend_colour_are_drawn():
 
 
 def test_scale_bar_lengths_are_round():
-    assert [_scale_length(s) for s in (100.0, 40.0, 8.0, 1000.0)] == [20.0, 5.0, 1.0, 200.0]
+    assert [scale_bar_length(s) for s in (100.0, 40.0, 8.0, 1000.0)] == [20.0, 5.0, 1.0, 200.0]
 
 
 def test_legend_strip_under_a_frame():

@@ -1,4 +1,5 @@
-"""The offroad command line: demo, run, sweep, train, eval, scenario, snapshot and map.
+"""The offroad command line: demo, run, sweep, train, eval, scenario, snapshot, map and
+dataset.
 
 ``offroad --help`` lists the commands and ``offroad COMMAND --help`` their options (every
 option says its default).
@@ -279,6 +280,27 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_dataset(args: argparse.Namespace) -> int:
+    from offroad.envs.dataset_gen import generate_dataset
+
+    config = _dataset_config(args.config) if args.config else None
+    result = generate_dataset(
+        args.out,
+        args.frames,
+        config,
+        backend=args.backend,
+        address=args.address,
+        num_cpus=args.num_cpus,
+        progress=True,
+    )
+    n = len(result["sequences"])
+    print(
+        f"{result['frames']} frames in {n - result['failed']} of {n} sequences; "
+        f"card: {result['card']}"
+    )
+    return 1 if result["failed"] else 0
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from offroad.envs.hparams import PPOHyperparams
     from offroad.envs.train import train_ppo
@@ -391,7 +413,8 @@ DESCRIPTION = """\
 Off-road navigation testbed. Every simulation command runs on a seeded world (the same
 seed gives the same world and the same result); --config WORLD.yaml changes the world
 (an example ships as offroad/assets/world.yaml). map replays a robot's own log (a ROS 1
-or ROS 2 bag) through the same mapper.
+or ROS 2 bag) through the same mapper; dataset writes labelled LiDAR frames with
+ORAD-3D voxels from closed-loop drives.
 
 The first run compiles the numba kernels once (cached afterwards) and says so."""
 
@@ -624,6 +647,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.set_defaults(func=_cmd_sweep)
 
+    ds = command(
+        "dataset",
+        "generate a labelled LiDAR dataset: SemanticKITTI-style points and labels, poses, "
+        "ORAD-3D voxels (all, and those the beams reached) and the online map, from "
+        "closed-loop drives in randomised worlds; resumable",
+    )
+    ds.add_argument(
+        "--frames", type=_count, required=True, help="frames wanted (whole sequences: rounded up)"
+    )
+    ds.add_argument("--out", required=True, help="dataset folder (its card: OUT/README.md)")
+    ds.add_argument(
+        "--config",
+        metavar="DATASET.yaml",
+        help="generator config: sequences, drivers, splits, domain randomisation (default: "
+        "offroad/assets/dataset/default.yaml)",
+    )
+    runner_args(ds, default_backend="auto")
+    ds.add_argument(
+        "--num-cpus", type=_count, default=None, help="CPUs of a local Ray (default: the cores)"
+    )
+    ds.set_defaults(func=_cmd_dataset)
+
     train = command("train", "train a learned driver (PPO with a near-goals-first curriculum)")
     env_args(train, "out/train")
     train.add_argument("--algo", default="ppo", choices=["ppo"], help="learning algorithm")
@@ -712,10 +757,20 @@ def _check_before_work(args: argparse.Namespace) -> None:
         return
     if getattr(args, "out", None):
         _prepare_out(args.out)
-    if getattr(args, "config", None):
+    if args.command == "dataset":
+        if args.config:
+            _dataset_config(args.config)
+    elif getattr(args, "config", None):
         from offroad.sim.config import WorldConfig
 
         WorldConfig.from_yaml(args.config)
+
+
+def _dataset_config(path: str):
+    from offroad.envs.dataset_config import DatasetConfig
+    from offroad.mapping.config_base import load_yaml
+
+    return load_yaml(DatasetConfig, path, "dataset config")
 
 
 def _one_line(exc: BaseException, limit: int = 500) -> str:

@@ -317,11 +317,13 @@ def _plain(v):
     return v if isinstance(v, (int, str, type(None), list, dict)) else str(v)
 
 
-def _run_row(spec: RunSpec, record: RecordOptions | None = None) -> dict:
+def _run_row(
+    spec: RunSpec, record: RecordOptions | None = None, job: Callable | None = None
+) -> dict:
     """The result row of one run: never raises (an error is a row)."""
     t = time.perf_counter()
     try:
-        metrics = execute(spec, record)
+        metrics = (job or execute)(spec, record)
         status, error, tb = "ok", None, None
     except Exception as exc:  # a run that raises is recorded, the sweep goes on
         metrics, status = {}, "error"
@@ -427,10 +429,13 @@ def _keep_local_ray_on_loopback() -> None:
 
 
 def _run_serial(
-    specs: list[RunSpec], emit: Callable[[RunSpec, dict], None], record: RecordOptions | None
+    specs: list[RunSpec],
+    emit: Callable[[RunSpec, dict], None],
+    record: RecordOptions | None,
+    job: Callable | None,
 ) -> None:
     for spec in specs:
-        emit(spec, _run_row(spec, record))
+        emit(spec, _run_row(spec, record, job))
 
 
 def _run_ray(
@@ -440,6 +445,7 @@ def _run_ray(
     address: str | None,
     num_cpus: int | None,
     record: RecordOptions | None,
+    job: Callable | None,
 ) -> None:
     ray = init_ray(address, num_cpus)
     from ray.exceptions import GetTimeoutError, RayError, TaskCancelledError
@@ -451,7 +457,7 @@ def _run_ray(
     while queue or running:
         while queue and len(running) < slots:  # submit as slots free: the clock is fair
             spec = queue.pop(0)
-            running[remote.remote(spec, record)] = (spec, time.monotonic())
+            running[remote.remote(spec, record, job)] = (spec, time.monotonic())
         ready, _ = ray.wait(list(running), num_returns=1, timeout=0.2)
         for ref in ready:
             spec, t0 = running.pop(ref)
@@ -492,6 +498,7 @@ def run_sweep(
     progress: bool = False,
     record: RecordOptions | None = None,
     say: Callable[[str], None] = print,
+    job: Callable | None = None,
 ) -> list[dict]:
     """Run every spec not yet in ``OUT/results.jsonl``; every row of the sweep.
 
@@ -506,6 +513,9 @@ def run_sweep(
         record: Record each run as a ROS 2 bag (see :func:`execute`; on a cluster, into a
             folder every node can write to).
         say: Where one-line notices go.
+        job: What runs one spec: ``job(spec, record) -> metrics`` (None:
+            :func:`execute`); a module-level function, so that Ray workers can import
+            it. Specs are any pydantic models with a ``key()``.
 
     Returns:
         The rows of ``specs`` (finished before or now), in the order of ``specs``.
@@ -542,9 +552,9 @@ def run_sweep(
 
     if todo:
         if backend == "ray":
-            _run_ray(todo, emit, timeout_s, address, num_cpus, record)
+            _run_ray(todo, emit, timeout_s, address, num_cpus, record, job)
         else:
-            _run_serial(todo, emit, record)
+            _run_serial(todo, emit, record, job)
     bar.close()
     by_key = {r["key"]: r for r in store.rows()}
     return [by_key[s.key()] for s in specs if s.key() in by_key]

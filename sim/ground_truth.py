@@ -20,6 +20,8 @@ columns vertical.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
@@ -28,7 +30,7 @@ from offroad.sim.casters import ConvexParts
 from offroad.sim.lidar import relabel_surface
 from offroad.sim.objects import Part
 from offroad.sim.semantics import SemanticClass
-from offroad.sim.terrain import Terrain
+from offroad.sim.terrain import Terrain, nearest_label_at, surface_height_at
 from offroad.sim.world_caster import WorldCaster
 
 DOWN = np.array([0.0, 0.0, -1.0], dtype=np.float32)
@@ -59,8 +61,17 @@ class GroundTruth:
         self.terrain = terrain
         self.parts = parts
         self.convex_parts = ConvexParts([(p.vertices_world, p.faces) for p in parts])
-        # per part, world frame: face planes, and a bounding sphere to skip far parts
-        self._planes = [_planes(p.vertices_world, p.faces) for p in parts]
+        # every part packed for one compiled call, world frame: vertices, face planes
+        # (part k owns rows start[k]:start[k + 1]), and a bounding sphere to skip far parts
+        planes = [_planes(p.vertices_world, p.faces) for p in parts]
+        self._packed = _PackedParts(
+            vertices=_concat([p.vertices_world for p in parts], (0, 3)),
+            vertex_start=_starts([len(p.vertices_world) for p in parts]),
+            normals=_concat([n for n, _ in planes], (0, 3)),
+            offsets=_concat([d for _, d in planes], (0,)),
+            plane_start=_starts([len(d) for _, d in planes]),
+            labels=np.array([p.label for p in parts], np.uint8),
+        )
         self._centres = np.array([p.vertices_world.mean(axis=0) for p in parts]).reshape(-1, 3)
         self._radii = np.array(
             [
@@ -172,38 +183,22 @@ class GroundTruth:
         c, s = np.cos(yaw), np.sin(yaw)
         nx, ny, nz = shape
         grid = np.zeros(shape, dtype=np.uint8)
-        # Voxel column centres in FLU, then world.
-        ix = np.arange(nx)
-        iy = np.arange(ny)
-        lat = -(lateral_min + (ix + 0.5) * resolution)  # y_flu of ORAD x index
-        fwd = forward_min + (iy + 0.5) * resolution
-        fx, ly = np.meshgrid(fwd, lat, indexing="xy")  # [nx, ny] arrays indexed [ix, iy]
-        gx = x0 + c * fx - s * ly
-        gy = y0 + s * fx + c * ly
-        # Terrain: every voxel the surface passes through, from samples over the column.
+        # voxel column centres in FLU: ORAD x index -> y_flu, ORAD y index -> x_flu
+        lat = -(lateral_min + (np.arange(nx) + 0.5) * resolution)
+        fwd = forward_min + (np.arange(ny) + 0.5) * resolution
+        # terrain samples over a column, offsets from its centre (FLU)
         m = int(np.ceil(resolution / surface_step)) + 1
         sub = np.linspace(-0.5 * resolution, 0.5 * resolution, m)
-        su, sv = (a.ravel() for a in np.meshgrid(sub, sub, indexing="ij"))
-        # every sample of every column in one call: [m * m, nx, ny]
-        h = self.terrain.height_at(
-            gx[None] + (c * su - s * sv)[:, None, None], gy[None] + (s * su + c * sv)[:, None, None]
+        su, sv = (np.ascontiguousarray(a.ravel()) for a in np.meshgrid(sub, sub, indexing="ij"))
+        terrain = self.terrain
+        frame = np.array([x0, y0, z0, c, s, resolution, z_min])
+        raster = np.array([terrain.origin[0], terrain.origin[1], terrain.resolution])
+        _mark_terrain(
+            grid, lat, fwd, su, sv, frame, raster, terrain.heights, terrain.surface_labels
         )
-        h_lo, h_hi = h.min(axis=0), h.max(axis=0)
-        iz_lo = np.floor((h_lo - z0 - z_min) / resolution).astype(np.int64)
-        iz_hi = np.floor((h_hi - z0 - z_min) / resolution).astype(np.int64)
-        surf = self.terrain.label_at(gx, gy)
-        levels = np.arange(nz)[None, None, :]
-        crossed = (levels >= iz_lo[..., None]) & (levels <= iz_hi[..., None])
-        grid[crossed] = np.broadcast_to(surf[..., None], crossed.shape)[crossed]
-        # Objects: every voxel holding a sub-sample inside a convex part.
-        geom = np.array([resolution, lateral_min, forward_min, z_min, supersample], float)
-        limits = np.array(shape, np.int64) - 1
-        origin = np.array([x0, y0, z0])
-        # world -> FLU is p_flu = R^T (p - origin), R the yaw rotation; a world plane
-        # n . p <= d is (R^T n) . p_flu <= d - n . origin
-        rot_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        # objects: every voxel holding a sub-sample inside a convex part
         near = _window_parts(
-            self._centres - origin,
+            self._centres - np.array([x0, y0, z0]),
             self._radii,
             (c, s),
             shape,
@@ -212,19 +207,8 @@ class GroundTruth:
             forward_min,
             z_min,
         )
-        for k in np.flatnonzero(near):
-            part = self.parts[k]
-            flu = (part.vertices_world - origin) @ rot_t.T
-            lo = orad_index(flu.min(axis=0), resolution, lateral_min, forward_min, z_min)
-            hi = orad_index(flu.max(axis=0), resolution, lateral_min, forward_min, z_min)
-            lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)  # the lateral axis flips
-            lo, hi = np.maximum(lo, 0), np.minimum(hi, limits)
-            if np.any(hi < lo):
-                continue
-            n_world, d_world = self._planes[k]
-            normals = np.ascontiguousarray(n_world @ rot_t.T)
-            offsets = d_world - n_world @ origin
-            _mark_inside(grid, np.uint8(part.label), normals, offsets, lo, hi, geom)
+        geom = np.array([resolution, lateral_min, forward_min, z_min, supersample], float)
+        _mark_parts(grid, np.flatnonzero(near), self._packed, np.array([x0, y0, z0, c, s]), geom)
         occ = np.argwhere(grid > 0)
         return np.column_stack([occ, grid[occ[:, 0], occ[:, 1], occ[:, 2]]]).astype(np.int64)
 
@@ -267,6 +251,125 @@ def _planes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.nda
     return normals, np.einsum("ij,ij->i", normals, a[keep])
 
 
+class _PackedParts(NamedTuple):
+    """Every object part in flat arrays, world frame, for compiled code: part ``k`` owns
+    ``vertices[vertex_start[k]:vertex_start[k + 1]]`` and the face planes ``normals``,
+    ``offsets`` rows ``plane_start[k]:plane_start[k + 1]`` (inside: ``normal . p <=
+    offset``); ``labels[k]`` is its uint8 label."""
+
+    vertices: np.ndarray
+    vertex_start: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    plane_start: np.ndarray
+    labels: np.ndarray
+
+
+def _concat(arrays: list[np.ndarray], empty_shape: tuple[int, ...]) -> np.ndarray:
+    if not arrays:
+        return np.zeros(empty_shape)
+    return np.ascontiguousarray(np.concatenate(arrays, axis=0), dtype=np.float64)
+
+
+def _starts(counts: list[int]) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(counts, dtype=np.int64)]).astype(np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
+    """Label every ORAD voxel the terrain surface passes through: per column, the voxels
+    from the lowest to the highest surface sample, with the surface label at the column
+    centre.
+
+    Args:
+        grid: ``[nx, ny, nz]`` uint8 labels, written in place.
+        lat, fwd: ``[nx]``, ``[ny]`` FLU ``y`` and ``x`` of the column centres, metres.
+        su, sv: ``[m]`` FLU ``x``, ``y`` offsets of the samples from a column centre.
+        frame: ``(x0, y0, z0, cos yaw, sin yaw, resolution, z_min)``: the robot's
+            yaw-only frame in the world (metres, the yaw's cosine and sine) and the
+            grid's voxel edge and lower z bound (metres, FLU).
+        raster: ``(x0, y0, resolution)`` of the heightfield's sample ``(0, 0)``, metres.
+        heights, labels: ``[hx, hy]`` heightfield heights (metres) and surface labels.
+    """
+    x0, y0, z0, c, s, res, z_min = (
+        frame[0],
+        frame[1],
+        frame[2],
+        frame[3],
+        frame[4],
+        frame[5],
+        frame[6],
+    )
+    hx0, hy0, hres = raster[0], raster[1], raster[2]
+    nz = grid.shape[2]
+    m = su.shape[0]
+    du = np.empty(m)  # the samples' world offsets from a column centre
+    dv = np.empty(m)
+    for q in range(m):
+        du[q] = c * su[q] - s * sv[q]
+        dv[q] = s * su[q] + c * sv[q]
+    for i in range(lat.shape[0]):
+        for j in range(fwd.shape[0]):
+            gx = x0 + c * fwd[j] - s * lat[i]
+            gy = y0 + s * fwd[j] + c * lat[i]
+            lo = np.inf
+            hi = -np.inf
+            for q in range(m):
+                h = surface_height_at(gx + du[q], gy + dv[q], hx0, hy0, hres, heights)
+                lo = min(lo, h)
+                hi = max(hi, h)
+            k_lo = max(int(np.floor((lo - z0 - z_min) / res)), 0)
+            k_hi = min(int(np.floor((hi - z0 - z_min) / res)), nz - 1)
+            if k_lo > k_hi:
+                continue
+            label = nearest_label_at(gx, gy, hx0, hy0, hres, labels)
+            for k in range(k_lo, k_hi + 1):
+                grid[i, j, k] = label
+
+
+@numba.njit(cache=True, nogil=True)
+def _mark_parts(grid, parts, packed, frame, geom):
+    """:func:`_mark_inside` for each part in ``parts`` (indices into ``packed``, a
+    :class:`_PackedParts`, in order: a later part overwrites an earlier one), each moved
+    into the robot's yaw-only frame ``frame = (x0, y0, z0, cos yaw, sin yaw)`` (world
+    metres) and searched over its vertices' voxel box, widened by one voxel."""
+    x0, y0, z0, c, s = frame[0], frame[1], frame[2], frame[3], frame[4]
+    res, lateral_min, forward_min, z_min = geom[0], geom[1], geom[2], geom[3]
+    nx, ny, nz = grid.shape
+    lo = np.empty(3, np.int64)
+    hi = np.empty(3, np.int64)
+    for k in parts:
+        v0, v1 = packed.vertex_start[k], packed.vertex_start[k + 1]
+        fmin = np.full(3, np.inf)
+        fmax = np.full(3, -np.inf)
+        for v in range(v0, v1):
+            dx = packed.vertices[v, 0] - x0
+            dy = packed.vertices[v, 1] - y0
+            dz = packed.vertices[v, 2] - z0
+            # ORAD axes: lateral-right = -y_flu, forward = x_flu, up = z
+            q = (-(-s * dx + c * dy), c * dx + s * dy, dz)
+            for a in range(3):
+                fmin[a] = min(fmin[a], q[a])
+                fmax[a] = max(fmax[a], q[a])
+        mins = (lateral_min, forward_min, z_min)
+        dims = (nx, ny, nz)
+        for a in range(3):
+            lo[a] = max(int(np.floor((fmin[a] - mins[a]) / res)) - 1, 0)
+            hi[a] = min(int(np.floor((fmax[a] - mins[a]) / res)) + 1, dims[a] - 1)
+        if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
+            continue
+        p0, p1 = packed.plane_start[k], packed.plane_start[k + 1]
+        normals = np.empty((p1 - p0, 3))
+        offsets = np.empty(p1 - p0)
+        for f in range(p0, p1):
+            n0, n1, n2 = packed.normals[f, 0], packed.normals[f, 1], packed.normals[f, 2]
+            normals[f - p0, 0] = n0 * c + n1 * s
+            normals[f - p0, 1] = -n0 * s + n1 * c
+            normals[f - p0, 2] = n2
+            offsets[f - p0] = packed.offsets[f] - (n0 * x0 + n1 * y0 + n2 * z0)
+        _mark_inside(grid, packed.labels[k], normals, offsets, lo, hi, geom)
+
+
 @numba.njit(cache=True, nogil=True)
 def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
     """Set ``grid[i, j, k] = label`` for each ORAD voxel in ``lo..hi`` that holds one of
@@ -284,9 +387,32 @@ def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
     res, lateral_min, forward_min, z_min = geom[0], geom[1], geom[2], geom[3]
     n = int(geom[4])
     f = normals.shape[0]
+    first, last = 0.5 / n, (n - 0.5) / n  # the outermost sub-samples, in voxel edges
+    half = 0.5 * (last - first) * res  # half the sub-samples' span, metres
     for i in range(lo[0], hi[0] + 1):
+        yc = -(lateral_min + (i + 0.5) * res)
         for j in range(lo[1], hi[1] + 1):
+            xc = forward_min + (j + 0.5) * res
             for k in range(lo[2], hi[2] + 1):
+                zc = z_min + (k + 0.5) * res
+                # The sub-samples' box against each plane: wholly outside one plane, no
+                # sub-sample is inside; inside every plane, all are. The 1e-7 m margins
+                # dwarf rounding, so the answer is the sub-sample test's own.
+                outside = False
+                inside_all = True
+                for q in range(f):
+                    d = normals[q, 0] * xc + normals[q, 1] * yc + normals[q, 2] * zc - offsets[q]
+                    r = half * (abs(normals[q, 0]) + abs(normals[q, 1]) + abs(normals[q, 2]))
+                    if d - r > 1e-9 + 1e-7:
+                        outside = True
+                        break
+                    if d + r > 1e-9 - 1e-7:
+                        inside_all = False
+                if outside:
+                    continue
+                if inside_all:
+                    grid[i, j, k] = label
+                    continue
                 found = False
                 for a in range(n):
                     y = -(lateral_min + (i + (a + 0.5) / n) * res)

@@ -139,6 +139,8 @@ class LidarScan:
         quat_world: ``[4]`` sensor orientation, wxyz, world from sensor.
         directions_world: ``[C*H, 3]`` float32 unit beam directions, world frame.
         max_range: The sensor's maximum range, metres.
+        parts: ``[C, H]`` int64 index of the object part each beam returned from (into
+            ``GroundTruth.parts``); -1 for the terrain and no-returns.
     """
 
     ranges: np.ndarray
@@ -151,6 +153,7 @@ class LidarScan:
     quat_world: np.ndarray
     directions_world: np.ndarray
     max_range: float
+    parts: np.ndarray | None = None
 
     def beam_endpoints_world(self, max_range: float | None = None):
         """Every beam's endpoint for map updates: ``(points [C*H, 3], hit [C*H])``.
@@ -548,4 +551,5 @@ class Lidar:
             quat_world=quat_world.copy(),
             directions_world=dirs_world,
             max_range=rmax,
+            parts=np.where(hit, part, -1).reshape(shape),
         )

@@ -156,6 +156,12 @@ class ObjectField:
     def parts(self) -> list[Part]:
         return [p for o in self.objects for p in o.parts]
 
+    @property
+    def part_instances(self) -> np.ndarray:
+        """``[P]`` int64 instance id of each part of :attr:`parts`: its object's index + 1
+        (a tree's trunk and canopy share one)."""
+        return np.array([i + 1 for i, o in enumerate(self.objects) for _ in o.parts], np.int64)
+
     @classmethod
     def from_config(
         cls,

@@ -309,16 +309,42 @@ class Terrain:
 
 
 @numba.njit(cache=True, nogil=True)
-def _nearest_label(x, y, x0, y0, res, labels):
-    """Label of the nearest heightfield sample to each world point ``(x[k], y[k])``
-    (metres; samples from origin ``(x0, y0)`` every ``res`` metres), clamped to the grid."""
+def nearest_label_at(x, y, x0, y0, res, labels):
+    """Label of the heightfield sample nearest to world ``(x, y)`` (metres; samples from
+    origin ``(x0, y0)`` every ``res`` metres, ``labels`` ``[nx, ny]``), clamped to the grid."""
     nx, ny = labels.shape
+    fi = min(max(np.rint((x - x0) / res), 0.0), nx - 1.0)
+    fj = min(max(np.rint((y - y0) / res), 0.0), ny - 1.0)
+    return labels[int(fi), int(fj)]
+
+
+@numba.njit(cache=True, nogil=True)
+def _nearest_label(x, y, x0, y0, res, labels):
+    """:func:`nearest_label_at` of each world point ``(x[k], y[k])``."""
     out = np.empty(x.shape[0], dtype=np.uint8)
     for k in range(x.shape[0]):
-        fi = min(max(np.rint((x[k] - x0) / res), 0.0), nx - 1.0)
-        fj = min(max(np.rint((y[k] - y0) / res), 0.0), ny - 1.0)
-        out[k] = labels[int(fi), int(fj)]
+        out[k] = nearest_label_at(x[k], y[k], x0, y0, res, labels)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def surface_height_at(x, y, x0, y0, res, heights):
+    """Height (metres) of the heightfield ``heights`` ``[nx, ny]`` (samples from origin
+    ``(x0, y0)`` every ``res`` metres) at world ``(x, y)``: :meth:`Terrain.height_at` for
+    one finite point in compiled code, the same float operations in the same order."""
+    nx, ny = heights.shape
+    u = min(max((x - x0) / res, 0.0), nx - 1.0)
+    v = min(max((y - y0) / res, 0.0), ny - 1.0)
+    i = min(int(u), nx - 2)  # u, v >= 0: truncation is the floor
+    j = min(int(v), ny - 2)
+    fu = u - i
+    fv = v - j
+    h00 = heights[i, j]
+    if fu >= fv:  # triangle (0,0)-(1,0)-(1,1)
+        return (
+            h00 + fu * (heights[i + 1, j] - h00) + fv * (heights[i + 1, j + 1] - heights[i + 1, j])
+        )
+    return h00 + fv * (heights[i, j + 1] - h00) + fu * (heights[i + 1, j + 1] - heights[i, j + 1])
 
 
 # ---------------------------------------------------------------------- features

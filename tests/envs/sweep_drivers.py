@@ -25,3 +25,26 @@ def sleepy(env, seed):
 
 def broken(env, seed):
     raise RuntimeError("this driver does not build")
+
+
+class _Crashing:
+    """Drives straight ahead, then raises at its third action (a job that dies
+    mid-sequence)."""
+
+    status = None
+
+    def __init__(self):
+        self.n = 0
+
+    def reset(self):
+        self.n = 0
+
+    def act(self, obs, info):
+        self.n += 1
+        if self.n >= 3:
+            raise RuntimeError("driver crashed mid-sequence")
+        return np.array([0.5, 0.0], dtype=np.float32)
+
+
+def crashing(env, seed):
+    return _Crashing()

@@ -149,3 +149,31 @@ def test_bad_config_names_field_and_value(tmp_path, section, value, field):
     assert str(path) in msg
     assert field in msg
     assert str(value) in msg
+
+
+def test_compiled_height_and_label_lookups_equal_the_terrain_methods():
+    """``surface_height_at`` and ``nearest_label_at`` (used inside compiled kernels such
+    as the ground-truth voxeliser) give the terrain's own values bit for bit, inside the
+    field and clamped outside it."""
+    from offroad.sim.config import WorldConfig
+    from offroad.sim.terrain import Terrain, nearest_label_at, surface_height_at
+
+    t = Terrain.from_config(WorldConfig(seed=4).terrain, np.random.default_rng(4))
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-60, 60, 5000)
+    y = rng.uniform(-60, 60, 5000)
+    x[:50] = np.round(x[:50] / t.resolution) * t.resolution  # on sample lines
+    h = np.array(
+        [
+            surface_height_at(a, b, *t.origin, t.resolution, t.heights)
+            for a, b in zip(x, y, strict=True)
+        ]
+    )
+    assert np.array_equal(h, t.height_at(x, y))
+    labels = np.array(
+        [
+            nearest_label_at(a, b, *t.origin, t.resolution, t.surface_labels)
+            for a, b in zip(x, y, strict=True)
+        ]
+    )
+    assert np.array_equal(labels, t.label_at(x, y))

@@ -1,0 +1,238 @@
+"""The dataset's files: one sequence folder per drive, SemanticKITTI-style.
+
+::
+
+    DIR/
+      README.md                 the dataset card
+      dataset.yaml              the generator's configuration
+      label_map.json            project ids <-> SemanticKITTI ids, ORAD drivable
+      splits.json               {"train": ["000000", ...], "val": [...], "test": [...]}
+      results.jsonl             one line per finished sequence (the runner's store)
+      sequences/SSSSSS/
+        sequence.json           seed, split, driver, sensor, worlds, counts
+        poses.txt               per frame, world from sensor: 12 floats, a 3x4 row-major
+        frames.csv              per frame: time, world, base and ORAD poses, points
+        velodyne/NNNNNN.bin     float32 [M, 4] x, y, z (m, sensor FLU), intensity (0..1)
+        labels/NNNNNN.label     uint32 [M]: semantic id (low 16 bits), instance (high 16)
+        points/NNNNNN.npz       ring, column (uint16), time (float32, s): per point
+        maps/NNNNNN.npz         ORAD voxels and BEV layers (see offroad.envs.dataset_frame)
+        bev/NNNNNN.png          ground truth's top label per ORAD column, coloured
+
+A sequence is written into ``sequences/.SSSSSS.partial/``, its files flushed to disk,
+and renamed to its final name in one step when complete: a crash never leaves a frame,
+or a sequence, under a final name half-written. A later run removes leftovers.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from offroad.envs.dataset_frame import Frame
+from offroad.mapping.atomic import atomic_write_bytes
+
+PARTIAL_SUFFIX = ".partial"
+#: Per-frame files: (folder, suffix).
+FRAME_FILES = (
+    ("velodyne", ".bin"),
+    ("labels", ".label"),
+    ("points", ".npz"),
+    ("maps", ".npz"),
+)
+MAP_ARRAYS = (
+    "gt_voxels",
+    "gt_visible_voxels",
+    "gt_bev_label",
+    "map_voxels",
+    "map_bev_occupancy",
+    "map_bev_cost",
+    "map_bev_elevation",
+)
+FRAME_COLUMNS = (
+    "frame",
+    "time_s",
+    "world",
+    "base_x",
+    "base_y",
+    "base_z",
+    "base_qw",
+    "base_qx",
+    "base_qy",
+    "base_qz",
+    "orad_x",
+    "orad_y",
+    "orad_z",
+    "orad_yaw",
+    "points",
+)
+
+
+def sequence_name(index: int) -> str:
+    return f"{index:06d}"
+
+
+def frame_name(index: int) -> str:
+    return f"{index:06d}"
+
+
+def _npz(compress: bool, **arrays) -> bytes:
+    buf = io.BytesIO()
+    (np.savez_compressed if compress else np.savez)(buf, **arrays)
+    return buf.getvalue()
+
+
+def pose_matrix_row(position: np.ndarray, quat_wxyz: np.ndarray) -> list[float]:
+    """KITTI pose line: the 3x4 ``[R | t]`` (world from frame) row-major, 12 floats."""
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return np.column_stack([r, np.asarray(position, float)]).ravel().tolist()
+
+
+class SequenceWriter:
+    """Write one sequence's frames into its partial folder, then publish it.
+
+    Args:
+        root: The dataset folder.
+        index: Sequence index.
+        bev_png: Write the ``bev/`` PNGs.
+    """
+
+    def __init__(self, root: str | Path, index: int, bev_png: bool = True) -> None:
+        self.root = Path(root)
+        self.final = self.root / "sequences" / sequence_name(index)
+        self.partial = self.root / "sequences" / f".{sequence_name(index)}{PARTIAL_SUFFIX}"
+        if self.partial.exists():
+            shutil.rmtree(self.partial)
+        self.partial.mkdir(parents=True)
+        folders = [f for f, _ in FRAME_FILES] + (["bev"] if bev_png else [])
+        for sub in folders:
+            (self.partial / sub).mkdir()
+        self.bev_png = bev_png
+        self.poses: list[list[float]] = []
+        self.rows: list[list] = []
+        self.bytes = 0
+
+    def _write(self, sub: str, name: str, data: bytes) -> None:
+        with open(self.partial / sub / name, "wb") as f:
+            f.write(data)
+        self.bytes += len(data)
+
+    def add(self, frame: Frame, time_s: float, world: int) -> None:
+        """Write frame number ``len(self.rows)``."""
+        n = frame_name(len(self.rows))
+        self._write("velodyne", f"{n}.bin", np.ascontiguousarray(frame.points, "<f4").tobytes())
+        self._write("labels", f"{n}.label", np.ascontiguousarray(frame.labels, "<u4").tobytes())
+        self._write(
+            "points",
+            f"{n}.npz",
+            _npz(True, ring=frame.ring, column=frame.column, time=frame.time),
+        )
+        arrays = {k: getattr(frame, k) for k in MAP_ARRAYS if getattr(frame, k) is not None}
+        self._write("maps", f"{n}.npz", _npz(True, **arrays))
+        if self.bev_png:
+            self._write("bev", f"{n}.png", bev_png_bytes(frame.gt_bev_label))
+        self.poses.append(pose_matrix_row(*frame.sensor_pose))
+        pos, quat = frame.base_pose
+        self.rows.append(
+            [len(self.rows), round(time_s, 6), world, *map(float, pos), *map(float, quat)]
+            + [float(v) for v in frame.orad_pose]
+            + [len(frame.points)]
+        )
+
+    def publish(self, meta: dict) -> Path:
+        """Write the sequence's own files, flush everything to disk and rename the
+        folder to its final name (replacing an older copy); returns it."""
+        self._write(
+            "",
+            "poses.txt",
+            "".join(" ".join(f"{v:.9e}" for v in p) + "\n" for p in self.poses).encode(),
+        )
+        text = io.StringIO()
+        w = csv.writer(text, lineterminator="\n")
+        w.writerow(FRAME_COLUMNS)
+        w.writerows(self.rows)
+        self._write("", "frames.csv", text.getvalue().encode())
+        meta = {**meta, "frames": len(self.rows), "bytes": self.bytes}
+        self._write(
+            "", "sequence.json", (json.dumps(meta, indent=1, sort_keys=True) + "\n").encode()
+        )
+        _fsync_tree(self.partial)
+        if self.final.exists():
+            old = self.final.with_name(self.final.name + ".old")
+            if old.exists():
+                shutil.rmtree(old)
+            os.replace(self.final, old)
+            os.replace(self.partial, self.final)
+            shutil.rmtree(old)
+        else:
+            os.replace(self.partial, self.final)
+        _fsync_dir(self.final.parent)
+        return self.final
+
+    def abandon(self) -> None:
+        shutil.rmtree(self.partial, ignore_errors=True)
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_tree(root: Path) -> None:
+    for folder, _, files in os.walk(root):
+        for name in files:
+            fd = os.open(os.path.join(folder, name), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        _fsync_dir(Path(folder))
+
+
+def remove_partials(root: str | Path) -> int:
+    """Remove leftover partial sequence folders under ``root/sequences``; how many."""
+    seq = Path(root) / "sequences"
+    if not seq.is_dir():
+        return 0
+    removed = 0
+    for p in seq.iterdir():
+        if p.name.startswith(".") and p.name.endswith(PARTIAL_SUFFIX) and p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+            removed += 1
+    return removed
+
+
+def bev_png_bytes(labels: np.ndarray, scale: int = 2) -> bytes:
+    """PNG of a ``[nx, ny]`` ORAD label raster, coloured by class: forward up, the
+    robot's right to the right (ORAD x index grows to the right), ``scale`` pixels per
+    column."""
+    from PIL import Image
+
+    from offroad.sim.semantics import color_lut
+
+    rgb = color_lut()[labels]  # [ix (right), iy (forward), 3]
+    image = np.ascontiguousarray(rgb.transpose(1, 0, 2)[::-1])  # rows: forward, far first
+    if scale > 1:
+        image = image.repeat(scale, axis=0).repeat(scale, axis=1)
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG", optimize=False, compress_level=3)
+    return buf.getvalue()
+
+
+def write_json(path: Path, data) -> None:
+    atomic_write_bytes(path, (json.dumps(data, indent=1, sort_keys=True) + "\n").encode())

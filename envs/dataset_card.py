@@ -135,8 +135,8 @@ def card_text(config: DatasetConfig, rows: list[dict]) -> str:
         "| `map_voxels` | the online 3D map's occupied voxels at this frame |",
         "| `map_bev_occupancy` | `[100, 100]` uint8 online occupancy probability x 254 "
         "(255: unknown), at the column centres |",
-        "| `map_bev_cost` | `[100, 100]` uint8 Nav2 traversability cost (254 lethal, 255 "
-        "unknown) |",
+        "| `map_bev_cost` | `[100, 100]` uint8 online traversability cost x 253 (254 "
+        "lethal, 255 unknown; not inflated) |",
         "| `map_bev_elevation` | `[100, 100]` float32 online elevation, world z (NaN: unknown) |",
         "",
         "Points are the LiDAR's returns in the sensor frame (x forward, y left, z up), "

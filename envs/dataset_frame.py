@@ -12,7 +12,7 @@ Frames (see the dataset card for the files):
 | ``gt_voxels`` | ``[N, 4]`` uint8 | ORAD ``(ix, iy, iz, label)``, the world as is | ORAD |
 | ``gt_visible_voxels`` | ``[N, 4]`` uint8 | those a beam of this frame passed or ended in | |
 | ``map_voxels`` | ``[N, 4]`` uint8 | the online map's occupied voxels | |
-| ``map_bev_*`` | ``[100, 100]`` | online occupancy, cost, elevation per ORAD column | |
+| ``map_bev_*`` | ``[100, 100]`` | online occupancy, cost, elevation (:func:`map_bev`) | |
 | ``gt_bev_label`` | ``[100, 100]`` uint8 | ground truth's top label per ORAD column | |
 
 The ORAD window is ORAD-3D's: 0.5 m voxels, 100 x 100 x 16, lateral -25..25 m (index
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from offroad.mapping.semantic import (
@@ -94,15 +95,53 @@ def _reflectivity_lut() -> np.ndarray:
 
 def remission(labels: np.ndarray, points_world: np.ndarray, origin_world, terrain) -> np.ndarray:
     """``[M]`` float32 intensity of returns (see the module): reflectivity by label,
-    times ``|cos|`` of the incidence on terrain surfaces (``terrain.normal_at``)."""
-    out = _reflectivity_lut()[labels]
-    surface = np.isin(labels, _SURFACES)
-    if np.any(surface):
-        p = points_world[surface].astype(np.float64)
-        d = p - np.asarray(origin_world, dtype=np.float64)
-        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-        n = terrain.normal_at(p[:, 0], p[:, 1])
-        out[surface] *= np.abs(np.einsum("ij,ij->i", d, n)).astype(np.float32)
+    times ``|cos|`` of the incidence on terrain surfaces (the heightfield triangle's
+    normal, as :meth:`Terrain.normal_at` gives it)."""
+    surface = np.zeros(NUM_CLASSES, np.bool_)
+    surface[list(_SURFACES)] = True
+    return _remission(
+        np.ascontiguousarray(labels, np.uint8),
+        np.ascontiguousarray(points_world, np.float32),
+        np.asarray(origin_world, np.float64),
+        _reflectivity_lut(),
+        surface,
+        np.array([terrain.origin[0], terrain.origin[1], terrain.resolution]),
+        terrain.heights,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _remission(labels, points, origin, reflectivity, surface, raster, heights):
+    """Intensity per return: ``reflectivity[label]``, times ``|d . n|`` where ``surface``
+    marks the label (``d`` the unit beam from ``origin``, ``n`` the unit normal of the
+    heightfield triangle under the point; ``raster = (x0, y0, resolution)`` of
+    ``heights``, metres)."""
+    nx, ny = heights.shape
+    x0, y0, res = raster[0], raster[1], raster[2]
+    out = np.empty(labels.shape[0], np.float32)
+    for k in range(labels.shape[0]):
+        value = reflectivity[labels[k]]
+        if surface[labels[k]]:
+            px, py, pz = (
+                np.float64(points[k, 0]),
+                np.float64(points[k, 1]),
+                np.float64(points[k, 2]),
+            )
+            u = min(max((px - x0) / res, 0.0), nx - 1.0)
+            v = min(max((py - y0) / res, 0.0), ny - 1.0)
+            i = min(int(u), nx - 2)
+            j = min(int(v), ny - 2)
+            if u - i >= v - j:  # triangle (0,0)-(1,0)-(1,1)
+                dzdx = (heights[i + 1, j] - heights[i, j]) / res
+                dzdy = (heights[i + 1, j + 1] - heights[i + 1, j]) / res
+            else:
+                dzdx = (heights[i + 1, j + 1] - heights[i, j + 1]) / res
+                dzdy = (heights[i, j + 1] - heights[i, j]) / res
+            dx, dy, dz = px - origin[0], py - origin[1], pz - origin[2]
+            dn = np.sqrt(dx * dx + dy * dy + dz * dz) * np.sqrt(dzdx * dzdx + dzdy * dzdy + 1.0)
+            if dn > 0.0:
+                value *= abs(-dx * dzdx - dy * dzdy + dz) / dn
+        out[k] = value
     return out
 
 
@@ -201,15 +240,38 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
         voxels = maps.mapper.voxels
         if voxels is not None:
             frame.map_voxels = _as_uint8(voxels.to_orad(np.array(orad_pose)))
-        idx, ok = maps.grid.world_to_index(orad_column_centres_world(orad_pose))
-        i, j = np.where(ok, idx[..., 0], 0), np.where(ok, idx[..., 1], 0)
-        occ = maps.occupancy()
-        known = maps.mapper.occupancy2d.known()
-        p = np.where(ok & known[i, j], occ[i, j], np.nan)
-        frame.map_bev_occupancy = np.where(
-            np.isfinite(p), np.rint(np.nan_to_num(p) * 254), 255
-        ).astype(np.uint8)
-        frame.map_bev_cost = np.where(ok, maps.costmap()[i, j], 255).astype(np.uint8)
-        mean, valid = maps.elevation()
-        frame.map_bev_elevation = np.where(ok & valid[i, j], mean[i, j], np.nan).astype(np.float32)
+        frame.map_bev_occupancy, frame.map_bev_cost, frame.map_bev_elevation = map_bev(
+            maps.mapper, maps.grid, orad_pose
+        )
     return frame
+
+
+#: Half-size of the square around the ORAD window's centre on which deferred
+#: traversability is brought current for the export: the window's half-diagonal, m.
+_WINDOW_HALF_DIAGONAL = float(np.hypot(ORAD_LATERAL_HALF, ORAD_SHAPE[1] * ORAD_RESOLUTION / 2))
+
+
+def map_bev(mapper, grid, orad_pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The online 2D layers at the ORAD columns' centres, ``[100, 100]`` each:
+
+    * occupancy: uint8 probability x 254 (255: never observed or off the map);
+    * cost: uint8 traversability cost x 253, 254 lethal, 255 unknown (not inflated);
+    * elevation: float32 world z, metres (NaN: no estimate).
+    """
+    x0, y0, _, yaw = orad_pose
+    half = ORAD_SHAPE[1] * ORAD_RESOLUTION / 2 + ORAD_FORWARD_MIN
+    centre = (x0 + np.cos(yaw) * half, y0 + np.sin(yaw) * half)
+    tr = mapper.traversability_near(centre, yaw, _WINDOW_HALF_DIAGONAL)
+    idx, ok = grid.world_to_index(orad_column_centres_world(orad_pose))
+    i, j = np.where(ok, idx[..., 0], 0), np.where(ok, idx[..., 1], 0)
+    occ = mapper.occupancy2d
+    seen = ok & (occ.observed_flags[i, j] != 0)
+    p = 1.0 / (1.0 + np.exp(-occ.logodds[i, j].astype(np.float64)))
+    occupancy = np.where(seen, np.rint(p * 254), 255).astype(np.uint8)
+    cost = np.rint(np.clip(tr.cost[i, j], 0.0, 1.0) * 253)
+    cost = np.where(tr.lethal[i, j], 254, cost)
+    cost = np.where(~ok | tr.unknown[i, j], 255, cost).astype(np.uint8)
+    elev = mapper.elevation
+    valid = ok & elev.valid[i, j]
+    elevation = np.where(valid, elev.mean[i, j], np.nan).astype(np.float32)
+    return occupancy, cost, elevation

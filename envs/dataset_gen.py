@@ -78,19 +78,15 @@ def generate_sequence(spec: SequenceSpec, record=None) -> dict:
     """
     from offroad.envs.dataset_frame import capture_frame
     from offroad.envs.drivers import make_driver_by_name
-    from offroad.envs.offroad_nav import OffRoadNavEnv
-    from offroad.mapping.config import MapperConfig
+    from offroad.envs.offroad_nav import OffRoadNavEnv, env_mapper
 
     cfg = DatasetConfig.model_validate(spec.config)
     i = spec.index
     seed = cfg.seed + i
     world_cfg = cfg.world_of(i)
     driver_name = cfg.driver_of(i)
-    mapper = MapperConfig()
-    if not cfg.outputs.online_map:
-        mapper = mapper.model_copy(
-            update={"voxels": mapper.voxels.model_copy(update={"enabled": False})}
-        )
+    # the env's own mapper (deferred traversability), with the 3D layer for the export
+    mapper = env_mapper({"voxels": {"enabled": cfg.outputs.online_map}})
     t_start = time.perf_counter()
     env = OffRoadNavEnv(
         world_config=world_cfg,

@@ -30,6 +30,7 @@ import io
 import json
 import os
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -81,9 +82,18 @@ def frame_name(index: int) -> str:
     return f"{index:06d}"
 
 
-def _npz(compress: bool, **arrays) -> bytes:
+#: zlib level of the ``.npz`` files: 1 compresses points' side arrays about 6x and the
+#: maps about 2.6x at a third of the time of numpy's default (6), which saves 3 % more.
+NPZ_LEVEL = 1
+
+
+def _npz(**arrays) -> bytes:
+    """An ``.npz`` (``numpy.load`` reads it) of ``arrays``, deflated at :data:`NPZ_LEVEL`."""
     buf = io.BytesIO()
-    (np.savez_compressed if compress else np.savez)(buf, **arrays)
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=NPZ_LEVEL) as z:
+        for name, a in arrays.items():
+            with z.open(f"{name}.npy", "w") as f:
+                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
     return buf.getvalue()
 
 
@@ -137,10 +147,10 @@ class SequenceWriter:
         self._write(
             "points",
             f"{n}.npz",
-            _npz(True, ring=frame.ring, column=frame.column, time=frame.time),
+            _npz(ring=frame.ring, column=frame.column, time=frame.time),
         )
         arrays = {k: getattr(frame, k) for k in MAP_ARRAYS if getattr(frame, k) is not None}
-        self._write("maps", f"{n}.npz", _npz(True, **arrays))
+        self._write("maps", f"{n}.npz", _npz(**arrays))
         if self.bev_png:
             self._write("bev", f"{n}.png", bev_png_bytes(frame.gt_bev_label))
         self.poses.append(pose_matrix_row(*frame.sensor_pose))

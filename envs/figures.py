@@ -290,3 +290,81 @@ class EpisodeFrames:
         buf = io.BytesIO()
         iio.imwrite(buf, np.stack(self.frames), extension=".gif", duration=frame_ms, loop=0)
         return buf.getvalue()
+
+
+def dataset_frame_figure(sample: dict, title: str = "") -> bytes:
+    """PNG of one dataset frame (an :class:`offroad.envs.dataset.OccupancyDataset`
+    sample, project label space): the LiDAR points coloured by class beside the frame's
+    ground-truth ORAD voxels (those its beams reached drawn solid, the rest faint), both
+    in the ORAD window's axes, seen from behind and above the robot, with a legend."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    from offroad.mapping.semantic import (
+        ORAD_FORWARD_MIN,
+        ORAD_LATERAL_HALF,
+        ORAD_RESOLUTION,
+        ORAD_Z_MIN,
+    )
+    from offroad.sim.semantics import color_lut
+
+    lut = color_lut().astype(float) / 255.0
+    pts, sem = sample["points"], sample["semantic"].astype(np.int64)
+    # sensor FLU -> the ORAD window's axes (right, forward, up); the sensor is about at
+    # the window's origin (it sits above the base; the window is yaw-only)
+    keep = (pts[:, 0] >= ORAD_FORWARD_MIN) & (pts[:, 0] < 50) & (np.abs(pts[:, 1]) < 25)
+    p, s = pts[keep], sem[keep]
+    gt = sample["gt_voxels"]
+    seen = {tuple(v) for v in sample["gt_visible_voxels"][:, :3].tolist()}
+    centre = gt[:, :3] + 0.5
+    right = -ORAD_LATERAL_HALF + centre[:, 0] * ORAD_RESOLUTION
+    fwd = ORAD_FORWARD_MIN + centre[:, 1] * ORAD_RESOLUTION
+    up = ORAD_Z_MIN + centre[:, 2] * ORAD_RESOLUTION
+    vis = np.array([tuple(v) in seen for v in gt[:, :3].tolist()], bool)
+    fig = plt.figure(figsize=(15, 6.4))
+    views = (
+        ("LiDAR points, by class", None),
+        ("ground-truth ORAD voxels (solid: reached by this frame's beams)", None),
+    )
+    axes = []
+    for k, (name, _) in enumerate(views):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.set_title(name, fontsize=11, y=1.04)
+        ax.set_xlim(-25, 25)
+        ax.set_ylim(0, 50)
+        ax.set_zlim(-3, 5)
+        ax.set_box_aspect((50, 50, 10), zoom=1.35)
+        ax.view_init(elev=38, azim=-90)
+        ax.set_xlabel("right [m]")
+        ax.set_ylabel("forward [m]")
+        ax.set_zlabel("up [m]")
+        ax.set_zticks([-3, 0, 5])
+        axes.append(ax)
+    axes[0].scatter(-p[:, 1], p[:, 0], p[:, 2], c=lut[s], s=0.6, depthshade=False)
+    labels = gt[:, 3].astype(np.int64)
+    axes[1].scatter(
+        right[~vis], fwd[~vis], up[~vis], c=lut[labels[~vis]], s=1.0, alpha=0.12,
+        marker="s", depthshade=False,
+    )  # fmt: skip
+    axes[1].scatter(
+        right[vis], fwd[vis], up[vis], c=lut[labels[vis]], s=3.0, marker="s", depthshade=False
+    )
+    present = sorted(set(np.unique(s).tolist()) | set(np.unique(labels).tolist()))
+    handles = [
+        Patch(color=_rgb(c), label=name)
+        for (name, c), cid in zip(class_legend(), range(len(class_legend())), strict=True)
+        if cid in present and cid != 0
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), frameon=False, fontsize=11)
+    if title:
+        fig.suptitle(title, fontsize=12, y=0.985)
+    fig.subplots_adjust(left=0.0, right=1.0, top=0.86, bottom=0.1, wspace=0.0)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,10 +66,9 @@ from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
 from offroad.mapping.scan import Scan, UpdateStats, validate_range, validate_scan
 from offroad.mapping.semantic import (
     bev_from_volume,
-    flu_to_orad_index,
+    flu_rotation,
     majority_label,
     orad_to_volume,
-    world_to_flu,
 )
 from offroad.mapping.surface3d import EXTENT_BYTES, FIRST_BYTE, MARK_BYTE, surface_guard
 
@@ -875,20 +875,24 @@ class VoxelGrid3D(_LogOddsGrid):
         Returns:
             ``[N, 4]`` int32 rows ``(ix, iy, iz, label)``, sorted by flat ORAD index.
         """
-        centers, lab = self.occupied_voxels()
-        weight = self._counts[
-            np.flatnonzero((self._logodds > np.float32(self.model.l_occ)) & (self._stamp != 0))
-        ].sum(axis=1, dtype=np.int64)
-        flu = world_to_flu(centers, robot_pose, yaw_only)
-        idx, ok = flu_to_orad_index(flu, resolution, shape, lateral_half, forward_min, z_min)
-        idx, lab, weight = idx[ok], lab[ok], weight[ok]
-        flat = np.ravel_multi_index(tuple(idx.T), shape)
-        order = np.lexsort((-weight, flat))
-        flat_sorted = flat[order]
-        first = np.ones(flat_sorted.shape[0], dtype=bool)
-        first[1:] = flat_sorted[1:] != flat_sorted[:-1]
-        keep = order[first]
-        return np.concatenate([idx[keep], lab[keep, None]], axis=1).astype(np.int32)
+        pose, rot = flu_rotation(robot_pose, yaw_only)
+        window = OradWindow(
+            float(resolution), float(lateral_half), float(forward_min), float(z_min),
+            np.array(shape, np.int64),
+        )  # fmt: skip
+        spec = self._spec
+        return _orad_rows(
+            self._logodds,
+            self._stamp,
+            self._counts,
+            np.float32(self.model.l_occ),
+            np.array(spec.shape, np.int64),
+            np.asarray(spec.lower, np.float64),
+            float(spec.resolution),
+            pose[:3].copy(),
+            rot,
+            window,
+        )
 
     def bev_image(
         self,
@@ -1012,3 +1016,71 @@ def _shift_inplace(arr: np.ndarray, shift: tuple[int, ...]) -> None:
             arr[:, ny - sy :] = 0
         else:
             arr[:, :-sy] = 0
+
+
+#: The ORAD-3D window of :meth:`VoxelGrid3D.to_orad` for compiled code: voxel edge
+#: (m), lateral half-width (m), forward and z lower bounds (m, FLU) and ``[3]`` shape.
+OradWindow = namedtuple(
+    "OradWindow", ["resolution", "lateral_half", "forward_min", "z_min", "shape"]
+)
+
+
+@njit(cache=True, nogil=True)
+def _orad_rows(logodds, stamp, counts, l_occ, shape, lower, res, origin, rot, window):
+    """:meth:`VoxelGrid3D.to_orad` in one pass over the voxels: each occupied voxel's
+    centre, moved into FLU (``(c - origin) @ rot``), binned into the ORAD ``window`` (an
+    :data:`OradWindow`); per ORAD cell the voxel with the most label counts wins (the
+    lowest voxel index on a tie), labelled with its majority label (0 if none).
+
+    Returns:
+        ``[N, 4]`` int32 rows ``(ix, iy, iz, label)`` in flat ORAD order.
+    """
+    nx, ny, nz = window.shape[0], window.shape[1], window.shape[2]
+    wres = window.resolution
+    best_w = np.full(nx * ny * nz, -1, np.int64)
+    best_l = np.zeros(nx * ny * nz, np.int64)
+    sy, sz = shape[1], shape[2]
+    n_labels = counts.shape[1]
+    for f in range(logodds.shape[0]):
+        if not (logodds[f] > l_occ and stamp[f] != 0):
+            continue
+        i = f // (sy * sz)
+        j = (f // sz) % sy
+        k = f % sz
+        dx = (lower[0] + (i + 0.5) * res) - origin[0]
+        dy = (lower[1] + (j + 0.5) * res) - origin[1]
+        dz = (lower[2] + (k + 0.5) * res) - origin[2]
+        fx = dx * rot[0, 0] + dy * rot[1, 0] + dz * rot[2, 0]
+        fy = dx * rot[0, 1] + dy * rot[1, 1] + dz * rot[2, 1]
+        fz = dx * rot[0, 2] + dy * rot[1, 2] + dz * rot[2, 2]
+        a = np.floor((-fy + window.lateral_half) / wres)
+        b = np.floor((fx - window.forward_min) / wres)
+        c = np.floor((fz - window.z_min) / wres)
+        if not (0 <= a < nx and 0 <= b < ny and 0 <= c < nz):
+            continue
+        w = 0
+        label = 0
+        top = 0
+        for q in range(n_labels):
+            n = counts[f, q]
+            w += n
+            if n > top:
+                top = n
+                label = q
+        cell = (int(a) * ny + int(b)) * nz + int(c)
+        if w > best_w[cell]:
+            best_w[cell] = w
+            best_l[cell] = label
+    n = 0
+    for cell in range(best_w.shape[0]):
+        n += best_w[cell] >= 0
+    out = np.empty((n, 4), np.int32)
+    r = 0
+    for cell in range(best_w.shape[0]):
+        if best_w[cell] >= 0:
+            out[r, 0] = cell // (ny * nz)
+            out[r, 1] = (cell // nz) % ny
+            out[r, 2] = cell % nz
+            out[r, 3] = best_l[cell]
+            r += 1
+    return out

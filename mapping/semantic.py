@@ -95,6 +95,13 @@ def world_to_flu(points_world: np.ndarray, robot_pose: np.ndarray, yaw_only: boo
     Returns:
         ``[N, 3]`` points in FLU, metres.
     """
+    pose, rot = flu_rotation(robot_pose, yaw_only)
+    return (np.asarray(points_world, dtype=float) - pose[:3]) @ rot
+
+
+def flu_rotation(robot_pose: np.ndarray, yaw_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """``(pose, R)``: the pose as a float64 vector and the rotation ``R`` (FLU -> world)
+    of :func:`world_to_flu`, which maps ``p_flu = (p_world - pose[:3]) @ R``."""
     pose = np.asarray(robot_pose, dtype=float).ravel()
     if pose.size == 4:
         roll, pitch, yaw = 0.0, 0.0, pose[3]
@@ -117,7 +124,7 @@ def world_to_flu(points_world: np.ndarray, robot_pose: np.ndarray, yaw_only: boo
             [-sp, cp * sr, cp * cr],
         ]
     )
-    return (np.asarray(points_world, dtype=float) - pose[:3]) @ rot
+    return pose, rot
 
 
 def flu_to_orad_index(

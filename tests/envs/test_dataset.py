@@ -272,3 +272,22 @@ def test_the_label_table_in_the_docstring_is_the_table():
     from offroad.envs import label_map
 
     assert label_map.markdown() in label_map.__doc__
+
+
+def test_intensity_is_the_reflectivity_times_the_incidence_on_terrain():
+    from offroad.envs.dataset_frame import REFLECTIVITY, remission
+    from offroad.envs.presets import SMALL_WORLD
+    from offroad.sim.world import World
+
+    world = World(SMALL_WORLD)
+    scan = world.scan()
+    got = remission(scan.point_labels, scan.points_world, scan.origin_world, world.terrain)
+    want = np.array([REFLECTIVITY[int(c)] for c in scan.point_labels], np.float64)
+    ground = np.isin(scan.point_labels, [1, 6, 7])
+    p = scan.points_world[ground].astype(np.float64)
+    d = p - scan.origin_world
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    n = world.terrain.normal_at(p[:, 0], p[:, 1])
+    want[ground] *= np.abs(np.einsum("ij,ij->i", d, n))
+    assert ground.any() and (~ground).any()
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-7)

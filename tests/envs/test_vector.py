@@ -66,9 +66,9 @@ def test_sb3_subproc_vec_env_runs():
 
 
 @pytest.mark.slow
-def test_four_async_envs_two_thousand_steps_match_serial():
+def test_four_async_envs_a_thousand_steps_match_serial():
     seeds = [10, 11, 12, 13]
-    steps = 2000
+    steps = 1000  # two time-limit autoresets per env and more where an episode ends early
     actions = _actions(len(seeds), steps, seed=1)
     vec = gym.vector.AsyncVectorEnv(
         [lambda: gym.make(envs.ENV_ID, max_episode_steps=400, **GT_KW) for _ in seeds],

@@ -95,3 +95,36 @@ def test_bev_image_colours():
     robot = v.bev_image(robot_pose=np.array([0.0, 0.0, 0.0, 0.0]))
     assert robot.shape == (100, 100, 3)
     assert (np.all(robot == BEV_DRIVABLE, axis=2)).sum() == 1
+
+
+def _to_orad_reference(v, robot_pose, yaw_only=True):
+    """``to_orad`` written with whole-array numpy: transform every occupied centre, bin
+    it, keep per ORAD cell the voxel with the most label counts (first on a tie)."""
+    centers, lab = v.occupied_voxels()
+    occ = np.flatnonzero((v._logodds > np.float32(v.model.l_occ)) & (v._stamp != 0))
+    weight = v._counts[occ].sum(axis=1, dtype=np.int64)
+    idx, ok = flu_to_orad_index(world_to_flu(centers, robot_pose, yaw_only))
+    idx, lab, weight = idx[ok], lab[ok], weight[ok]
+    flat = np.ravel_multi_index(tuple(idx.T), (100, 100, 16))
+    order = np.lexsort((-weight, flat))
+    first = np.ones(len(order), bool)
+    first[1:] = flat[order][1:] != flat[order][:-1]
+    keep = order[first]
+    return np.concatenate([idx[keep], lab[keep, None]], axis=1).astype(np.int32)
+
+
+def test_to_orad_equals_the_whole_array_reference():
+    rng = np.random.default_rng(5)
+    v = VoxelGrid3D(0.5, (80, 80, 16), z_below=3.0)
+    for _ in range(6):  # scans of labelled points around the robot, from a few origins
+        pts = rng.uniform([-18, -18, -2.5], [18, 18, 4.5], (3000, 3))
+        v.insert_scan(pts, rng.uniform(-1, 1, 3), labels=rng.integers(0, 8, 3000))
+    assert v.occupied_voxels()[0].shape[0] > 1000
+    for _ in range(12):
+        pose = np.concatenate(
+            [rng.uniform(-4, 4, 3), rng.uniform(-0.3, 0.3, 2), rng.uniform(-4, 4, 1)]
+        )
+        for yaw_only in (True, False):
+            np.testing.assert_array_equal(
+                v.to_orad(pose, yaw_only=yaw_only), _to_orad_reference(v, pose, yaw_only)
+            )

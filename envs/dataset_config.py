@@ -38,7 +38,19 @@ def _ordered(name: str, pair: tuple) -> tuple:
     return pair
 
 
-class TerrainRanges(Section):
+class _Ranges(Section):
+    """A section whose ``(min, max)`` tuple fields must have ``min <= max``."""
+
+    @model_validator(mode="after")
+    def _ranges(self) -> _Ranges:
+        for name in type(self).model_fields:
+            value = getattr(self, name)
+            if isinstance(value, tuple) and len(value) == 2:
+                _ordered(name, value)
+        return self
+
+
+class TerrainRanges(_Ranges):
     """Terrain features per world, each drawn uniformly from ``[min, max]`` (counts are
     integers, both ends included)."""
 
@@ -50,28 +62,16 @@ class TerrainRanges(Section):
     random_mud: tuple[Count, Count] = (0, 5)
     random_water: tuple[Count, Count] = (0, 3)
 
-    @model_validator(mode="after")
-    def _ranges(self) -> TerrainRanges:
-        for name in type(self).model_fields:
-            _ordered(name, getattr(self, name))
-        return self
 
-
-class ObjectRanges(Section):
+class ObjectRanges(_Ranges):
     """Objects per world (the scatters' counts over the default 100 m map)."""
 
     rocks: tuple[ObjectCount, ObjectCount] = (60, 180)
     bushes: tuple[ObjectCount, ObjectCount] = (40, 140)
     trees: tuple[ObjectCount, ObjectCount] = (10, 50)
 
-    @model_validator(mode="after")
-    def _ranges(self) -> ObjectRanges:
-        for name in type(self).model_fields:
-            _ordered(name, getattr(self, name))
-        return self
 
-
-class LidarRanges(Section):
+class LidarRanges(_Ranges):
     """The sensor per sequence: a preset (uniform over ``presets``) with its own columns
     (``columns``: None keeps the preset's), and its noise, dropout and porosity."""
 
@@ -80,12 +80,6 @@ class LidarRanges(Section):
     range_noise: tuple[NonNeg, NonNeg] = (0.01, 0.03)
     dropout: tuple[Prob, Prob] = (0.0, 0.05)
     bush_porosity: tuple[Prob, Prob] = (0.3, 0.7)
-
-    @model_validator(mode="after")
-    def _ranges(self) -> LidarRanges:
-        for name in ("range_noise", "dropout", "bush_porosity"):
-            _ordered(name, getattr(self, name))
-        return self
 
 
 class Randomisation(Section):

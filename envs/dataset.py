@@ -15,6 +15,7 @@ A sample (a dict):
 | ``instance`` | ``[M]`` uint32 | object instance (0: terrain) |
 | ``ring``, ``column`` | ``[M]`` uint16 | beam channel and column |
 | ``time`` | ``[M]`` float32 | column time in the sweep, s |
+| ``points_undistorted`` | ``[M, 3]`` float32 | deskewed points (motion distortion only) |
 | ``pose`` | ``[4, 4]`` float64 | world from sensor |
 | ``gt_voxels``, ``gt_visible_voxels``, ``map_voxels`` | ``[N, 4]`` int64 | ORAD rows |
 | ``gt_bev_label``, ``map_bev_*`` | ``[100, 100]`` | bird's-eye layers |
@@ -167,6 +168,13 @@ class OccupancyDataset:
             if a is None or a.shape != (m,) or a.dtype != dtype:
                 raise ValueError(f"{seq / 'points' / f}.npz: {key} must be [{m}] {np.dtype(dtype)}")
             sample[key] = a
+        undistorted = extra.get("xyz_undistorted")
+        if undistorted is not None:
+            if undistorted.shape != (m, 3) or undistorted.dtype != np.float32:
+                raise ValueError(
+                    f"{seq / 'points' / f}.npz: xyz_undistorted must be [{m}, 3] float32"
+                )
+            sample["points_undistorted"] = undistorted
         if self.maps:
             sample.update(self._maps(seq / "maps" / f"{f}.npz"))
         return sample

@@ -80,6 +80,9 @@ class LidarRanges(_Ranges):
     range_noise: tuple[NonNeg, NonNeg] = (0.01, 0.03)
     dropout: tuple[Prob, Prob] = (0.0, 0.05)
     bush_porosity: tuple[Prob, Prob] = (0.3, 0.7)
+    motion_distortion: bool = False
+    """Cast each column from the sensor's pose at its time (``lidar.motion_distortion``):
+    raw points as a moving spinning LiDAR gives them, the deskewed ones beside them."""
 
 
 class Randomisation(Section):
@@ -223,6 +226,7 @@ class DatasetConfig(Section):
             range_noise=uniform(li.range_noise),
             dropout=uniform(li.dropout),
             bush_porosity=uniform(li.bush_porosity),
+            motion_distortion=li.motion_distortion,
         )
         return WorldConfig.model_validate(
             {

@@ -8,7 +8,8 @@ Frames (see the dataset card for the files):
 | ``points`` | ``[M, 4]`` float32 | x, y, z, intensity of each return | m, sensor (FLU) |
 | ``labels`` | ``[M]`` uint32 | semantic id (low 16 bits), instance (high 16) | |
 | ``ring``, ``column`` | ``[M]`` uint16 | the beam's channel (0 lowest) and column | |
-| ``time`` | ``[M]`` float32 | the column's time in the sweep, from its start | s |
+| ``time`` | ``[M]`` float32 | the column's time in the sweep (``lidar.sweep_period``) | s |
+| ``points_undistorted`` | ``[M, 3]`` float32 | deskewed: at the sweep's end | m, sensor |
 | ``gt_voxels`` | ``[N, 4]`` uint8 | ORAD ``(ix, iy, iz, label)``, the world as is | ORAD |
 | ``gt_visible_voxels`` | ``[N, 4]`` uint8 | those a beam of this frame passed or ended in | |
 | ``map_voxels`` | ``[N, 4]`` uint8 | the online map's occupied voxels | |
@@ -54,8 +55,6 @@ REFLECTIVITY = {
     SemanticClass.ROBOT: 0.50,
 }
 _SURFACES = (SemanticClass.TERRAIN, SemanticClass.MUD, SemanticClass.WATER)
-#: The sweep period the per-column times span, seconds (a 10 Hz spinning LiDAR).
-SWEEP_PERIOD_S = 0.1
 
 
 @dataclass
@@ -80,6 +79,7 @@ class Frame:
     gt_voxels: np.ndarray
     gt_visible_voxels: np.ndarray
     gt_bev_label: np.ndarray
+    points_undistorted: np.ndarray | None = None
     map_voxels: np.ndarray | None = None
     map_bev_occupancy: np.ndarray | None = None
     map_bev_cost: np.ndarray | None = None
@@ -227,7 +227,8 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
         labels=sem | (inst << np.uint32(16)),
         ring=ring,
         column=column,
-        time=(column.astype(np.float32) * np.float32(SWEEP_PERIOD_S / h)),
+        time=(column.astype(np.float32) * np.float32(world.config.lidar.sweep_period / h)),
+        points_undistorted=scan.points_undistorted,
         sensor_pose=(scan.origin_world.copy(), scan.quat_world.copy()),
         base_pose=(state.position.copy(), state.quat.copy()),
         orad_pose=orad_pose,

@@ -14,7 +14,8 @@
         frames.csv              per frame: time, world, base and ORAD poses, points
         velodyne/NNNNNN.bin     float32 [M, 4] x, y, z (m, sensor FLU), intensity (0..1)
         labels/NNNNNN.label     uint32 [M]: semantic id (low 16 bits), instance (high 16)
-        points/NNNNNN.npz       ring, column (uint16), time (float32, s): per point
+        points/NNNNNN.npz       ring, column (uint16), time (float32, s): per point;
+                                xyz_undistorted (float32 [M, 3]) with motion distortion
         maps/NNNNNN.npz         ORAD voxels and BEV layers (see offroad.envs.dataset_frame)
         bev/NNNNNN.png          ground truth's top label per ORAD column, coloured
 
@@ -147,7 +148,16 @@ class SequenceWriter:
         self._write(
             "points",
             f"{n}.npz",
-            _npz(ring=frame.ring, column=frame.column, time=frame.time),
+            _npz(
+                ring=frame.ring,
+                column=frame.column,
+                time=frame.time,
+                **(
+                    {}
+                    if frame.points_undistorted is None
+                    else {"xyz_undistorted": frame.points_undistorted}
+                ),
+            ),
         )
         arrays = {k: getattr(frame, k) for k in MAP_ARRAYS if getattr(frame, k) is not None}
         self._write("maps", f"{n}.npz", _npz(**arrays))

@@ -30,10 +30,18 @@ LIDAR_OCCUPIED = (SemanticClass.ROCK, SemanticClass.TREE_TRUNK, SemanticClass.BU
 def sweep_input(world, scan, state) -> MapperInput:
     """A sim scan as mapper input, through :func:`offroad.mapping.sweep.sweep_to_mapper_input`
     like a replayed log: the organised sensor-frame cloud (NaN rows for no-returns), the
-    base pose ``state`` and the LiDAR mount; no-returns at the sensor's max range."""
+    base pose ``state`` and the LiDAR mount; no-returns at the sensor's max range.
+
+    A sweep cast while moving (``lidar.motion_distortion``) goes in deskewed: its returns
+    in the sensor frame at the sweep's end (``scan.points_undistorted``), so they land
+    where they were hit; each ray is still traced from the sensor's position at the
+    sweep's end, up to 0.1 m from where it was fired at 1 m/s."""
     directions = pattern_directions(world.lidar.pattern)
+    points = points_from_ranges(scan.ranges, scan.hit, directions)
+    if scan.points_undistorted is not None:
+        points[scan.hit.ravel()] = scan.points_undistorted
     return sweep_to_mapper_input(
-        points_from_ranges(scan.ranges, scan.hit, directions),
+        points,
         (state.position, state.quat),
         world.lidar_mount(),
         labels=scan.labels.reshape(-1),

@@ -164,6 +164,74 @@ def compose(parent: Pose, child: Pose) -> Pose:
     return position, quat_multiply(parent[1], child[1])
 
 
+def compose_many(parent_p: np.ndarray, parent_q: np.ndarray, child: Pose) -> Pose:
+    """:func:`compose` of one ``child`` under ``K`` parents (``[K, 3]`` positions,
+    ``[K, 4]`` wxyz), elementwise in the same order of operations, so each row is bit
+    for bit what :func:`compose` gives for it."""
+    p0 = np.asarray(parent_p, np.float64).reshape(-1, 3)
+    q = np.asarray(parent_q, np.float64).reshape(-1, 4)
+    p1 = [float(v) for v in np.asarray(child[0], np.float64).reshape(3)]
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    r = (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+    position = np.stack(
+        [(r[i][0] * p1[0] + r[i][1] * p1[1]) + r[i][2] * p1[2] + p0[:, i] for i in range(3)],
+        axis=1,
+    )
+    w2, x2, y2, z2 = (float(v) for v in np.asarray(child[1], np.float64).reshape(4))
+    quat = np.stack(
+        [
+            w * w2 - x * x2 - y * y2 - z * z2,
+            w * x2 + x * w2 + y * z2 - z * y2,
+            w * y2 - x * z2 + y * w2 + z * x2,
+            w * z2 + x * y2 - y * x2 + z * w2,
+        ],
+        axis=1,
+    )
+    return position, quat
+
+
+def interpolate_poses(
+    t_samples: np.ndarray, positions: np.ndarray, quats: np.ndarray, t: np.ndarray
+) -> Pose:
+    """Poses at times ``t`` ``[H]`` from samples (``[K]`` ascending times, ``[K, 3]``
+    positions, ``[K, 4]`` unit wxyz): linear in position, spherical (shortest arc) in
+    orientation; a time outside the samples takes the nearest one's pose. Between two
+    equal samples, or on a sample's time, the result is that sample exactly.
+
+    Returns:
+        ``([H, 3], [H, 4])`` float64.
+    """
+    ts = np.asarray(t_samples, np.float64)
+    p = np.asarray(positions, np.float64)
+    q = np.asarray(quats, np.float64)
+    t = np.clip(np.asarray(t, np.float64), ts[0], ts[-1])
+    i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 1)
+    j = np.minimum(i + 1, len(ts) - 1)
+    span = ts[j] - ts[i]
+    a = np.where(span > 0, (t - ts[i]) / np.where(span > 0, span, 1.0), 0.0)
+    p0, p1, q0, q1 = p[i], p[j], q[i], q[j]
+    pos = np.where(
+        (a == 0)[:, None] | np.all(p0 == p1, axis=1)[:, None], p0, p0 + a[:, None] * (p1 - p0)
+    )
+    d = np.einsum("ij,ij->i", q0, q1)
+    q1 = np.where((d < 0)[:, None], -q1, q1)
+    d = np.abs(d)
+    theta = np.arccos(np.minimum(d, 1.0))
+    sin = np.sin(theta)
+    near = d > 0.9995
+    safe = np.where(near, 1.0, sin)
+    w0 = np.where(near, 1.0 - a, np.sin((1.0 - a) * theta) / safe)
+    w1 = np.where(near, a, np.sin(a * theta) / safe)
+    quat = w0[:, None] * q0 + w1[:, None] * q1
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    same = (a == 0) | np.all(q0 == q1, axis=1)
+    return pos, np.where(same[:, None], q0, quat)
+
+
 def check_pose(pose: Pose, name: str) -> Pose:
     """``pose`` as float64 arrays; ``ValueError`` naming ``name`` for a wrong shape, a
     non-finite value or a quaternion far from unit length."""

@@ -324,6 +324,13 @@ class LidarConfig(Section):
     mount_height: Finite = 0.45
     """Sensor height above the robot base origin, metres."""
     backend: Literal["embree", "mujoco"] = "embree"
+    motion_distortion: bool = False
+    """Cast each column from the sensor's pose at its time in the sweep (the raw points a
+    spinning LiDAR gives while moving); off, every beam is cast from the pose at the
+    scan's time."""
+    sweep_period: Annotated[float, Field(gt=0.0, le=1.0)] = 0.1
+    """Time one sweep takes, seconds (10 Hz); column ``c`` of ``H`` is fired at
+    ``t - (H - 1 - c) * sweep_period / H`` for a scan at time ``t``."""
 
     @model_validator(mode="after")
     def _beams(self) -> LidarConfig:

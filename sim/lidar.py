@@ -141,6 +141,12 @@ class LidarScan:
         max_range: The sensor's maximum range, metres.
         parts: ``[C, H]`` int64 index of the object part each beam returned from (into
             ``GroundTruth.parts``); -1 for the terrain and no-returns.
+        points_undistorted: For a sweep cast while moving (:meth:`Lidar.scan_sweep`):
+            ``[M, 3]`` float32 the returns in the sensor frame at the reference pose
+            (``origin_world``, ``quat_world``: the sweep's end), where ``points_sensor``
+            holds them raw, each in the sensor frame at its column's time; else None.
+        column_origins_world, column_quats_world: For such a sweep, ``[H, 3]`` and
+            ``[H, 4]`` the sensor pose of each column (world, wxyz); else None.
     """
 
     ranges: np.ndarray
@@ -154,6 +160,14 @@ class LidarScan:
     directions_world: np.ndarray
     max_range: float
     parts: np.ndarray | None = None
+    points_undistorted: np.ndarray | None = None
+    column_origins_world: np.ndarray | None = None
+    column_quats_world: np.ndarray | None = None
+
+    @property
+    def moving(self) -> bool:
+        """Whether each column was cast from its own pose (:meth:`Lidar.scan_sweep`)."""
+        return self.column_origins_world is not None
 
     def beam_endpoints_world(self, max_range: float | None = None):
         """Every beam's endpoint for map updates: ``(points [C*H, 3], hit [C*H])``.
@@ -163,6 +177,11 @@ class LidarScan:
         """
         rmax = self.max_range if max_range is None else float(max_range)
         hit = self.hit.ravel()
+        if self.moving:
+            h = self.ranges.shape[1]
+            origins = np.tile(self.column_origins_world.astype(np.float32), (len(hit) // h, 1))
+            r = np.where(hit, self.ranges.ravel(), np.float32(rmax)).astype(np.float32)
+            return origins + self.directions_world * r[:, None], hit
         pts = _endpoints(
             self.origin_world.astype(np.float32),
             self.directions_world,
@@ -230,6 +249,83 @@ def _beams_world(dirs_sensor, rot, origin, max_range):
     return dirs, origins, tmax
 
 
+def _column_rotations(quats_world: np.ndarray) -> np.ndarray:
+    """``[H, 3, 3]`` rotation of each column's wxyz quaternion, by MuJoCo's formula
+    (``mju_quat2Mat``, which :meth:`Lidar.scan` uses). Where every column has the same
+    quaternion (a still sensor), that one conversion serves them all, so the sweep is
+    cast exactly as :meth:`Lidar.scan` casts it."""
+    one = np.empty(9)
+    mujoco.mju_quat2Mat(one, quats_world[-1])
+    if np.all(quats_world == quats_world[-1]):
+        return np.ascontiguousarray(np.broadcast_to(one.reshape(3, 3), (len(quats_world), 3, 3)))
+    w, x, y, z = (quats_world[:, k] for k in range(4))
+    rots = np.stack(
+        [
+            w * w + x * x - y * y - z * z,
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            w * w - x * x + y * y - z * z,
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            w * w - x * x - y * y + z * z,
+        ],
+        axis=1,
+    ).reshape(-1, 3, 3)
+    rots[-1] = one.reshape(3, 3)  # the reference column: exactly MuJoCo's
+    return rots
+
+
+@numba.njit(cache=True, nogil=True)
+def _beams_world_sweep(dirs_sensor, rots, origins_world, max_range):
+    """:func:`_beams_world` with a pose per column: beam ``i`` (column ``i % H``) is turned
+    by ``rots[i % H]`` and starts at ``origins_world[i % H]``."""
+    n = dirs_sensor.shape[0]
+    h = rots.shape[0]
+    dirs = np.empty((n, 3), dtype=np.float32)
+    origins = np.empty((n, 3), dtype=np.float32)
+    tmax = np.full(n, max_range, dtype=np.float32)
+    for i in range(n):
+        c = i % h
+        sx, sy, sz = dirs_sensor[i, 0], dirs_sensor[i, 1], dirs_sensor[i, 2]
+        for j in range(3):
+            dirs[i, j] = rots[c, j, 0] * sx + rots[c, j, 1] * sy + rots[c, j, 2] * sz
+            origins[i, j] = np.float32(origins_world[c, j])
+    return dirs, origins, tmax
+
+
+def _relative_poses(rots, origins_world, quats_world):
+    """Each column's sensor pose in the reference (last column's) sensor frame:
+    ``(R [H, 3, 3], t [H, 3])``, exactly the identity where a column's pose is the
+    reference's."""
+    ref_rot, ref_o, ref_q = rots[-1], origins_world[-1], quats_world[-1]
+    rel_rot = np.einsum("ji,cjk->cik", ref_rot, rots)
+    rel_t = (origins_world - ref_o) @ ref_rot
+    same = np.all(quats_world == ref_q, axis=1) & np.all(origins_world == ref_o, axis=1)
+    rel_rot[same] = np.eye(3)
+    rel_t[same] = 0.0
+    return np.ascontiguousarray(rel_rot), np.ascontiguousarray(rel_t)
+
+
+@numba.njit(cache=True, nogil=True)
+def _undistort(points_sensor, columns, rel_rot, rel_t):
+    """``[M, 3]`` float32 raw sensor-frame points (point ``k`` in column ``columns[k]``)
+    moved into the reference sensor frame: ``rel_rot[c] @ p + rel_t[c]``."""
+    m = points_sensor.shape[0]
+    out = np.empty((m, 3), dtype=np.float32)
+    for k in range(m):
+        c = columns[k]
+        x = np.float64(points_sensor[k, 0])
+        y = np.float64(points_sensor[k, 1])
+        z = np.float64(points_sensor[k, 2])
+        for j in range(3):
+            out[k, j] = (
+                rel_rot[c, j, 0] * x + rel_rot[c, j, 1] * y + rel_rot[c, j, 2] * z + rel_t[c, j]
+            )
+    return out
+
+
 @numba.njit(cache=True, nogil=True)
 def _porous_hits(labels, porosity):
     """Indices of the beams whose current hit carries a porous label."""
@@ -243,7 +339,7 @@ def _porous_hits(labels, porosity):
 
 
 @numba.njit(cache=True, nogil=True)
-def _pass_through(active, draws, hits, porosity, dirs, origin, max_range, planes):
+def _pass_through(active, draws, hits, porosity, dirs, origins, max_range, planes):
     """The porous hits a beam passes, and where each such beam is cast again.
 
     A beam passes a front-face hit when its draw is below the label's porosity, and always
@@ -256,7 +352,9 @@ def _pass_through(active, draws, hits, porosity, dirs, origin, max_range, planes
         hits: :data:`BeamHits` of every beam.
         porosity: ``[labels]`` float64 pass probability per label.
         dirs: ``[N, 3]`` float32 beam directions, world frame.
-        origin: ``[3]`` sensor origin, world frame, metres.
+        origins: ``[K, 3]`` float64 sensor origin, world frame, metres: one row for the
+            whole scan (``K = 1``) or one per column (``K = H``, beam ``i`` in column
+            ``i % H``).
         max_range: Metres.
         planes: :data:`PartPlanes` of the convex parts.
 
@@ -265,6 +363,7 @@ def _pass_through(active, draws, hits, porosity, dirs, origin, max_range, planes
     """
     ranges, labels, back, part = hits
     start = planes.start
+    n_rows = origins.shape[0]
     m = active.shape[0]
     idx = np.empty(m, dtype=np.int64)
     resume = np.empty(m)
@@ -277,12 +376,13 @@ def _pass_through(active, draws, hits, porosity, dirs, origin, max_range, planes
         p = part[i]
         if p >= 0 and p < start.shape[0]:
             r = ranges[i]
+            o = 0 if n_rows == 1 else i % n_rows
             s += _exit_t(
                 p,
                 (
-                    origin[0] + dirs[i, 0] * r,
-                    origin[1] + dirs[i, 1] * r,
-                    origin[2] + dirs[i, 2] * r,
+                    origins[o, 0] + dirs[i, 0] * r,
+                    origins[o, 1] + dirs[i, 1] * r,
+                    origins[o, 2] + dirs[i, 2] * r,
                 ),
                 (dirs[i, 0], dirs[i, 1], dirs[i, 2]),
                 planes,
@@ -295,8 +395,9 @@ def _pass_through(active, draws, hits, porosity, dirs, origin, max_range, planes
     remaining = np.empty(count, dtype=np.float32)
     for c in range(count):
         i = idx[c]
+        o = 0 if n_rows == 1 else i % n_rows
         for j in range(3):
-            origins2[c, j] = origin[j] + dirs[i, j] * resume[c]
+            origins2[c, j] = origins[o, j] + dirs[i, j] * resume[c]
             dirs2[c, j] = dirs[i, j]
         remaining[c] = max(max_range - resume[c], 0.0)
     return idx[:count], resume[:count], origins2, dirs2, remaining
@@ -344,14 +445,16 @@ def _returns(ranges, drop_draws, dropout):
 
 @numba.njit(cache=True, nogil=True)
 def _finalize(
-    ranges, labels, hit_idx, noise, noise_scale, dirs_sensor, dirs_world, origin, limits, raster
+    ranges, labels, hit_idx, noise, noise_scale, dirs_sensor, dirs_world, origins, limits, raster
 ):
     """Noisy ranges (``noise * noise_scale``, float32), the hit mask, labels and the points
     of one scan.
 
     A return keeps its noisy range if it lies in ``limits = (min_range, max_range)``
-    (metres). TERRAIN hits take the label painted at their world point (``raster``, a
-    :data:`SurfaceRaster`; an empty one leaves them TERRAIN).
+    (metres). ``origins`` is ``[K, 3]`` float32: the sensor position for the whole scan
+    (``K = 1``) or per column (``K = H``, beam ``i`` in column ``i % H``). TERRAIN hits
+    take the label painted at their world point (``raster``, a :data:`SurfaceRaster`; an
+    empty one leaves them TERRAIN).
 
     Returns:
         ``(ranges [N] float32 inf where none, hit [N], labels [N], points_sensor [M, 3],
@@ -379,12 +482,14 @@ def _finalize(
     points_world = np.empty((count, 3), dtype=np.float32)
     point_labels = np.empty(count, dtype=np.uint8)
     nx, ny = surface_labels.shape
+    n_rows = origins.shape[0]
     for c in range(count):
         i = kept[c]
         r = out[i]
+        o = 0 if n_rows == 1 else i % n_rows
         for j in range(3):
             points_sensor[c, j] = dirs_sensor[i, j] * r
-            points_world[c, j] = origin[j] + dirs_world[i, j] * r
+            points_world[c, j] = origins[o, j] + dirs_world[i, j] * r
         label = labels[i]
         if label == TERRAIN_LABEL and nx > 0:
             fi = min(
@@ -482,10 +587,63 @@ class Lidar:
         quat_world = np.asarray(quat_world, dtype=np.float64)
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, quat_world)
-        rmax = self.pattern.max_range
         dirs_world, origins, tmax = _beams_world(
-            self._dirs_sensor, rot.reshape(3, 3), origin_world, rmax
+            self._dirs_sensor, rot.reshape(3, 3), origin_world, self.pattern.max_range
         )
+        return self._cast(
+            dirs_world, origins, tmax, origin_world[None], origins[:1], origin_world, quat_world
+        )
+
+    def scan_sweep(self, origins_world: np.ndarray, quats_world: np.ndarray) -> LidarScan:
+        """Cast each column of beams from its own sensor pose: a sweep taken while moving.
+
+        The scan's reference pose (``origin_world``, ``quat_world``) is the last column's,
+        the time the sweep ends. Points in ``points_sensor`` are raw, each in the sensor
+        frame at its own column's time, as a spinning sensor reports them;
+        ``points_undistorted`` holds the same returns in the sensor frame at the reference
+        pose, and ``points_world`` where they really are.
+
+        Args:
+            origins_world: ``[H, 3]`` sensor position per column, world frame, metres.
+            quats_world: ``[H, 4]`` sensor orientation per column, wxyz, world from sensor.
+        """
+        h = self.pattern.shape[1]
+        origins_world = np.ascontiguousarray(origins_world, dtype=np.float64)
+        quats_world = np.ascontiguousarray(quats_world, dtype=np.float64)
+        if origins_world.shape != (h, 3) or quats_world.shape != (h, 4):
+            raise ValueError(
+                f"scan_sweep needs [{h}, 3] origins and [{h}, 4] quaternions, got "
+                f"{origins_world.shape} and {quats_world.shape}"
+            )
+        rots = _column_rotations(quats_world)
+        dirs_world, origins, tmax = _beams_world_sweep(
+            self._dirs_sensor, rots, origins_world, self.pattern.max_range
+        )
+        ref_origin, ref_quat = origins_world[-1].copy(), quats_world[-1].copy()
+        scan = self._cast(
+            dirs_world,
+            origins,
+            tmax,
+            origins_world,
+            origins_world.astype(np.float32),
+            ref_origin,
+            ref_quat,
+        )
+        rel_rot, rel_t = _relative_poses(rots, origins_world, quats_world)
+        scan.points_undistorted = _undistort(
+            scan.points_sensor, np.flatnonzero(scan.hit.ravel()) % h, rel_rot, rel_t
+        )
+        scan.column_origins_world = origins_world
+        scan.column_quats_world = quats_world
+        return scan
+
+    def _cast(self, dirs_world, origins, tmax, origins64, origins32, origin_world, quat_world):
+        """Cast the beams (``[N, 3]`` world directions, per-beam float32 origins, ``[N]``
+        max distances), through porous surfaces, with dropout and noise; the scan.
+        ``origins64``/``origins32``: the sensor position, ``[1, 3]`` for the whole scan or
+        ``[H, 3]`` per column (float64 and float32); ``origin_world``, ``quat_world``: the
+        scan's reference pose."""
+        rmax = self.pattern.max_range
         n = len(dirs_world)
         ranges, labels, back, part = self.caster.cast_parts(origins, dirs_world, tmax)
 
@@ -505,7 +663,7 @@ class Lidar:
                 hits,
                 self.porosity,
                 dirs_world,
-                origin_world,
+                origins64,
                 rmax,
                 planes,
             )
@@ -527,7 +685,7 @@ class Lidar:
             np.float32(self.range_noise),
             self._dirs_sensor,
             dirs_world,
-            origins[0],
+            origins32,
             (float(self.min_range), float(rmax)),
             SurfaceRaster(
                 float(table.origin[0]),

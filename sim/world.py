@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from offroad.mapping.sweep import compose
+from offroad.mapping.sweep import compose, compose_many, interpolate_poses
 from offroad.sim.casters import Caster, MujocoCaster
 from offroad.sim.config import WorldConfig
 from offroad.sim.ground_truth import GroundTruth
@@ -159,6 +159,8 @@ class World:
         self.ground_truth = GroundTruth(self.terrain, self.objects.parts)
         self.lidar = self._make_lidar(config.lidar.backend)
         self._initial_qpos = None
+        self._motion = bool(config.lidar.motion_distortion)
+        self._pose_log: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.reset()
 
     # ------------------------------------------------------------------ building blocks
@@ -209,6 +211,9 @@ class World:
         self.data.time = 0.0
         mujoco.mj_forward(self.model, self.data)
         self.lidar.rng = np.random.default_rng(self._lidar_seed)
+        self._pose_log = []
+        if self._motion:
+            self._log_pose()
 
     def step(self, v: float, omega: float, duration: float = 0.1) -> Stability:
         """Command ``(v [m/s], omega [rad/s])`` and advance the physics by ``duration`` s.
@@ -230,7 +235,20 @@ class World:
             apply(data, v, omega, n * dt)
             mujoco.mj_step(model, data, nstep=n)
             done += n
+            if self._motion:
+                self._log_pose()
         return self.check_stability()
+
+    def _log_pose(self) -> None:
+        """Keep the base pose now (a sample for the sweep's per-column poses), and drop
+        the samples older than one sweep before the one just before it."""
+        q0 = self.robot.root_qpos
+        qpos = self.data.qpos
+        log = self._pose_log
+        log.append((float(self.data.time), qpos[q0 : q0 + 3].copy(), qpos[q0 + 3 : q0 + 7].copy()))
+        horizon = log[-1][0] - self.config.lidar.sweep_period
+        while len(log) > 2 and log[1][0] <= horizon:
+            log.pop(0)
 
     def check_stability(self) -> Stability:
         """Detect a blown-up simulation: NaN/inf state, MuJoCo warnings, runaway speed or
@@ -271,9 +289,7 @@ class World:
         ``site_xpos`` is computed before the step's integration, one physics substep
         behind the state.
         """
-        q0 = self.robot.root_qpos
-        base = (self.data.qpos[q0 : q0 + 3].copy(), self.data.qpos[q0 + 3 : q0 + 7].copy())
-        return compose(base, self.lidar_mount())
+        return compose(self.base_pose(), self.lidar_mount())
 
     def lidar_mount(self) -> tuple[np.ndarray, np.ndarray]:
         """The LiDAR's fixed pose on the robot: ``(position [3] m, quat [4] wxyz)`` in
@@ -284,6 +300,37 @@ class World:
         return m.site_pos[sid].copy(), m.site_quat[sid].copy()
 
     def scan(self) -> LidarScan:
-        """One LiDAR sweep from the current sensor pose."""
+        """One LiDAR sweep ending now: from the current sensor pose, or, with
+        ``lidar.motion_distortion``, each column from the sensor's pose at its time
+        (:meth:`column_sensor_poses`)."""
+        if self._motion:
+            return self.lidar.scan_sweep(*self.column_sensor_poses())
         pos, quat = self.sensor_pose()
         return self.lidar.scan(pos, quat)
+
+    def column_times(self) -> np.ndarray:
+        """``[H]`` sim time of each column of a sweep ending now, seconds: column ``c``
+        at ``time - (H - 1 - c) * sweep_period / H`` (the last column now)."""
+        h = self.lidar.pattern.shape[1]
+        period = self.config.lidar.sweep_period
+        return self.time - (h - 1 - np.arange(h)) * (period / h)
+
+    def column_sensor_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor's pose at each column's time (:meth:`column_times`): the logged base
+        poses (one per 20 ms control tick) interpolated, composed with the mount as
+        :meth:`sensor_pose` composes them; before the first logged pose (just after a
+        reset) the robot stood at it. ``([H, 3] m, [H, 4] wxyz)``, world."""
+        if not self._pose_log:
+            self._log_pose()
+        t, p, q = zip(*self._pose_log, strict=True)
+        now_p, now_q = self.base_pose()
+        base_p, base_q = interpolate_poses(
+            np.array(t), np.array(p), np.array(q), self.column_times()
+        )
+        base_p[-1], base_q[-1] = now_p, now_q  # the last column: the state itself
+        return compose_many(base_p, base_q, self.lidar_mount())
+
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The base pose of the free joint now: ``(position [3] m, quat [4] wxyz)``."""
+        q0 = self.robot.root_qpos
+        return self.data.qpos[q0 : q0 + 3].copy(), self.data.qpos[q0 + 3 : q0 + 7].copy()

@@ -27,6 +27,7 @@ randomise:                   # [min, max], drawn uniformly per sequence
     range_noise: [0.01, 0.03]     # m
     dropout: [0.0, 0.05]          # probability per beam
     bush_porosity: [0.3, 0.7]     # probability a beam passes a bush or canopy
+    motion_distortion: false      # each column cast from its own pose (raw + deskewed points)
 outputs:
   online_map: true                # the online map's voxels and BEV per frame
   bev_png: true                   # bev/NNNNNN.png per frame

@@ -291,3 +291,20 @@ def test_intensity_is_the_reflectivity_times_the_incidence_on_terrain():
     want[ground] *= np.abs(np.einsum("ij,ij->i", d, n))
     assert ground.any() and (~ground).any()
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-7)
+
+
+def test_a_dataset_with_motion_distortion_keeps_raw_and_deskewed_points(tmp_path):
+    cfg = DatasetConfig.model_validate(
+        {**TINY, "randomise": {**TINY["randomise"], "lidar": {"columns": 180,
+                                                             "motion_distortion": True}}}
+    )  # fmt: skip
+    result = generate_dataset(tmp_path, 3, cfg, backend="serial", say=lambda s: None)
+    assert result["frames"] == 4  # two sequences of two
+    data = OccupancyDataset(tmp_path, maps=False)
+    s = data[1]  # the second frame: the robot is moving
+    raw, fixed = s["points"][:, :3], s["points_undistorted"]
+    assert raw.shape == fixed.shape
+    shift = np.linalg.norm(raw - fixed, axis=1)
+    assert shift.max() > 1e-3  # the sweep moved
+    # within what the robot's limits allow over one sweep: 2 rad/s and 1 m/s for 0.1 s
+    assert np.all(shift <= 0.2 * np.linalg.norm(raw, axis=1) + 0.1 + 1e-3)

@@ -175,3 +175,98 @@ def test_beam_endpoints_place_no_returns_at_max_range(default_world):
     np.testing.assert_allclose(
         np.linalg.norm(short[~hit] - scan.origin_world, axis=1), 20.0, rtol=1e-5
     )
+
+
+# ---------------------------------------------------------------------- motion distortion
+def _box_world(motion: bool, **lidar):
+    """A flat world with rocks around the start: returns at many azimuths and ranges."""
+    placed = [("rock", (6.0 * math.cos(a), 6.0 * math.sin(a)), 1.2) for a in np.arange(8) * 0.785]
+    cfg = LidarConfig(columns=360, motion_distortion=motion, **{**NOISELESS, **lidar})
+    return World(flat_world(placed=placed, lidar=cfg))
+
+
+def test_a_still_robot_gives_the_same_scan_with_and_without_distortion():
+    still, moving = _box_world(False), _box_world(True)
+    a, b = still.scan(), moving.scan()
+    assert not a.moving and b.moving
+    np.testing.assert_array_equal(a.ranges, b.ranges)
+    np.testing.assert_array_equal(a.points_sensor, b.points_sensor)
+    np.testing.assert_array_equal(a.points_world, b.points_world)
+    np.testing.assert_array_equal(b.points_undistorted, b.points_sensor)  # raw == deskewed
+    # standing still after steps too (zero command): every column pose is the same
+    for _ in range(3):
+        moving.step(0.0, 0.0)
+    c = moving.scan()
+    assert np.abs(c.column_origins_world - c.origin_world).max() < 1e-6
+
+
+def _sweep_poses(world, twist, period=0.1):
+    """Per-column sensor poses of a constant body twist ``(v, omega)`` ending at the
+    current pose: column ``c`` at ``dt_c = (H - 1 - c) * period / H`` before the end."""
+    h = world.lidar.pattern.shape[1]
+    end_p, end_q = world.sensor_pose()
+    yaw = 2 * math.atan2(end_q[3], end_q[0])  # a level start: pure yaw
+    v, omega = twist
+    dt = (h - 1 - np.arange(h)) * period / h
+    yaws = yaw - omega * dt
+    # arc of a constant twist, integrated back from the end
+    if omega:
+        dx = v / omega * (np.sin(yaws) - math.sin(yaw))
+        dy = -v / omega * (np.cos(yaws) - math.cos(yaw))
+    else:
+        dx, dy = -v * dt * math.cos(yaw), -v * dt * math.sin(yaw)
+    origins = end_p + np.column_stack([dx, dy, np.zeros(h)])
+    quats = np.column_stack([np.cos(yaws / 2), np.zeros(h), np.zeros(h), np.sin(yaws / 2)])
+    return origins, quats, dt
+
+
+@pytest.mark.parametrize("twist", [(0.0, 2.0), (1.0, 0.0), (1.0, 1.0)])
+def test_distortion_matches_the_analytic_shift_of_a_constant_twist(twist):
+    world = _box_world(True)
+    origins, quats, dt = _sweep_poses(world, twist)
+    scan = world.lidar.scan_sweep(origins, quats)
+    h = scan.ranges.shape[1]
+    col = np.flatnonzero(scan.hit.ravel()) % h
+    raw, fixed = scan.points_sensor.astype(float), scan.points_undistorted.astype(float)
+    v, omega = twist
+    # the analytic deskew: the sensor at column c is the end pose moved back by the
+    # twist over dt_c, i.e. turned by -omega dt_c and displaced along the arc
+    a = -omega * dt[col]
+    c, s = np.cos(a), np.sin(a)
+    if omega:
+        tx, ty = v / omega * np.sin(a), -v / omega * (np.cos(a) - 1.0)
+    else:
+        tx, ty = -v * dt[col], np.zeros(len(col))
+    want = np.column_stack(
+        [c * raw[:, 0] - s * raw[:, 1] + tx, s * raw[:, 0] + c * raw[:, 1] + ty, raw[:, 2]]
+    )
+    np.testing.assert_allclose(fixed, want, atol=2e-4)
+    # deskewed points placed by the end pose are where the beams really hit
+    from offroad.mapping.sweep import quat_to_matrix
+
+    placed = fixed @ quat_to_matrix(scan.quat_world).T + scan.origin_world
+    np.testing.assert_allclose(placed, scan.points_world, atol=2e-4)
+    # and the raw ones are not, by up to the motion over the sweep
+    shift = np.linalg.norm(raw @ quat_to_matrix(scan.quat_world).T + scan.origin_world
+                           - scan.points_world, axis=1)  # fmt: skip
+    far = np.linalg.norm(raw, axis=1) > 5.0
+    expected = abs(omega) * 0.1 * 5.0 + abs(v) * 0.1  # at >= 5 m, the first columns
+    assert shift[far & (col < h // 10)].max() > 0.8 * expected
+    assert shift[col == h - 1].max() < 1e-4  # the last column is the end pose
+
+
+def test_the_env_world_moving_scan_is_deskewed_for_the_mapper():
+    world = _box_world(True)
+    for _ in range(10):
+        world.step(1.0, 0.5)
+    scan = world.scan()
+    times = world.column_times()
+    assert times[-1] == pytest.approx(world.time) and times[0] < world.time - 0.09
+    moved = np.linalg.norm(scan.column_origins_world[0] - scan.column_origins_world[-1])
+    speed = np.linalg.norm(world.robot_state().linear_velocity[:2])
+    assert speed > 0.3
+    assert moved == pytest.approx(speed * (times[-1] - times[0]), rel=0.3)
+    from offroad.mapping.sweep import quat_to_matrix
+
+    placed = scan.points_undistorted @ quat_to_matrix(scan.quat_world).T + scan.origin_world
+    np.testing.assert_allclose(placed, scan.points_world, atol=2e-4)

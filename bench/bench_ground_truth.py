@@ -25,18 +25,20 @@ from offroad.sim.config import WorldConfig
 from offroad.sim.world import World
 
 
-def load_revision(rev: str):
-    """The ``sim/ground_truth.py`` module of git revision ``rev``."""
+def load_revision(rev: str, source: str = "sim/ground_truth.py"):
+    """The module ``source`` (a path in the repository) as it was at git revision ``rev``,
+    loaded under the name ``<stem>_anchor`` (its imports resolve to this tree)."""
     here = Path(__file__).resolve().parents[1]
     text = subprocess.run(
-        ["git", "-C", str(here), "show", f"{rev}:sim/ground_truth.py"],
+        ["git", "-C", str(here), "show", f"{rev}:{source}"],
         capture_output=True,
         text=True,
         check=True,
     ).stdout
-    path = Path(tempfile.mkdtemp()) / "ground_truth_anchor.py"
+    name = f"{Path(source).stem}_anchor"
+    path = Path(tempfile.mkdtemp()) / f"{name}.py"
     path.write_text(text)
-    spec = importlib.util.spec_from_file_location("ground_truth_anchor", path)
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)

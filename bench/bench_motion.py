@@ -16,10 +16,7 @@ The default world with a VLP-16 (16 x 1800). Rows, interleaved round by round, m
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -28,24 +25,8 @@ import numpy as np
 from offroad.sim.config import LidarConfig, WorldConfig
 from offroad.sim.world import World
 
-
-def load_lidar(rev: str):
-    """The ``sim/lidar.py`` module of git revision ``rev`` (its imports resolve to this
-    tree's other modules)."""
-    here = Path(__file__).resolve().parents[1]
-    text = subprocess.run(
-        ["git", "-C", str(here), "show", f"{rev}:sim/lidar.py"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "lidar_anchor.py"
-    path.write_text(text)
-    spec = importlib.util.spec_from_file_location("lidar_anchor", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_ground_truth import load_revision  # noqa: E402
 
 
 def main() -> None:
@@ -55,7 +36,7 @@ def main() -> None:
     parser.add_argument("--against", default="7ca1f6f")
     parser.add_argument("--repeat", type=int, default=40)
     args = parser.parse_args()
-    anchor_mod = load_lidar(args.against)
+    anchor_mod = load_revision(args.against, "sim/lidar.py")
     off = World(WorldConfig(lidar=LidarConfig(motion_distortion=False)))
     on = World(WorldConfig(lidar=LidarConfig(motion_distortion=True)))
     for w in (off, on):

@@ -1,11 +1,16 @@
 """3D voxel fidelity: OctoMap's update against the surface-preserving mode, on the same
 scans.
 
-Run: ``python bench/bench_voxels.py [--episodes N] [--seed S] [--steps K]`` (prints
-Markdown). Each episode is an A* drive (``PlannerDriver``) of up to ``K`` steps in
-``online`` mode on a default world (seeds ``S .. S+N-1``). Every scan of the drive is
-kept and replayed, in order, into one :class:`offroad.mapping.VoxelGrid3D` per mode
-(the default ``MapperConfig().voxels``, 0.5 m, discretize, with only the mode and its
+Run: ``python bench/bench_voxels.py [--episodes N] [--seed S] [--steps K] [--out DIR]
+[--backend serial|ray]`` (prints Markdown). Episodes are jobs on the experiment runner
+(:func:`offroad.envs.experiments.run_sweep`), in this process by default so that the
+insert times of the modes are taken side by side on one core; their rows land in
+``DIR/results.jsonl``, and a re-run into the same folder reuses them.
+
+Each episode is an A* drive (``PlannerDriver``) of up to ``K`` steps in ``online`` mode
+on a default world (seeds ``S .. S+N-1``). Every scan of the drive is kept and replayed,
+in order, into one :class:`offroad.mapping.VoxelGrid3D` per mode (the default
+``MapperConfig().voxels``, 0.5 m, discretize, with only the mode and its
 parameters changed), so every mode sees exactly the same beams. A "hits only" map
 (every voxel that ever held a return, never cleared) is the upper reference.
 
@@ -19,17 +24,28 @@ drive. ``insert`` is the mean time of one scan's 3D update, one core.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from offroad import envs
 from offroad.envs.drivers import PlannerDriver
 from offroad.envs.offroad_nav import default_env_mapper
 from offroad.mapping.config import MapperConfig
-from offroad.mapping.metrics import column_footprint, lattice_pose, voxel_fidelity
+from offroad.mapping.metrics import (
+    VoxelFidelity,
+    column_footprint,
+    lattice_pose,
+    voxel_fidelity,
+)
 from offroad.mapping.occupancy import VoxelGrid3D
 from offroad.mapping.semantic import flu_to_orad_index, orad_to_volume, world_to_flu
 from offroad.sim.semantics import SemanticClass
@@ -236,17 +252,92 @@ def table(results: list[dict]) -> list[str]:
     return rows
 
 
+class VoxelEpisode(BaseModel):
+    """One episode of this benchmark, as a runner spec."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    seed: int
+    steps: int
+    figure: str | None = None
+
+    def key(self) -> str:
+        text = json.dumps(self.model_dump(mode="json"), sort_keys=True)
+        return "voxels-" + hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def voxel_episode(spec: VoxelEpisode, record=None) -> dict:
+    """The runner job: :func:`score_episode`, as JSON (fidelities as dicts)."""
+    result = score_episode(spec.seed, spec.steps, spec.figure)
+    out = {"seed": result["seed"], "scans": result["scans"]}
+    for name in list(MODES) + [HITS_ONLY]:
+        fid, dt = result[name]
+        d = dataclasses.asdict(fid)
+        d["class_recall"] = {str(k): v for k, v in fid.class_recall.items()}
+        d["class_voxels"] = {str(k): v for k, v in fid.class_voxels.items()}
+        out[name] = {"fidelity": d, "insert_s": dt}
+    return _json_safe(out)
+
+
+def _json_safe(v):
+    """``v`` with every NaN or infinite float as None (the runner stores strict JSON)."""
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (float, np.floating)):
+        return float(v) if np.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def _from_row(metrics: dict) -> dict:
+    """:func:`score_episode`'s result back from a runner row's metrics."""
+    out = {"seed": metrics["seed"], "scans": metrics["scans"]}
+    for name in list(MODES) + [HITS_ONLY]:
+        d = dict(metrics[name]["fidelity"])
+        d["class_recall"] = {int(k): _num(v) for k, v in d["class_recall"].items()}
+        d["class_voxels"] = {int(k): v for k, v in d["class_voxels"].items()}
+        d = {k: _num(v) if isinstance(v, float) or v is None else v for k, v in d.items()}
+        out[name] = (VoxelFidelity(**d), _num(metrics[name]["insert_s"]))
+    return out
+
+
+def _num(v) -> float:
+    """A runner row's float (NaN is stored as null)."""
+    return float("nan") if v is None else float(v)
+
+
 def main() -> None:
+    from offroad.envs.experiments import run_sweep
+
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=500, help="first episode seed")
     parser.add_argument("--steps", type=int, default=250, help="drive length, steps")
     parser.add_argument("--figure", help="PNG path: the first episode's maps side by side")
+    parser.add_argument("--out", help="results folder (default: a new temporary one)")
+    parser.add_argument("--backend", default="serial", choices=["serial", "ray"])
     args = parser.parse_args()
-    results = [
-        score_episode(args.seed + k, args.steps, args.figure if k == 0 else None)
+    if args.backend == "ray":  # the workers import this script's module
+        here = os.path.dirname(os.path.abspath(__file__))
+        os.environ["PYTHONPATH"] = os.pathsep.join(
+            p for p in (here, os.environ.get("PYTHONPATH", "")) if p
+        )
+    specs = [
+        VoxelEpisode(seed=args.seed + k, steps=args.steps, figure=args.figure if k == 0 else None)
         for k in range(args.episodes)
     ]
+    rows = run_sweep(
+        specs,
+        args.out or tempfile.mkdtemp(prefix="bench_voxels-"),
+        backend=args.backend,
+        job=voxel_episode,
+        say=lambda s: None,
+    )
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        raise SystemExit(f"{len(failed)} episodes failed: {failed[0]['error']}")
+    results = [_from_row(r["metrics"]) for r in rows]
     seeds = ", ".join(str(r["seed"]) for r in results)
     scans = sum(r["scans"] for r in results)
     print(

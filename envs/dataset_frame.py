@@ -41,6 +41,7 @@ from offroad.mapping.semantic import (
 )
 from offroad.mapping.visibility import beam_voxels
 from offroad.sim.semantics import NUM_CLASSES, SemanticClass
+from offroad.sim.terrain import surface_gradient_at
 
 #: Simulated reflectivity per class, the intensity at normal incidence (0..1).
 REFLECTIVITY = {
@@ -116,7 +117,6 @@ def _remission(labels, points, origin, reflectivity, surface, raster, heights):
     marks the label (``d`` the unit beam from ``origin``, ``n`` the unit normal of the
     heightfield triangle under the point; ``raster = (x0, y0, resolution)`` of
     ``heights``, metres)."""
-    nx, ny = heights.shape
     x0, y0, res = raster[0], raster[1], raster[2]
     out = np.empty(labels.shape[0], np.float32)
     for k in range(labels.shape[0]):
@@ -127,16 +127,7 @@ def _remission(labels, points, origin, reflectivity, surface, raster, heights):
                 np.float64(points[k, 1]),
                 np.float64(points[k, 2]),
             )
-            u = min(max((px - x0) / res, 0.0), nx - 1.0)
-            v = min(max((py - y0) / res, 0.0), ny - 1.0)
-            i = min(int(u), nx - 2)
-            j = min(int(v), ny - 2)
-            if u - i >= v - j:  # triangle (0,0)-(1,0)-(1,1)
-                dzdx = (heights[i + 1, j] - heights[i, j]) / res
-                dzdy = (heights[i + 1, j + 1] - heights[i + 1, j]) / res
-            else:
-                dzdx = (heights[i + 1, j + 1] - heights[i, j + 1]) / res
-                dzdy = (heights[i, j + 1] - heights[i, j]) / res
+            dzdx, dzdy = surface_gradient_at(px, py, x0, y0, res, heights)
             dx, dy, dz = px - origin[0], py - origin[1], pz - origin[2]
             dn = np.sqrt(dx * dx + dy * dy + dz * dz) * np.sqrt(dzdx * dzdx + dzdy * dzdy + 1.0)
             if dn > 0.0:

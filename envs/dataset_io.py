@@ -38,6 +38,7 @@ import numpy as np
 
 from offroad.envs.dataset_frame import Frame
 from offroad.mapping.atomic import atomic_write_bytes
+from offroad.mapping.sweep import quat_to_matrix
 
 PARTIAL_SUFFIX = ".partial"
 #: Per-frame files: (folder, suffix).
@@ -100,14 +101,7 @@ def _npz(**arrays) -> bytes:
 
 def pose_matrix_row(position: np.ndarray, quat_wxyz: np.ndarray) -> list[float]:
     """KITTI pose line: the 3x4 ``[R | t]`` (world from frame) row-major, 12 floats."""
-    w, x, y, z = (float(v) for v in quat_wxyz)
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    r = quat_to_matrix(quat_wxyz)
     return np.column_stack([r, np.asarray(position, float)]).ravel().tolist()
 
 

@@ -84,6 +84,27 @@ def quat_to_matrix(wxyz: np.ndarray) -> np.ndarray:
     )
 
 
+def quat_to_matrices(wxyz: np.ndarray) -> np.ndarray:
+    """``[K, 3, 3]`` :func:`quat_to_matrix` of ``[K, 4]`` unit wxyz quaternions,
+    elementwise in the same order of operations (each the same bits)."""
+    q = np.asarray(wxyz, np.float64).reshape(-1, 4)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack(
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
+        ],
+        axis=1,
+    ).reshape(-1, 3, 3)
+
+
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` of wxyz quaternions (``b`` applied first)."""
     w1, x1, y1, z1 = (float(v) for v in np.asarray(a, np.float64).reshape(4))
@@ -172,13 +193,12 @@ def compose_many(parent_p: np.ndarray, parent_q: np.ndarray, child: Pose) -> Pos
     q = np.asarray(parent_q, np.float64).reshape(-1, 4)
     p1 = [float(v) for v in np.asarray(child[0], np.float64).reshape(3)]
     w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    r = (
-        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
+    r = quat_to_matrices(q)
     position = np.stack(
-        [(r[i][0] * p1[0] + r[i][1] * p1[1]) + r[i][2] * p1[2] + p0[:, i] for i in range(3)],
+        [
+            (r[:, i, 0] * p1[0] + r[:, i, 1] * p1[1]) + r[:, i, 2] * p1[2] + p0[:, i]
+            for i in range(3)
+        ],
         axis=1,
     )
     w2, x2, y2, z2 = (float(v) for v in np.asarray(child[1], np.float64).reshape(4))

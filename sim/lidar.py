@@ -21,7 +21,7 @@ import mujoco
 import numba
 import numpy as np
 
-from offroad.mapping.sweep import beam_directions
+from offroad.mapping.sweep import beam_directions, quat_to_matrices
 from offroad.sim.casters import BeamHits, Caster, ConvexParts
 from offroad.sim.config import LidarConfig
 from offroad.sim.semantics import NUM_CLASSES, SemanticClass
@@ -250,29 +250,16 @@ def _beams_world(dirs_sensor, rot, origin, max_range):
 
 
 def _column_rotations(quats_world: np.ndarray) -> np.ndarray:
-    """``[H, 3, 3]`` rotation of each column's wxyz quaternion, by MuJoCo's formula
-    (``mju_quat2Mat``, which :meth:`Lidar.scan` uses). Where every column has the same
-    quaternion (a still sensor), that one conversion serves them all, so the sweep is
-    cast exactly as :meth:`Lidar.scan` casts it."""
+    """``[H, 3, 3]`` rotation of each column's wxyz quaternion. The last column (the
+    reference pose) takes MuJoCo's conversion (``mju_quat2Mat``, which :meth:`Lidar.scan`
+    uses); where every column has the same quaternion (a still sensor), that one
+    conversion serves them all, so the sweep is cast exactly as :meth:`Lidar.scan` casts
+    it."""
     one = np.empty(9)
     mujoco.mju_quat2Mat(one, quats_world[-1])
     if np.all(quats_world == quats_world[-1]):
         return np.ascontiguousarray(np.broadcast_to(one.reshape(3, 3), (len(quats_world), 3, 3)))
-    w, x, y, z = (quats_world[:, k] for k in range(4))
-    rots = np.stack(
-        [
-            w * w + x * x - y * y - z * z,
-            2 * (x * y - w * z),
-            2 * (x * z + w * y),
-            2 * (x * y + w * z),
-            w * w - x * x + y * y - z * z,
-            2 * (y * z - w * x),
-            2 * (x * z - w * y),
-            2 * (y * z + w * x),
-            w * w - x * x - y * y + z * z,
-        ],
-        axis=1,
-    ).reshape(-1, 3, 3)
+    rots = quat_to_matrices(quats_world)
     rots[-1] = one.reshape(3, 3)  # the reference column: exactly MuJoCo's
     return rots
 

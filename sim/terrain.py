@@ -328,6 +328,25 @@ def _nearest_label(x, y, x0, y0, res, labels):
 
 
 @numba.njit(cache=True, nogil=True)
+def surface_gradient_at(x, y, x0, y0, res, heights):
+    """``(dz/dx, dz/dy)`` of the heightfield triangle under world ``(x, y)`` (see
+    :func:`surface_height_at`): :meth:`Terrain.normal_at` is ``(-dz/dx, -dz/dy, 1)``
+    normalised."""
+    nx, ny = heights.shape
+    u = min(max((x - x0) / res, 0.0), nx - 1.0)
+    v = min(max((y - y0) / res, 0.0), ny - 1.0)
+    i = min(int(u), nx - 2)
+    j = min(int(v), ny - 2)
+    if u - i >= v - j:  # triangle (0,0)-(1,0)-(1,1)
+        return (heights[i + 1, j] - heights[i, j]) / res, (
+            heights[i + 1, j + 1] - heights[i + 1, j]
+        ) / res
+    return (heights[i + 1, j + 1] - heights[i, j + 1]) / res, (
+        heights[i, j + 1] - heights[i, j]
+    ) / res
+
+
+@numba.njit(cache=True, nogil=True)
 def surface_height_at(x, y, x0, y0, res, heights):
     """Height (metres) of the heightfield ``heights`` ``[nx, ny]`` (samples from origin
     ``(x0, y0)`` every ``res`` metres) at world ``(x, y)``: :meth:`Terrain.height_at` for

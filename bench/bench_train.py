@@ -11,8 +11,9 @@ Run: ``python bench/bench_train.py [--steps 4096] [--mode ground_truth]
   the rollout buffer) and in the gradient epochs (the first reset, before the first
   rollout, and the set-up are in the wall time only).
 
-Levers (each a change from ``baseline``, today's default recipe: NatureCNN, ``n_steps``
-512, ``batch_size`` 64, 10 epochs, one env in this process, torch's default threads):
+Levers (each a change from ``baseline``, the first recipe: NatureCNN, ``n_steps`` 512,
+``batch_size`` 64, 10 epochs, one env in this process, a world per episode, torch's
+default threads):
 
 | lever | change |
 |---|---|
@@ -22,6 +23,13 @@ Levers (each a change from ``baseline``, today's default recipe: NatureCNN, ``n_
 | ``subproc2`` | 2 envs in subprocesses (``SubprocVecEnv``) |
 | ``dummy2`` | 2 envs in this process (``DummyVecEnv``) |
 | ``all`` | ``compact`` + ``big_batch`` + ``subproc2`` + ``threads1`` |
+| ``reuse10`` | ``episodes_per_world`` 10 (a new start and goal in the same world) |
+| ``all_reuse10`` | ``all`` + ``reuse10`` |
+| ``sub8`` | ``compact``, 8 subprocess envs, ``n_steps`` 256, ``batch_size`` 512, |
+| | 4 epochs, ``reuse10`` |
+| ``dummy8`` | ``sub8`` with the 8 envs in this process |
+| ``batched8`` | ``sub8`` with the 8 envs in 2 workers of 4 (``BatchedSubprocVecEnv``, |
+| | one per core): the default recipe today |
 
 Env step and reset times are measured in the env's process (a wrapper), so with
 subprocesses they overlap the main process's work and the shares add up to more than 1.
@@ -44,6 +52,22 @@ ENV_KW = dict(
     max_episode_steps=300,
 )
 
+_ALL = {
+    "features_extractor": "compact",
+    "batch_size": 256,
+    "n_epochs": 4,
+    "n_envs": 2,
+    "subprocess": True,
+    "torch_threads": 1,
+}
+_EIGHT = {
+    "features_extractor": "compact",
+    "n_steps": 256,
+    "batch_size": 512,
+    "n_epochs": 4,
+    "n_envs": 8,
+    "episodes_per_world": 10,
+}
 LEVERS: dict[str, dict] = {
     "baseline": {},
     "compact": {"features_extractor": "compact"},
@@ -51,14 +75,12 @@ LEVERS: dict[str, dict] = {
     "threads1": {"torch_threads": 1},
     "subproc2": {"n_envs": 2, "subprocess": True},
     "dummy2": {"n_envs": 2, "subprocess": False},
-    "all": {
-        "features_extractor": "compact",
-        "batch_size": 256,
-        "n_epochs": 4,
-        "n_envs": 2,
-        "subprocess": True,
-        "torch_threads": 1,
-    },
+    "all": _ALL,
+    "reuse10": {"episodes_per_world": 10},
+    "all_reuse10": {**_ALL, "episodes_per_world": 10},
+    "sub8": {**_EIGHT, "subprocess": True},
+    "batched8": {**_EIGHT, "batched": True},
+    "dummy8": _EIGHT,
 }
 
 
@@ -85,12 +107,17 @@ class Timed(gym.Wrapper):
         return self.step_s, self.reset_s
 
 
-def _make(mode: str, rank: int, n_envs: int):
+def _make(mode: str, rank: int, n_envs: int, episodes_per_world: int = 1):
     def make():
         from offroad import envs  # noqa: F401  (registers the id)
         from offroad.envs.train import TrainingSeeds
 
-        inner = gym.make(envs.ENV_ID, observation_mode=mode, **ENV_KW)
+        inner = gym.make(
+            envs.ENV_ID,
+            observation_mode=mode,
+            episodes_per_world=episodes_per_world,
+            **ENV_KW,
+        )
         return TrainingSeeds(Timed(inner), rank, n_envs)
 
     return make
@@ -102,18 +129,23 @@ def measure(name: str, lever: dict, steps: int, mode: str) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from offroad.envs.policies import policy_kwargs
+    from offroad.envs.vec_env import BatchedSubprocVecEnv
 
     n_envs = lever.get("n_envs", 1)
     threads = lever.get("torch_threads")
     before = torch.get_num_threads()
     if threads:
         torch.set_num_threads(threads)
-    fns = [_make(mode, i, n_envs) for i in range(n_envs)]
-    vec = SubprocVecEnv(fns) if lever.get("subprocess") else DummyVecEnv(fns)
+    per_world = lever.get("episodes_per_world", 1)
+    fns = [_make(mode, i, n_envs, per_world) for i in range(n_envs)]
+    if lever.get("batched"):
+        vec = BatchedSubprocVecEnv(fns)
+    else:
+        vec = SubprocVecEnv(fns) if lever.get("subprocess") else DummyVecEnv(fns)
     model = PPO(
         "MultiInputPolicy",
         vec,
-        n_steps=512,
+        n_steps=lever.get("n_steps", 512),
         batch_size=lever.get("batch_size", 64),
         n_epochs=lever.get("n_epochs", 10),
         policy_kwargs=policy_kwargs(lever.get("features_extractor", "nature")),
@@ -159,7 +191,7 @@ def measure(name: str, lever: dict, steps: int, mode: str) -> dict:
     vec.close()
     torch.set_num_threads(before)
     trained = model.num_timesteps
-    in_proc = not lever.get("subprocess")
+    in_proc = not (lever.get("subprocess") or lever.get("batched"))
     rest = phases["rollout"] - (step_s + reset_s if in_proc else 0.0)
     return {
         "lever": name,

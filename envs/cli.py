@@ -153,7 +153,12 @@ def _episode_specs(args: argparse.Namespace) -> list:
 def _policy_settings(args: argparse.Namespace):
     """The settings a ``ppo:PATH`` driver's model was trained for (None for another driver
     or a model without them); sets ``args.mode`` to its mode where none is given, and
-    refuses another mode (it changes the observation space)."""
+    refuses another mode (it changes the observation space). ``ppo`` alone becomes
+    ``ppo:PATH`` of the policy shipped for ``args.mode`` (the default one if None)."""
+    if args.driver == "ppo":
+        from offroad.envs.policy_io import shipped_policy
+
+        args.driver = f"ppo:{shipped_policy(args.mode)}"
     if not args.driver.startswith("ppo:"):
         return None
     from offroad.envs.policy_io import read_policy_settings
@@ -320,7 +325,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         overrides["curriculum"] = False
     hp = PPOHyperparams.from_mapping({**hp.model_dump(), **overrides}, "offroad train")
     train_ppo(out=args.out, hparams=hp, env_kwargs=_env_kwargs(args), seed=args.seed)
-    print(f"wrote {args.out}/model.zip, best_model.zip, eval.csv and checkpoints/")
+    print(
+        f"wrote {args.out}/model.zip, best_model.zip, policy.zip (the best model, small, "
+        "for driving), eval.csv and checkpoints/"
+    )
     print(f"learning curve: {args.out}/learning_curve.png")
     return 0
 
@@ -330,6 +338,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     from offroad.envs.policy_io import read_model_data
 
+    if args.model is None:
+        from offroad.envs.policy_io import shipped_policy
+
+        args.model = str(shipped_policy(args.mode))
     read_model_data(Path(args.model))  # a missing or malformed file fails before any run
     args.driver = f"ppo:{args.model}"
     return _cmd_run(args)
@@ -420,8 +432,9 @@ The first run compiles the numba kernels once (cached afterwards) and says so.""
 
 DRIVERS_HELP = (
     "astar (A* on the traversability costmap), astar-occupancy (A* on occupancy alone: "
-    "every occupied cell is an obstacle, slopes are invisible), random, or ppo:PATH "
-    "(a saved stable-baselines3 PPO model)"
+    "every occupied cell is an obstacle, slopes are invisible), random, ppo (the PPO "
+    "policy shipped with the package, trained in ground_truth mode; it sets --mode and "
+    "the goal range it was trained for) or ppo:PATH (a saved stable-baselines3 PPO model)"
 )
 
 
@@ -682,7 +695,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--timesteps", type=_count, help="env steps to train (default: the recipe's, 100000)"
     )
     train.add_argument(
-        "--n-envs", type=_count, help="parallel envs, processes if more than 1 (default: 1)"
+        "--n-envs",
+        type=_count,
+        help="parallel envs (default: the recipe's, 8; the recipe's vec_env says whether "
+        "they run in this process or one process each)",
     )
     train.add_argument(
         "--checkpoint-every", type=_count, help="env steps between checkpoints (default: 10000)"
@@ -700,7 +716,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = command("eval", "evaluate a trained PPO model (the run table)")
     env_args(ev, "out/eval")
-    ev.add_argument("--model", required=True, help="path to a saved model.zip")
+    ev.add_argument(
+        "--model",
+        default=None,
+        help="path to a saved model.zip (default: the policy shipped for --mode, "
+        "ground_truth when --mode is not given)",
+    )
     ev.add_argument("--episodes", type=_count, default=5, help="number of episodes")
     runner_args(ev, default_backend="serial")
     ev.add_argument("--jobs", type=_count, default=None, help="CPUs of a local Ray (ray backend)")

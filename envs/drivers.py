@@ -130,7 +130,7 @@ class PolicyDriver:
 
 
 #: Driver names without an argument (``ppo:PATH`` and ``py:MODULE:FACTORY`` take one).
-DRIVER_NAMES = ("astar", "astar-occupancy", "random")
+DRIVER_NAMES = ("astar", "astar-occupancy", "random", "ppo")
 
 
 def check_driver_name(name: str) -> None:
@@ -150,16 +150,18 @@ def check_driver_name(name: str) -> None:
             return
         raise ValueError(f"driver {name!r}: expected 'py:MODULE:FACTORY'")
     raise ValueError(
-        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo:PATH', "
+        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo', 'ppo:PATH', "
         "'py:MODULE:FACTORY'"
     )
 
 
 def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
     """``"astar"`` (a :class:`PlannerDriver` with the default planning configuration),
-    ``"astar-occupancy"``, ``"random"``, ``"ppo:PATH"``, or ``"py:MODULE:FACTORY"`` (your
-    own driver: ``FACTORY(env, seed)`` imported from ``MODULE``, which must be importable
-    where the run executes); raises ``ValueError`` otherwise."""
+    ``"astar-occupancy"``, ``"random"``, ``"ppo"`` (the policy shipped for the env's
+    observation mode, :func:`offroad.envs.policy_io.shipped_policy`), ``"ppo:PATH"``, or
+    ``"py:MODULE:FACTORY"`` (your own driver: ``FACTORY(env, seed)`` imported from
+    ``MODULE``, which must be importable where the run executes); raises ``ValueError``
+    otherwise."""
     if name.startswith("py:"):
         import importlib
 
@@ -179,7 +181,11 @@ def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
         return RandomDriver(seed)
     if name.startswith("ppo:"):
         return PolicyDriver(name[4:], env)
+    if name == "ppo":
+        from offroad.envs.policy_io import shipped_policy
+
+        return PolicyDriver(shipped_policy(env.unwrapped.observation_mode), env)
     raise ValueError(
-        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo:PATH', "
+        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo', 'ppo:PATH', "
         "'py:MODULE:FACTORY'"
     )

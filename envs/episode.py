@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from offroad.mapping.grid import GridSpec
 from offroad.sim.config import MissionConfig, WorldConfig
 
 
@@ -49,3 +50,28 @@ def episode_config(
     mission = sample_mission(rng, base.terrain.size, goal_distance)
     seed = int(rng.integers(0, 2**31 - 1))
     return base.model_copy(update={"seed": seed, "mission": mission})
+
+
+def sample_mission_on_map(
+    rng: np.random.Generator,
+    grid: GridSpec,
+    cost: np.ndarray,
+    world_size: float,
+    goal_distance: tuple[float, float],
+    tries: int = 50,
+) -> MissionConfig | None:
+    """A new mission in an existing world: :func:`sample_mission`'s start and goal, redrawn
+    until both lie on passable cells of ``cost`` (``[nx, ny]`` on ``grid``, ``inf``
+    impassable: rocks, trunks and their inflation, too-steep ground).
+
+    Returns:
+        The mission, or None when ``tries`` draws found no passable pair (reachability
+        between the two is the caller's check).
+    """
+    for _ in range(tries):
+        mission = sample_mission(rng, world_size, goal_distance)
+        ends = np.array([mission.start[:2], mission.goal], dtype=float)
+        index, inside = grid.world_to_index(ends)
+        if inside.all() and np.isfinite(cost[index[:, 0], index[:, 1]]).all():
+            return mission
+    return None

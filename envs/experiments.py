@@ -720,6 +720,14 @@ def aggregates_markdown(agg: list[dict]) -> str:
     )
 
 
+def _middle_ellipsis(text: str, width: int) -> str:
+    """``text`` cut to ``width`` characters by an ellipsis in the middle."""
+    if len(text) <= width:
+        return text
+    keep = width - 1
+    return text[: keep // 2] + "\u2026" + text[len(text) - (keep - keep // 2) :]
+
+
 def aggregates_plot(agg: list[dict]) -> bytes:
     """PNG: success and SPL per condition, side by side, with 95% intervals."""
     import io
@@ -729,7 +737,9 @@ def aggregates_plot(agg: list[dict]) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = [e["condition"] for e in agg]
+    # long conditions (a model path, a world hash) shortened in the middle on the axis;
+    # aggregates.csv keeps them whole
+    names = [_middle_ellipsis(e["condition"], 32) for e in agg]
     x = np.arange(len(names))
     fig, ax = plt.subplots(figsize=(max(6.0, 1.4 * len(names) + 2), 4.2))
     for k, (metric, color) in enumerate((("success", "#4c9f38"), ("spl", "#3b6fb6"))):

@@ -24,11 +24,13 @@ EVAL_SEEDS = range(1_000_000, 1_100_000)
 
 
 class PPOHyperparams(Section):
-    """One training recipe.
+    """One training recipe. The defaults are the fast CPU configuration measured by
+    ``bench/bench_train.py`` (a compact CNN, 8 envs, 2048-sample rollouts in 512-sample
+    minibatches, 4 epochs, 10 episodes per world).
 
     Attributes:
         timesteps: Env steps to train.
-        n_envs: Parallel envs (subprocesses when more than 1).
+        n_envs: Parallel envs.
         n_steps: Rollout length per env, steps.
         batch_size: Minibatch size, samples.
         n_epochs: Gradient epochs per rollout.
@@ -50,13 +52,25 @@ class PPOHyperparams(Section):
         features_extractor: ``nature`` (SB3's NatureCNN) or ``compact``
             (:mod:`offroad.envs.policies`).
         torch_threads: Threads of torch in the training process (None: torch's default).
+        time_limit_s: Stop training after this wall time, seconds (None: at
+            ``timesteps``); the curriculum then widens by time or steps, whichever is
+            further along.
+        episodes_per_world: Episodes in a row on one training world, each with a new
+            start and goal (the env's ``episodes_per_world``: 1 builds a world per
+            episode; more skips most world builds, which cost about as much as a few
+            hundred env steps each).
+        vec_env: ``dummy`` (every env in the training process, stepped in turn),
+            ``subproc`` (an env per subprocess), ``batched`` (a subprocess per core, each
+            stepping its share of the envs: :mod:`offroad.envs.vec_env`) or ``auto``:
+            ``dummy`` in ``ground_truth`` mode, ``batched`` in the others, the faster of
+            the two in each as ``bench/bench_train.py`` measured them on 2 cores.
     """
 
     timesteps: int = Field(100_000, ge=1)
-    n_envs: int = Field(1, ge=1, le=64)
-    n_steps: int = Field(512, ge=2)
-    batch_size: int = Field(64, ge=2)
-    n_epochs: int = Field(10, ge=1)
+    n_envs: int = Field(8, ge=1, le=64)
+    n_steps: int = Field(256, ge=2)
+    batch_size: int = Field(512, ge=2)
+    n_epochs: int = Field(4, ge=1)
     learning_rate: float = Field(3e-4, gt=0.0, allow_inf_nan=False)
     gamma: float = Field(0.99, gt=0.0, le=1.0)
     gae_lambda: float = Field(0.95, ge=0.0, le=1.0)
@@ -71,8 +85,11 @@ class PPOHyperparams(Section):
     eval_episodes: int = Field(10, ge=1, le=len(EVAL_SEEDS))
     checkpoint_every: int = Field(10_000, ge=1)
     max_episode_steps: int | None = Field(None, ge=1)
-    features_extractor: Literal["nature", "compact"] = "nature"
+    features_extractor: Literal["nature", "compact"] = "compact"
     torch_threads: int | None = Field(None, ge=1, le=256)
+    time_limit_s: float | None = Field(None, gt=0.0, allow_inf_nan=False)
+    episodes_per_world: int = Field(10, ge=1, le=100_000)
+    vec_env: Literal["auto", "dummy", "subproc", "batched"] = "auto"
 
     @model_validator(mode="after")
     def _consistent(self) -> PPOHyperparams:

@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from offroad.envs.episode import episode_config
+from offroad.envs.episode import episode_config, sample_mission_on_map
 from offroad.envs.maps import GroundTruthMaps, OnlineMaps
 from offroad.envs.observations import (
     EgoGridObservation,
@@ -199,6 +199,7 @@ class OffRoadNavEnv(gym.Env):
         control_dt: float = 0.1,
         lidar_downsample: int = 5,
         new_world_each_episode: bool = True,
+        episodes_per_world: int = 1,
         max_world_tries: int = 10,
         rewards: RewardConfig | dict | None = None,
         render_mode: str | None = None,
@@ -223,6 +224,7 @@ class OffRoadNavEnv(gym.Env):
         for name, value, hi in (
             ("grid_size", grid_size, 1024),
             ("lidar_downsample", lidar_downsample, 64),
+            ("episodes_per_world", episodes_per_world, 100_000),
         ):
             if not (isinstance(value, int) and 1 <= value <= hi):
                 raise ValueError(f"{name} must be an integer in [1, {hi}], got {value!r}")
@@ -251,6 +253,8 @@ class OffRoadNavEnv(gym.Env):
         self.goal_tolerance = float(goal_tolerance)
         self.control_dt = float(control_dt)
         self.new_world_each_episode = bool(new_world_each_episode)
+        self.episodes_per_world = int(episodes_per_world)
+        self._world_episodes = 0
         self.max_world_tries = int(max_world_tries)
         if rewards is None:
             rewards = RewardConfig()
@@ -299,30 +303,42 @@ class OffRoadNavEnv(gym.Env):
         Options:
             ``world_config``: a :class:`WorldConfig` (or dict) to use as is: a fixed
             scenario with its own seed and mission. Otherwise a new seed and mission are
-            drawn from ``self.np_random`` (unless ``new_world_each_episode`` is False and
-            a world exists, in which case the robot is put back at its start).
+            drawn from ``self.np_random``, with two exceptions when a world exists and no
+            ``seed`` is given: with ``new_world_each_episode`` False the robot is put back
+            at its start; with ``episodes_per_world`` k > 1, k - 1 episodes in a row keep
+            the world and draw only a new mission in it (start and goal on passable
+            ground-truth cells, the goal reachable), which skips the world build.
         """
         super().reset(seed=seed)
         options = options or {}
         from offroad.sim.world import World
 
-        self._gt = None
         self._shortest = None
-        new_world = "world_config" in options or (
-            self.world is None or self.new_world_each_episode or seed is not None
-        )
-        if new_world and self.world is not None:
-            self.close()
-            self.world = self.maps = self._last_scan = None
-            _release_memory()
+        reuse = self.world is not None and seed is None and "world_config" not in options
+        mission = None
+        if reuse and self.new_world_each_episode:
+            reuse = self._world_episodes < self.episodes_per_world
+            if reuse:
+                mission = self._sample_mission_in_world()
+                reuse = mission is not None
+        if not reuse:
+            self._gt = None
+            self._world_episodes = 0
+            if self.world is not None:
+                self.close()
+                self.world = self.maps = self._last_scan = None
+                _release_memory()
         if "world_config" in options:
             cfg = options["world_config"]
             cfg = cfg if isinstance(cfg, WorldConfig) else WorldConfig.model_validate(cfg)
             self.world = World(cfg)
-        elif new_world:
+        elif not reuse:
             self.world, self._gt = self._sample_reachable_world()
         else:
+            if mission is not None:
+                self.world.set_mission(mission.start, mission.goal)
             self.world.reset()
+        self._world_episodes += 1
         self._episode_config = self.world.config
         self.goal = np.array(self.world.goal, dtype=float)
         if self.observation_mode == "ground_truth":
@@ -403,6 +419,23 @@ class OffRoadNavEnv(gym.Env):
         raise RuntimeError(
             f"no world with a reachable goal in {self.max_world_tries} tries: {reasons}"
         )
+
+    def _sample_mission_in_world(self):
+        """A new mission in the current world (see :meth:`reset`), or None."""
+        from offroad.planning.astar import AStarPlanner
+        from offroad.planning.costs import nav2_to_cost
+
+        gt = self.ground_truth_maps()
+        cost = nav2_to_cost(gt.costmap())
+        planner = AStarPlanner(snap_radius=1.0)
+        size = self.world_config.terrain.size
+        for _ in range(self.max_world_tries):
+            m = sample_mission_on_map(self.np_random, gt.grid, cost, size, self.goal_distance)
+            if m is None:
+                return None
+            if planner.plan(gt.grid, cost, np.asarray(m.start[:2]), np.asarray(m.goal)).found:
+                return m
+        return None
 
     def _sense(self, state=None) -> None:
         if self.observation_mode == "ground_truth":

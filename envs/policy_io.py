@@ -158,6 +158,26 @@ def load_ppo(path: str | Path, observation_space, action_space):
         raise ValueError(f"{path}: not a loadable PPO model ({exc})") from None
 
 
+def export_policy(src: str | Path, dst: str | Path, observation_space, action_space) -> Path:
+    """A small copy of a saved model for driving: the weights and the settings it was
+    trained for, with a fresh optimizer state and none of the last rollout's buffers (a
+    third of the size; training can resume from it, without Adam's moments).
+
+    The model is read with :func:`load_ppo` (nothing unpickled) for these spaces.
+    """
+    src, dst = Path(src), Path(dst)
+    settings = read_policy_settings(src)
+    model = load_ppo(src, observation_space, action_space)
+    optimizer = model.policy.optimizer
+    model.policy.optimizer = type(optimizer)(model.policy.parameters(), **optimizer.defaults)
+    tmp = dst.with_name(dst.name + ".part.zip")
+    model.save(tmp)
+    if settings is not None:
+        write_policy_settings(tmp, settings)
+    os.replace(tmp, dst)
+    return dst
+
+
 #: The zip entry with the env settings a policy was trained for.
 SETTINGS_ENTRY = "offroad_policy.json"
 
@@ -214,3 +234,25 @@ def read_policy_settings(path: str | Path) -> PolicySettings | None:
     except (UnicodeDecodeError, ValueError):
         raise ValueError(f"{path}: entry {SETTINGS_ENTRY!r} is not JSON") from None
     return PolicySettings.from_mapping(data, f"{path}:{SETTINGS_ENTRY}")
+
+
+#: Observation modes with a policy shipped in ``offroad/assets/policies``
+#: (``ppo_<mode>.zip``), the first being ``--driver ppo``'s default.
+SHIPPED_MODES = ("ground_truth",)
+
+
+def shipped_policy(mode: str | None = None) -> Path:
+    """The path of the policy shipped for ``mode`` (None: the first of
+    :data:`SHIPPED_MODES`); ``ValueError`` naming the mode where none ships."""
+    from importlib import resources
+
+    mode = mode or SHIPPED_MODES[0]
+    if mode not in SHIPPED_MODES:
+        raise ValueError(
+            f"mode {mode!r}: no policy ships for it (shipped: {', '.join(SHIPPED_MODES)}); "
+            "train one with offroad train and pass ppo:PATH"
+        )
+    path = Path(str(resources.files("offroad.assets") / "policies" / f"ppo_{mode}.zip"))
+    if not path.is_file():
+        raise ValueError(f"mode {mode!r}: the shipped policy {path} is missing from the install")
+    return path

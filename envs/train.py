@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from offroad.envs.hparams import TRAIN_SEEDS, PPOHyperparams
-from offroad.envs.policy_io import PolicySettings, write_policy_settings
+from offroad.envs.policy_io import PolicySettings, export_policy, write_policy_settings
 from offroad.envs.train_callbacks import curriculum_distance, make_callbacks
 
 __all__ = [
@@ -31,10 +31,15 @@ __all__ = [
 
 
 class TrainingSeeds(gym.Wrapper):
-    """Every reset builds the world of the next seed of this env's share of
+    """Every new world is the world of the next seed of this env's share of
     :data:`~offroad.envs.hparams.TRAIN_SEEDS`: env ``rank`` of ``n_envs`` takes seeds
     ``start + offset + rank + k * n_envs`` (k = 0, 1, ...), wrapping inside the range, so
-    no training world is an evaluation world and no two envs share one."""
+    no training world is an evaluation world and no two envs share one.
+
+    With the env's ``episodes_per_world`` = m > 1, a seed is passed every m-th reset
+    only; the resets between keep the world and draw a new mission in it (from the env's
+    generator, seeded by the world's reset, so the sequence is still fixed by the seeds).
+    """
 
     def __init__(self, env: gym.Env, rank: int, n_envs: int, offset: int = 0) -> None:
         super().__init__(env)
@@ -42,13 +47,15 @@ class TrainingSeeds(gym.Wrapper):
             raise ValueError(f"rank must be in [0, n_envs), got rank {rank}, n_envs {n_envs}")
         self.rank, self.n_envs, self.offset = int(rank), int(n_envs), int(offset)
         self.episodes = 0
+        self.per_world = int(getattr(env.unwrapped, "episodes_per_world", 1))
 
     def next_seed(self) -> int:
-        k = self.offset + self.rank + self.episodes * self.n_envs
+        """The world seed of the next new world."""
+        k = self.offset + self.rank + (self.episodes // self.per_world) * self.n_envs
         return TRAIN_SEEDS.start + k % len(TRAIN_SEEDS)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        world_seed = self.next_seed()
+        world_seed = self.next_seed() if self.episodes % self.per_world == 0 else None
         self.episodes += 1
         return self.env.reset(seed=world_seed, options=options)
 
@@ -71,6 +78,39 @@ def make_env_fn(
     return _make
 
 
+def vec_env_kind(vec_env: str, n_envs: int, observation_mode: str = "online") -> str:
+    """``dummy``, ``subproc`` or ``batched`` for a recipe's ``vec_env``. ``auto`` is
+    ``dummy`` in ``ground_truth`` mode, where an env step (about 1.3 ms) is too cheap to
+    pay for a process hop, and ``batched`` in the modes that cast the LiDAR and map each
+    step (both measured by ``bench/bench_train.py``); one env is always ``dummy``."""
+    if n_envs <= 1:
+        return "dummy"
+    if vec_env == "auto":
+        return "dummy" if observation_mode == "ground_truth" else "batched"
+    return vec_env
+
+
+def make_vec_env(fns: list[Callable], kind: str):
+    """The SB3 vector env of ``kind`` (see :func:`vec_env_kind`) over env factories."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from offroad.envs.vec_env import BatchedSubprocVecEnv
+
+    if kind == "subproc":
+        return SubprocVecEnv(fns)
+    if kind == "batched":
+        return BatchedSubprocVecEnv(fns)
+    return DummyVecEnv(fns)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on."""
+    import os
+
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity else os.cpu_count() or 1
+
+
 def full_goal_distance(env_kwargs: dict[str, Any]) -> tuple[float, float]:
     """The env's goal-distance range for these keyword arguments."""
     full = env_kwargs.get("goal_distance")
@@ -89,12 +129,12 @@ def train_ppo(
     env_kwargs: dict[str, Any] | None = None,
     seed: int = 0,
     progress_bar: bool = True,
-    subprocess: bool | None = None,
     **overrides: Any,
 ):
-    """Train PPO and save ``out/model.zip``; checkpoints in ``out/checkpoints``, and the
+    """Train PPO and save ``out/model.zip``; checkpoints in ``out/checkpoints``, the
     evaluation files of :mod:`offroad.envs.train_callbacks` (``eval.csv``,
-    ``learning_curve.png``, ``best_model.zip``). ``model.zip`` and ``best_model.zip``
+    ``learning_curve.png``, ``best_model.zip``) and ``policy.zip``, the best model in a
+    small file for driving (:func:`~offroad.envs.policy_io.export_policy`). All three
     hold the env settings they were trained for
     (:class:`~offroad.envs.policy_io.PolicySettings`).
 
@@ -104,14 +144,12 @@ def train_ppo(
         env_kwargs: ``OffRoadNav-v0`` keyword arguments.
         seed: Seed of the policy and offset into the training world seeds.
         progress_bar: Show env steps and steps/s.
-        subprocess: Run the envs in subprocesses (default: when ``n_envs`` > 1).
         overrides: ``PPOHyperparams`` fields to change (validated).
 
     Returns:
         The trained model.
     """
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     hp = hparams or PPOHyperparams()
     if overrides:
@@ -121,9 +159,10 @@ def train_ppo(
     env_kwargs = dict(env_kwargs or {})
     if hp.max_episode_steps is not None:
         env_kwargs["max_episode_steps"] = hp.max_episode_steps
-    fns = [make_env_fn(env_kwargs, seed, i, hp.n_envs) for i in range(hp.n_envs)]
-    parallel = hp.n_envs > 1 if subprocess is None else subprocess and hp.n_envs > 1
-    vec = SubprocVecEnv(fns) if parallel else DummyVecEnv(fns)
+    train_kwargs = {**env_kwargs, "episodes_per_world": hp.episodes_per_world}
+    fns = [make_env_fn(train_kwargs, seed, i, hp.n_envs) for i in range(hp.n_envs)]
+    mode = env_kwargs.get("observation_mode", "online")
+    vec = make_vec_env(fns, vec_env_kind(hp.vec_env, hp.n_envs, mode))
     cur = None
     if hp.curriculum:
         cur = (hp.curriculum_start, full_goal_distance(env_kwargs), hp.curriculum_fraction)
@@ -152,6 +191,11 @@ def train_ppo(
         verbose=0,
         tensorboard_log=str(out / "tensorboard") if _has_tensorboard() else None,
     )
+    if not _has_tensorboard():
+        from stable_baselines3.common.logger import Logger
+
+        # SB3's default logger would make an empty folder under the system's temp dir
+        model.set_logger(Logger(folder=None, output_formats=[]))
 
     def eval_env():
         from offroad import envs  # noqa: F401  (registers the id)
@@ -159,7 +203,7 @@ def train_ppo(
         return gym.make(envs.ENV_ID, **env_kwargs)
 
     settings = PolicySettings(
-        observation_mode=env_kwargs.get("observation_mode", "online"),
+        observation_mode=mode,
         world=_world_json(env_kwargs.get("world_config")),
         goal_distance=full_goal_distance(env_kwargs),
         max_episode_steps=env_kwargs.get("max_episode_steps"),
@@ -181,11 +225,14 @@ def train_ppo(
         eval_every=hp.eval_every,
         eval_episodes=hp.eval_episodes,
         on_save=stamp,
+        time_limit_s=hp.time_limit_s,
     )
     try:
         model.learn(total_timesteps=hp.timesteps, callback=callbacks)
         model.save(out / "model.zip")
         stamp(out / "model.zip")
+        best = out / "best_model.zip"
+        export_policy(best, out / "policy.zip", vec.observation_space, vec.action_space)
     finally:
         vec.close()
     return model

@@ -84,21 +84,37 @@ def make_callbacks(
     eval_every: int,
     eval_episodes: int,
     on_save=None,
+    time_limit_s: float | None = None,
 ):
     """The SB3 ``CallbackList`` of a training run (see the module); ``on_save(path)`` is
-    called after each ``best_model.zip`` is saved."""
+    called after each ``best_model.zip`` is saved. With ``time_limit_s``, training stops
+    at the first step past that wall time (seconds from the start of training), and the
+    curriculum's progress is the larger of the steps' and the time's fraction."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+
+    t_start = time.perf_counter()
+
+    def time_fraction() -> float:
+        done = 0.0 if time_limit_s is None else (time.perf_counter() - t_start) / time_limit_s
+        return done
 
     class Curriculum(BaseCallback):
         """Widens the goal-distance range with training progress."""
 
         def _on_rollout_start(self) -> None:
             start, end, fraction = curriculum
-            rng = curriculum_distance(self.num_timesteps / total, start, end, fraction)
+            done = max(self.num_timesteps / total, time_fraction())
+            rng = curriculum_distance(done, start, end, fraction)
             self.training_env.env_method("set_goal_distance", rng)
 
         def _on_step(self) -> bool:
             return True
+
+    class WallClock(BaseCallback):
+        """Stops training once ``time_limit_s`` has passed."""
+
+        def _on_step(self) -> bool:
+            return time_fraction() < 1.0
 
     class Progress(BaseCallback):
         """Env steps trained, exactly, never past ``total``; steps/s as the rate."""
@@ -106,7 +122,8 @@ def make_callbacks(
         def _on_training_start(self) -> None:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="step", desc="ppo", smoothing=0.1)
+            desc = "ppo" if time_limit_s is None else f"ppo (stops at {time_limit_s:.0f} s)"
+            self.bar = tqdm(total=total, unit="step", desc=desc, smoothing=0.1)
 
         def _on_step(self) -> bool:
             n = min(self.num_timesteps, total) - self.bar.n
@@ -184,6 +201,8 @@ def make_callbacks(
     ]
     if curriculum is not None:
         cbs.append(Curriculum())
+    if time_limit_s is not None:
+        cbs.append(WallClock())
     if progress_bar:
         cbs.append(Progress())
     return CallbackList(cbs)

@@ -194,6 +194,26 @@ class World:
         """Simulated time since the last reset, seconds."""
         return float(self.data.time)
 
+    def set_mission(self, start: tuple[float, float, float], goal: tuple[float, float]) -> None:
+        """Give the built world a new start pose ``(x, y, yaw)`` and goal ``(x, y)`` (world
+        metres, radians) without rebuilding it; :meth:`reset` then places the robot there.
+
+        The terrain's flat pads and the objects' clearings stay at the mission the world
+        was built for (``config.mission``), so the new start and goal should be checked as
+        passable by the caller.
+        """
+        s, g = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+        if (
+            s.shape != (3,)
+            or g.shape != (2,)
+            or not (np.isfinite(s).all() and np.isfinite(g).all())
+        ):
+            raise ValueError(
+                f"set_mission: start (x, y, yaw) and goal (x, y) must be finite, got "
+                f"{start}, {goal}"
+            )
+        self.start, self.goal = s, g
+
     def reset(self) -> None:
         """Put the robot back at its start pose, at rest, and re-seed the LiDAR noise."""
         mujoco.mj_resetData(self.model, self.data)

@@ -1,13 +1,22 @@
 # The default PPO recipe of `offroad train` (every key is optional; see
-# offroad.envs.hparams.PPOHyperparams for the ranges):
+# offroad.envs.hparams.PPOHyperparams for the ranges). Recipes per task sit next to it:
+# ppo_small_ground_truth.yaml and ppo_small_online.yaml are those of the shipped policies.
 #
-#   offroad train --hparams offroad/assets/hparams/ppo.yaml --mode ground_truth --out out/ppo
+#   offroad train --hparams assets/hparams/ppo.yaml --mode ground_truth --out out/ppo
 timesteps: 100000
-n_envs: 1
+# stop early after this wall time, seconds (leave out: train all the timesteps)
+# time_limit_s: 1800
+# 8 envs; vec_env auto: all in this process in ground_truth mode (dummy), one worker
+# process per core stepping its share of them in the modes with a LiDAR (batched);
+# subproc: one process per env
+n_envs: 8
+vec_env: auto
+# episodes in a row on one training world, each with a new start and goal
+episodes_per_world: 10
 # PPO (stable-baselines3 names)
-n_steps: 512
-batch_size: 64
-n_epochs: 10
+n_steps: 256
+batch_size: 512
+n_epochs: 4
 learning_rate: 0.0003
 gamma: 0.99
 gae_lambda: 0.95
@@ -24,7 +33,8 @@ curriculum_fraction: 0.5
 eval_every: 10000
 eval_episodes: 10
 checkpoint_every: 10000
-# the network for the image observations: nature (SB3's NatureCNN) or compact
-features_extractor: nature
+# the network for the image observations: compact (offroad.envs.policies) or nature
+# (SB3's NatureCNN, about 3x the compute)
+features_extractor: compact
 # threads of torch in the training process (leave out for torch's default)
 # torch_threads: 2

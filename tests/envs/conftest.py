@@ -25,3 +25,23 @@ def _no_compile_helper(monkeypatch):
     """CLI runs in these tests compile in their own process, with no helper process
     competing for the machine's cores (``test_warmup.py`` tests the helper itself)."""
     monkeypatch.setenv("OFFROAD_PARALLEL_COMPILE", "0")
+
+
+def fresh_python(script: str, *args: str, timeout: float = 900):
+    """Run ``script`` with ``args`` in a fresh interpreter and check that it exits 0.
+
+    Tests that train or load torch models run there: torch's lazy imports (torch._dynamo,
+    on the first optimizer) must not meet the native libraries the suite's earlier tests
+    loaded.
+    """
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", script, *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc

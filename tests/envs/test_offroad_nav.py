@@ -175,3 +175,46 @@ def test_deferred_traversability_gives_the_eager_observations():
     # cells away from the crop were not computed
     assert lazy.maps.mapper.pending("traversability") > 0
     np.testing.assert_array_equal(lazy.costmap()[1], eager.costmap()[1])
+
+
+def test_episodes_per_world_keeps_the_world_and_draws_passable_reachable_missions():
+    from offroad.envs.train import TrainingSeeds
+    from offroad.planning.costs import nav2_to_cost
+
+    def missions(env, n):
+        out = []
+        for i in range(n):
+            env.reset(seed=11 if i == 0 else None)
+            w = env.unwrapped.world
+            out.append((id(w), w.config.seed, tuple(w.start), tuple(w.goal)))
+        return out
+
+    kw = dict(observation_mode="ground_truth", episodes_per_world=3, **SMALL_KW)
+    env = OffRoadNavEnv(**kw)
+    got = missions(env, 4)
+    assert len({m[0] for m in got[:3]}) == 1 and got[3][1] != got[0][1]  # 3 per world
+    assert len({m[2] for m in got[:3]}) == 3  # a new start (and goal) each episode
+    gt = env.ground_truth_maps()
+    cost = nav2_to_cost(gt.costmap())
+    for _, _, start, goal in got[3:]:
+        d = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
+        assert 10.0 <= d <= 15.0
+        for p in (start[:2], goal):
+            idx = gt.grid.point_index(p)
+            assert idx is not None and np.isfinite(cost[idx])
+    env.reset()
+    assert np.isfinite(env.unwrapped.shortest_path_length())  # reachable on the GT map
+    state = env.world.robot_state()
+    assert np.hypot(*(state.position[:2] - np.asarray(env.world.start[:2]))) < 0.3
+    # the same seed gives the same missions; a seeded reset always builds a new world
+    assert [m[1:] for m in missions(OffRoadNavEnv(**kw), 4)] == [m[1:] for m in got]
+    wrapped = TrainingSeeds(OffRoadNavEnv(**kw), rank=0, n_envs=1)
+    seeds = [wrapped.env.unwrapped.world is None]
+    worlds = []
+    for _ in range(6):
+        wrapped.reset()
+        worlds.append(wrapped.env.unwrapped.world.config.seed)
+    assert len(set(worlds)) == 2 and worlds[0] == worlds[2] != worlds[3] == worlds[5]
+    assert seeds == [True]
+    with pytest.raises(ValueError, match="episodes_per_world must be an integer"):
+        OffRoadNavEnv(episodes_per_world=0, **SMALL_KW)

@@ -11,7 +11,7 @@ from offroad.envs.offroad_nav import OffRoadNavEnv
 from offroad.envs.outcome import EndCause
 from offroad.envs.train import curriculum_distance, evaluate
 
-from .conftest import SMALL_KW
+from .conftest import SMALL_KW, fresh_python
 
 
 def test_curriculum_widens_goal_distance():
@@ -35,18 +35,28 @@ env = OffRoadNavEnv(world_config=WorldConfig.from_yaml(world), observation_mode=
 driver = PolicyDriver(out / "best_model.zip", env)
 obs, info = env.reset(seed=0)
 a = driver.act(obs, info)
+same = bool((PolicyDriver(out / "policy.zip", env).act(obs, info) == a).all())
 env.step(a)
 # eval without --mode, --config or --goal-distance: the env the policy was trained for
 ev = main(["eval", "--model", str(out / "best_model.zip"), "--episodes", "1",
            "--out", str(out / "eval")])
 wrong = main(["eval", "--model", str(out / "model.zip"), "--mode", "online",
               "--out", str(out / "eval2")])
-print(json.dumps({"action": [float(v) for v in a], "eval": ev, "wrong_mode": wrong}))
+# a wall-time limit stops training early, and the run still evaluates and saves
+from offroad.envs.hparams import PPOHyperparams
+from offroad.envs.train import train_ppo
+hp = PPOHyperparams.from_yaml(out / "ppo.yaml").model_copy(
+    update={"timesteps": 1_000_000, "time_limit_s": 2.0, "eval_every": 0})
+timed = train_ppo(out=out / "timed", hparams=hp, progress_bar=False,
+                  env_kwargs={"world_config": env.world_config, "observation_mode": "ground_truth"})
+print(json.dumps({"action": [float(v) for v in a], "eval": ev, "wrong_mode": wrong,
+                  "timed_steps": int(timed.num_timesteps), "same_action": same}))
 """
 
 # 200 steps in rollouts of 128: SB3 trains 256, the bar must stop at 200
 _RECIPE = """
 timesteps: 200
+n_envs: 1
 n_steps: 128
 batch_size: 64
 n_epochs: 1
@@ -58,11 +68,6 @@ max_episode_steps: 60
 
 
 def test_ppo_train_from_a_recipe_evaluates_checkpoints_and_drives(tmp_path):
-    # in a fresh interpreter: torch's lazy imports (torch._dynamo, on the first
-    # optimizer) must not meet the native libraries the suite's earlier tests loaded
-    import subprocess
-    import sys
-
     import yaml
 
     from offroad.envs.presets import SMALL_WORLD
@@ -70,14 +75,14 @@ def test_ppo_train_from_a_recipe_evaluates_checkpoints_and_drives(tmp_path):
     world = tmp_path / "world.yaml"
     world.write_text(yaml.safe_dump(SMALL_WORLD.model_dump(mode="json")))
     (tmp_path / "ppo.yaml").write_text(_RECIPE)
-    proc = subprocess.run(
-        [sys.executable, "-c", _PPO_SMOKE, str(world), str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = fresh_python(_PPO_SMOKE, world, tmp_path)
     assert (tmp_path / "model.zip").exists() and (tmp_path / "best_model.zip").exists()
+    # policy.zip: the best model without the optimizer's moments or the last rollout
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "policy.zip") as z:
+        assert z.getinfo("policy.optimizer.pth").file_size < 16_384  # no Adam moments
+        assert json.loads(z.read("data"))["_last_obs"] is None
     assert sorted(p.name for p in (tmp_path / "checkpoints").glob("ppo_*_steps.zip")) == [
         "ppo_128_steps.zip",
         "ppo_256_steps.zip",
@@ -111,6 +116,11 @@ def test_ppo_train_from_a_recipe_evaluates_checkpoints_and_drives(tmp_path):
     assert row["spec"]["env"] == {"goal_distance": [10.0, 15.0], "max_episode_steps": 60}
     assert row["metrics"]["time"] <= 6.0 + 1e-9  # 60 steps of 0.1 s at most
     assert said["wrong_mode"] == 2
+    assert said["same_action"]  # policy.zip drives as best_model.zip does
+    assert 0 < said["timed_steps"] < 1_000_000  # stopped by time_limit_s
+    assert (tmp_path / "timed" / "model.zip").exists() and (
+        tmp_path / "timed" / "eval.csv"
+    ).exists()
     assert "was trained in ground_truth mode" in proc.stderr
 
 
@@ -134,7 +144,7 @@ def test_training_and_evaluation_worlds_never_overlap():
         inner = Recorder()
         wrapped = TrainingSeeds.__new__(TrainingSeeds)  # no gym.Env checks for the stub
         wrapped.env, wrapped.rank, wrapped.n_envs, wrapped.offset = inner, rank, n_envs, 7
-        wrapped.episodes = 0
+        wrapped.episodes, wrapped.per_world = 0, 1
         for _ in range(50):
             wrapped.reset(seed=123)  # a seed from outside is not used
         seen.append(inner.seeds)
@@ -147,7 +157,7 @@ def test_training_and_evaluation_worlds_never_overlap():
 
 def test_bad_recipes_name_the_file_and_key(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
-    bad.write_text("n_steps: 64\nbatch_size: 512\n")
+    bad.write_text("n_steps: 64\nn_envs: 2\nbatch_size: 512\n")
     assert main(["train", "--hparams", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "bad.yaml" in err and "batch_size (512) must not exceed" in err

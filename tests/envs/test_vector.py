@@ -92,3 +92,45 @@ def test_four_async_envs_a_thousand_steps_match_serial():
             if term or trunc:
                 env.reset()
         np.testing.assert_array_equal(rewards[:, i], ref)
+
+
+def test_batched_subproc_vec_env_matches_dummy_bit_for_bit():
+    from pathlib import Path
+
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from offroad.envs.vec_env import BatchedSubprocVecEnv, split_evenly
+
+    assert split_evenly(5, 2) == [range(0, 3), range(3, 5)]
+    assert [len(r) for r in split_evenly(8, 3)] == [3, 3, 2]
+    with pytest.raises(ValueError, match="parts"):
+        split_evenly(2, 3)
+    kw = dict(GT_KW, max_episode_steps=20, episodes_per_world=2)
+    fns = [make_env_fn(kw, 3, i, 5) for i in range(5)]  # split 3 + 2 over 2 workers
+    ref, vec = DummyVecEnv(fns), BatchedSubprocVecEnv(fns, n_workers=2)
+    blocks = [b.name for b in vec._blocks]
+    assert all(Path("/dev/shm", name).exists() for name in blocks)
+    for v in (ref, vec):
+        v.seed(7)
+    got, want = vec.reset(), ref.reset()
+    assert all(np.array_equal(got[k], want[k]) for k in want)
+    ends = 0
+    for a in _actions(5, 45, seed=2):
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = vec.step(a), ref.step(a)
+        assert all(np.array_equal(o1[k], o2[k]) for k in o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for x, y in zip(i1, i2, strict=True):
+            assert x.keys() == y.keys() and x["TimeLimit.truncated"] == y["TimeLimit.truncated"]
+            if "terminal_observation" in y:
+                ends += 1
+                t1, t2 = x["terminal_observation"], y["terminal_observation"]
+                assert all(np.array_equal(t1[k], t2[k]) for k in t2)
+    assert ends >= 10  # every env ended at least twice (20-step limit)
+    assert vec.get_attr("episodes") == ref.get_attr("episodes")
+    vec.env_method("set_goal_distance", (3.0, 6.0), indices=[1, 4])
+    gd = vec.get_attr("goal_distance", indices=[0, 1, 4])
+    assert gd[1] == gd[2] == (3.0, 6.0) and gd[0] != (3.0, 6.0)
+    vec.close()
+    ref.close()
+    assert not any(Path("/dev/shm", name).exists() for name in blocks)

@@ -433,8 +433,9 @@ The first run compiles the numba kernels once (cached afterwards) and says so.""
 DRIVERS_HELP = (
     "astar (A* on the traversability costmap), astar-occupancy (A* on occupancy alone: "
     "every occupied cell is an obstacle, slopes are invisible), random, ppo (the PPO "
-    "policy shipped with the package, trained in ground_truth mode; it sets --mode and "
-    "the goal range it was trained for) or ppo:PATH (a saved stable-baselines3 PPO model)"
+    "policy shipped with the package for --mode, ground_truth when none is given, or "
+    "online; it sets the world, goal range and episode length it was trained for) or "
+    "ppo:PATH (a saved stable-baselines3 PPO model)"
 )
 
 

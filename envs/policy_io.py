@@ -238,7 +238,7 @@ def read_policy_settings(path: str | Path) -> PolicySettings | None:
 
 #: Observation modes with a policy shipped in ``offroad/assets/policies``
 #: (``ppo_<mode>.zip``), the first being ``--driver ppo``'s default.
-SHIPPED_MODES = ("ground_truth",)
+SHIPPED_MODES = ("ground_truth", "online")
 
 
 def shipped_policy(mode: str | None = None) -> Path:

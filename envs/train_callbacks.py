@@ -190,7 +190,8 @@ def make_callbacks(
             w.writeheader()
             w.writerows(self.rows)
             atomic_write_bytes(out / "eval.csv", buf.getvalue().encode())
-            title = f"PPO learning curve (held-out world seeds {EVAL_SEEDS.start} on)"
+            mode = self.env.unwrapped.observation_mode
+            title = f"PPO, {mode} mode: held-out world seeds {EVAL_SEEDS.start} on"
             atomic_write_bytes(out / "learning_curve.png", learning_curve_png(self.rows, title))
 
     cbs = [

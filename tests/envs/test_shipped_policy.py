@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from offroad.envs import cli
 from offroad.envs.hparams import EVAL_SEEDS, TRAIN_SEEDS
 from offroad.envs.policy_io import SHIPPED_MODES, read_policy_settings, shipped_policy
@@ -28,8 +30,8 @@ from offroad.envs.policy_io import read_policy_settings, shipped_policy
 from offroad.envs.train import evaluate
 from offroad.sim.config import WorldConfig
 
-episodes, seed = int(sys.argv[1]), int(sys.argv[2])
-trained = read_policy_settings(shipped_policy())
+episodes, seed, mode = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+trained = read_policy_settings(shipped_policy(mode))
 env = gym.make(
     envs.ENV_ID,
     observation_mode=trained.observation_mode,
@@ -45,15 +47,16 @@ print(json.dumps(said))
 """
 
 
-def test_shipped_policy_records_its_env_and_beats_random_on_held_out_worlds():
-    path = shipped_policy()
+@pytest.mark.parametrize("mode", SHIPPED_MODES)
+def test_shipped_policy_records_its_env_and_beats_random_on_held_out_worlds(mode):
+    path = shipped_policy(mode)
     assert path.stat().st_size < 3 * 2**20  # a small file
     trained = read_policy_settings(path)
-    assert trained.observation_mode == SHIPPED_MODES[0] and trained.trained_steps > 0
+    assert trained.observation_mode == mode and trained.trained_steps > 0
     assert trained.goal_distance is not None and trained.max_episode_steps is not None
     seed = EVAL_SEEDS.start + 500  # held out, and not the seeds evaluated during training
     assert seed not in TRAIN_SEEDS
-    proc = fresh_python(_EVAL, EPISODES, seed, timeout=600)
+    proc = fresh_python(_EVAL, EPISODES, seed, mode, timeout=600)
     said = json.loads(proc.stdout.strip().splitlines()[-1])
     assert said["ppo"] >= said["random"] + MARGIN, said
 

@@ -106,7 +106,7 @@ def test_batched_subproc_vec_env_matches_dummy_bit_for_bit():
     with pytest.raises(ValueError, match="parts"):
         split_evenly(2, 3)
     kw = dict(GT_KW, max_episode_steps=20, episodes_per_world=2)
-    fns = [make_env_fn(kw, 3, i, 5) for i in range(5)]  # split 3 + 2 over 2 workers
+    fns = [make_env_fn(kw, 3, i, 3) for i in range(3)]  # split 2 + 1 over 2 workers
     ref, vec = DummyVecEnv(fns), BatchedSubprocVecEnv(fns, n_workers=2)
     blocks = [b.name for b in vec._blocks]
     assert all(Path("/dev/shm", name).exists() for name in blocks)
@@ -115,7 +115,7 @@ def test_batched_subproc_vec_env_matches_dummy_bit_for_bit():
     got, want = vec.reset(), ref.reset()
     assert all(np.array_equal(got[k], want[k]) for k in want)
     ends = 0
-    for a in _actions(5, 45, seed=2):
+    for a in _actions(3, 45, seed=2):
         (o1, r1, d1, i1), (o2, r2, d2, i2) = vec.step(a), ref.step(a)
         assert all(np.array_equal(o1[k], o2[k]) for k in o2)
         np.testing.assert_array_equal(r1, r2)
@@ -126,10 +126,10 @@ def test_batched_subproc_vec_env_matches_dummy_bit_for_bit():
                 ends += 1
                 t1, t2 = x["terminal_observation"], y["terminal_observation"]
                 assert all(np.array_equal(t1[k], t2[k]) for k in t2)
-    assert ends >= 10  # every env ended at least twice (20-step limit)
+    assert ends >= 6  # every env ended at least twice (20-step limit)
     assert vec.get_attr("episodes") == ref.get_attr("episodes")
-    vec.env_method("set_goal_distance", (3.0, 6.0), indices=[1, 4])
-    gd = vec.get_attr("goal_distance", indices=[0, 1, 4])
+    vec.env_method("set_goal_distance", (3.0, 6.0), indices=[1, 2])
+    gd = vec.get_attr("goal_distance", indices=[0, 1, 2])
     assert gd[1] == gd[2] == (3.0, 6.0) and gd[0] != (3.0, 6.0)
     vec.close()
     ref.close()

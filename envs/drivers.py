@@ -131,6 +131,7 @@ class PolicyDriver:
 
 #: Driver names without an argument (``ppo:PATH`` and ``py:MODULE:FACTORY`` take one).
 DRIVER_NAMES = ("astar", "astar-occupancy", "random", "ppo")
+_KNOWN_DRIVERS = ", ".join(f"'{n}'" for n in (*DRIVER_NAMES, "ppo:PATH", "py:MODULE:FACTORY"))
 
 
 def check_driver_name(name: str) -> None:
@@ -149,10 +150,7 @@ def check_driver_name(name: str) -> None:
         if module and attr:
             return
         raise ValueError(f"driver {name!r}: expected 'py:MODULE:FACTORY'")
-    raise ValueError(
-        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo', 'ppo:PATH', "
-        "'py:MODULE:FACTORY'"
-    )
+    raise ValueError(f"driver {name!r} is not one of {_KNOWN_DRIVERS}")
 
 
 def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
@@ -185,7 +183,4 @@ def make_driver_by_name(name: str, env, *, seed: int | None = None) -> Driver:
         from offroad.envs.policy_io import shipped_policy
 
         return PolicyDriver(shipped_policy(env.unwrapped.observation_mode), env)
-    raise ValueError(
-        f"driver {name!r} is not one of 'astar', 'astar-occupancy', 'random', 'ppo', 'ppo:PATH', "
-        "'py:MODULE:FACTORY'"
-    )
+    raise ValueError(f"driver {name!r} is not one of {_KNOWN_DRIVERS}")

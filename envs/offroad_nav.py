@@ -103,14 +103,24 @@ def _release_memory() -> None:
             ctypes.CDLL(name).malloc_trim(0)
 
 
-def shortest_drive(world, gt: GroundTruthMaps, tolerance: float) -> float:
-    """Ground-truth shortest path length from start to goal, less ``tolerance`` (metres)."""
+def ground_truth_plan(gt: GroundTruthMaps, start_xy, goal_xy, cost: np.ndarray | None = None):
+    """A* (1 m snap radius) from ``start_xy`` to ``goal_xy`` (world metres) on the
+    ground-truth traversability costs; returns ``(plan, cost)``, ``cost`` being the float
+    costs planned on (computed from ``gt`` unless given)."""
     from offroad.planning.astar import AStarPlanner
     from offroad.planning.costs import nav2_to_cost
+
+    if cost is None:
+        cost = nav2_to_cost(gt.costmap())
+    start, goal = np.asarray(start_xy, float)[:2], np.asarray(goal_xy, float)[:2]
+    return AStarPlanner(snap_radius=1.0).plan(gt.grid, cost, start, goal), cost
+
+
+def shortest_drive(world, gt: GroundTruthMaps, tolerance: float) -> float:
+    """Ground-truth shortest path length from start to goal, less ``tolerance`` (metres)."""
     from offroad.planning.smoothing import shortcut_path
 
-    cost = nav2_to_cost(gt.costmap())
-    plan = AStarPlanner(snap_radius=1.0).plan(gt.grid, cost, world.start[:2], world.goal)
+    plan, cost = ground_truth_plan(gt, world.start, world.goal)
     if not plan.found:
         return float("inf")
     path = shortcut_path(gt.grid, ~np.isfinite(cost), plan.points_world)
@@ -402,17 +412,14 @@ class OffRoadNavEnv(gym.Env):
     # ------------------------------------------------------------------ internals
     def _sample_reachable_world(self):
         """A new world whose goal is reachable from the start on the ground-truth map."""
-        from offroad.planning.astar import AStarPlanner
-        from offroad.planning.costs import nav2_to_cost
         from offroad.sim.world import World
 
-        planner = AStarPlanner(snap_radius=1.0)
         reasons = []
         for _ in range(self.max_world_tries):
             cfg = episode_config(self.world_config, self.np_random, self.goal_distance)
             world = World(cfg)
             gt = GroundTruthMaps(world, self.map_resolution, self.mapper_config)
-            plan = planner.plan(gt.grid, nav2_to_cost(gt.costmap()), world.start[:2], world.goal)
+            plan, _ = ground_truth_plan(gt, world.start, world.goal)
             if plan.found:
                 return world, gt
             reasons.append(plan.reason)
@@ -422,18 +429,16 @@ class OffRoadNavEnv(gym.Env):
 
     def _sample_mission_in_world(self):
         """A new mission in the current world (see :meth:`reset`), or None."""
-        from offroad.planning.astar import AStarPlanner
         from offroad.planning.costs import nav2_to_cost
 
         gt = self.ground_truth_maps()
         cost = nav2_to_cost(gt.costmap())
-        planner = AStarPlanner(snap_radius=1.0)
         size = self.world_config.terrain.size
         for _ in range(self.max_world_tries):
             m = sample_mission_on_map(self.np_random, gt.grid, cost, size, self.goal_distance)
             if m is None:
                 return None
-            if planner.plan(gt.grid, cost, np.asarray(m.start[:2]), np.asarray(m.goal)).found:
+            if ground_truth_plan(gt, m.start, m.goal, cost)[0].found:
                 return m
         return None
 

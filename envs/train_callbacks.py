@@ -95,8 +95,10 @@ def make_callbacks(
     t_start = time.perf_counter()
 
     def time_fraction() -> float:
-        done = 0.0 if time_limit_s is None else (time.perf_counter() - t_start) / time_limit_s
-        return done
+        """Wall time since the start over ``time_limit_s`` (0 without a limit)."""
+        if time_limit_s is None:
+            return 0.0
+        return (time.perf_counter() - t_start) / time_limit_s
 
     class Curriculum(BaseCallback):
         """Widens the goal-distance range with training progress."""

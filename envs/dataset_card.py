@@ -130,7 +130,8 @@ def card_text(config: DatasetConfig, rows: list[dict]) -> str:
         "| `gt_voxels` | every voxel the world occupies: each voxel the terrain surface "
         "passes through (sampled every 0.1 m), and each voxel holding object volume |",
         "| `gt_visible_voxels` | the `gt_voxels` that a beam of this frame passed through "
-        "or ended in (this frame only, not accumulated) |",
+        "or ended in (this frame only, not accumulated; with motion distortion, each beam "
+        "traced from where the sensor was when it fired) |",
         "| `gt_bev_label` | `[100, 100]` top label per column of `gt_voxels` |",
         "| `map_voxels` | the online 3D map's occupied voxels at this frame |",
         "| `map_bev_occupancy` | `[100, 100]` uint8 online occupancy probability x 254 "

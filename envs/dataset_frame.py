@@ -205,8 +205,10 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
     gt = world.ground_truth.orad_voxels(orad_pose, resolution=ORAD_RESOLUTION)
     ends, _ = scan.beam_endpoints_world()
     lower = (-ORAD_LATERAL_HALF, ORAD_FORWARD_MIN, ORAD_Z_MIN)
+    origins = scan.beam_origins_world()  # a moving sweep: each beam from where it was fired
+    starts = world_to_orad_metric(scan.origin_world if origins is None else origins, orad_pose)
     seen = beam_voxels(
-        world_to_orad_metric(scan.origin_world, orad_pose)[0],
+        starts[0] if origins is None else starts,
         world_to_orad_metric(ends, orad_pose),
         lower,
         ORAD_RESOLUTION,

@@ -32,13 +32,17 @@ def sweep_input(world, scan, state) -> MapperInput:
     like a replayed log: the organised sensor-frame cloud (NaN rows for no-returns), the
     base pose ``state`` and the LiDAR mount; no-returns at the sensor's max range.
 
-    A sweep cast while moving (``lidar.motion_distortion``) goes in deskewed: its returns
-    in the sensor frame at the sweep's end (``scan.points_undistorted``), so they land
-    where they were hit; each ray is still traced from the sensor's position at the
-    sweep's end, up to 0.1 m from where it was fired at 1 m/s."""
+    A sweep cast while moving (``lidar.motion_distortion``) goes in deskewed, as a
+    deskewing driver gives it: its returns in the sensor frame at the sweep's end
+    (``scan.points_undistorted``), so they land where they were hit, and with each beam's
+    origin, the sensor's position when the beam was fired, so that every layer traces
+    the beam from there (:meth:`offroad.sim.lidar.LidarScan.beams_in_reference_frame`).
+    """
     directions = pattern_directions(world.lidar.pattern)
     points = points_from_ranges(scan.ranges, scan.hit, directions)
-    if scan.points_undistorted is not None:
+    origins = None
+    if scan.moving:
+        directions, origins = scan.beams_in_reference_frame()
         points[scan.hit.ravel()] = scan.points_undistorted
     return sweep_to_mapper_input(
         points,
@@ -47,6 +51,7 @@ def sweep_input(world, scan, state) -> MapperInput:
         labels=scan.labels.reshape(-1),
         no_return_directions=directions,
         max_range=scan.max_range,
+        beam_origins_sensor=origins,
     )
 
 

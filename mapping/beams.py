@@ -21,23 +21,24 @@ BEAM_HIT = 3  # a return within the range limits: may mark its end cell
 
 
 @njit(cache=True, nogil=True, inline="always")
-def beam_length(points, i, origin):
-    """Length of the beam from ``origin`` to row ``i`` of ``points`` (metres)."""
-    dx = points[i, 0] - origin[0]
-    dy = points[i, 1] - origin[1]
-    dz = points[i, 2] - origin[2]
+def beam_length(points, i, o):
+    """Length of the beam from ``o`` (``(x, y, z)``, metres) to row ``i`` of ``points``
+    (metres)."""
+    dx = points[i, 0] - o[0]
+    dy = points[i, 1] - o[1]
+    dz = points[i, 2] - o[2]
     return np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def truncated_end(points, i, origin, r, max_range):
-    """End ``(x, y, z)`` (metres, frame of ``points``) of the beam to row ``i``, of
-    length ``r``, cut at ``max_range``."""
+def truncated_end(points, i, o, r, max_range):
+    """End ``(x, y, z)`` (metres, frame of ``points``) of the beam from ``o`` to row
+    ``i``, of length ``r``, cut at ``max_range``."""
     s = max_range / r
     return (
-        origin[0] + (points[i, 0] - origin[0]) * s,
-        origin[1] + (points[i, 1] - origin[1]) * s,
-        origin[2] + (points[i, 2] - origin[2]) * s,
+        o[0] + (points[i, 0] - o[0]) * s,
+        o[1] + (points[i, 1] - o[1]) * s,
+        o[2] + (points[i, 2] - o[2]) * s,
     )
 
 

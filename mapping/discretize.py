@@ -13,6 +13,7 @@ from numba import njit
 from offroad.mapping.beams import beam_length, truncated_end
 from offroad.mapping.hash_table import first_slot, next_slot, table_slots
 from offroad.mapping.label_counts import add_label
+from offroad.mapping.origins import beam_origin, keep_origin, kept_origins, origin_buffer
 from offroad.mapping.surface3d import record_return
 
 #: Lattice cells farther out than this (per axis) have no integer key: their rows are kept
@@ -119,7 +120,7 @@ def discretize_points(points, hit, lower, resolution):
 
 
 @njit(cache=True, nogil=True)
-def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id, counts, record):
+def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id, counts, record):
     """:func:`discretize_points` for a 3D window, with the label counting in the same pass.
 
     The same points are kept as by :func:`discretize_points` (first row per lattice
@@ -131,7 +132,8 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
         points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
         hit: ``[N]`` bool, False for no-return rows.
         labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
-        origin: ``[3]`` sensor origin, world frame, metres.
+        origins: Beam origins, world frame, metres: a ``(x, y, z)`` tuple for the scan,
+            or ``[N, 3]``, one per beam (:mod:`offroad.mapping.origins`).
         grid: :data:`offroad.mapping.records.GridArrays` of the window.
         limits: :data:`offroad.mapping.records.BeamLimits`.
         mark: ``[cells]`` uint8, ``== scan_id`` on the cells already taken (modified).
@@ -143,7 +145,9 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
             returns also widen them (:func:`offroad.mapping.surface3d.record_return`).
 
     Returns:
-        ``(centres [M, 3], hit [M])``.
+        ``(centres [M, 3], hit [M], origins)``: ``origins`` the kept beams' rows of
+        ``origins`` (``[M, 3]``: each cell's beam is cast from the origin of the first
+        beam that ended in it), or the tuple itself with one origin for the scan.
     """
     lower = grid.lower
     resolution = grid.resolution
@@ -162,10 +166,11 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
     for i in range(n):
         if hit[i]:
             continue
-        r = beam_length(points, i, origin)
+        o = beam_origin(origins, i)
+        r = beam_length(points, i, o)
         if r > limits.max_range:
             points[i, 0], points[i, 1], points[i, 2] = truncated_end(
-                points, i, origin, r, limits.max_range
+                points, i, o, r, limits.max_range
             )
     for i in range(n):
         gx, gy, gz = lattice_cell(points, i, lower, inv)
@@ -177,7 +182,7 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
             continue
         k = int(gx) * strides[0] + int(gy) * strides[1] + int(gz) * strides[2]
         if (count or record is not None) and hit[i]:
-            r = beam_length(points, i, origin)
+            r = beam_length(points, i, beam_origin(origins, i))
             if r > limits.min_range and r <= limits.max_range:
                 if count:
                     add_label(counts, k, labels[i])
@@ -198,10 +203,12 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
         )
         for j in range(rows.shape[0]):
             keep[outside[rows[j]]] = True
+    out_o = origin_buffer(origins, n)
     m = 0
     for i in range(n):
         if not keep[i]:
             continue
+        keep_origin(out_o, m, origins, i)
         gx, gy, gz = lattice_cell(points, i, lower, inv)
         if abs(gx) > KEY_LIMIT or abs(gy) > KEY_LIMIT or abs(gz) > KEY_LIMIT:
             out[m, 0] = points[i, 0]
@@ -213,4 +220,4 @@ def discretize_scan_3d(points, hit, labels, origin, grid, limits, mark, scan_id,
             out[m, 2] = lower[2] + (gz + 0.5) * resolution
         out_hit[m] = hit[i]
         m += 1
-    return out[:m], out_hit[:m]
+    return out[:m], out_hit[:m], kept_origins(out_o, m, origins)

@@ -59,6 +59,7 @@ from offroad.mapping.arrays import flat_array, read_only_view
 from offroad.mapping.config_base import Section
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
+from offroad.mapping.origins import beam_origin, kernel_origins
 
 #: The parameters of one evidence pass: ``lower`` ``[2]`` float64 grid corner (world
 #: frame, metres), ``resolution`` (metres), ``nx``, ``ny`` (cells); ``max_range``
@@ -201,13 +202,14 @@ def _edge_fall(
 
 
 @njit(cache=True, nogil=True)
-def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state, stamp_id):
+def dropoff_pass(points, hit, origins, mean, count, occ, known_now, params, state, stamp_id):
     """One scan's evidence: ceilings and drops of the cells without elevation data.
 
     Args:
         points: ``[N, 3]`` float64 beam ends, world frame, metres.
         hit: ``[N]`` bool, False for no-return rows (skipped).
-        origin: ``[3]`` float64 sensor origin, world frame, metres.
+        origins: Beam origins, world frame, metres: a ``(x, y, z)`` tuple for the scan,
+            or ``[N, 3]`` float64, one per beam (:mod:`offroad.mapping.origins`).
         mean: ``[nx * ny]`` float64 elevation means, metres.
         count: ``[nx * ny]`` uint32 fused returns per cell (0: no data).
         occ: ``[nx * ny]`` int8 2D occupancy state (1: occupied), or ``[0]`` for none.
@@ -224,9 +226,6 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
     inv = 1.0 / res
     nx = params.nx
     ny = params.ny
-    ox = (origin[0] - params.lower[0]) * inv
-    oy = (origin[1] - params.lower[1]) * inv
-    oz = origin[2]
     max_cells = params.lookback * inv
     has_occ = occ.shape[0] > 0
     n_changed = 0
@@ -243,6 +242,10 @@ def dropoff_pass(points, hit, origin, mean, count, occ, known_now, params, state
     for i in range(points.shape[0]):
         if not hit[i]:
             continue
+        o = beam_origin(origins, i)
+        ox = (o[0] - params.lower[0]) * inv
+        oy = (o[1] - params.lower[1]) * inv
+        oz = o[2]
         ez = points[i, 2]
         rise = oz - ez  # the beam falls by this from the sensor to its end
         if not rise > 0.0:
@@ -460,7 +463,7 @@ class DropoffLayer:
         return self._run(
             flat_array(ctx.scan.points_world, np.float64).reshape(-1, 3),
             flat_array(ctx.scan.hit, np.bool_),
-            flat_array(ctx.scan.origin_world, np.float64),
+            ctx.scan.kernel_origins,
             flat_array(elevation["mean"], np.float64),
             flat_array(elevation["count"], np.uint32),
             np.zeros(0, np.int8) if occupancy is None else flat_array(occupancy["state"], np.int8),
@@ -482,7 +485,8 @@ class DropoffLayer:
         Args:
             points_world: ``[N, 3]`` beam ends, metres, world frame (finite).
             hit: ``[N]`` bool, False for no-return rows.
-            origin_world: ``[3]`` sensor origin, metres, world frame.
+            origin_world: ``[3]`` sensor origin, metres, world frame; or ``[N, 3]``, the
+                start of each beam (a sweep taken while moving).
             elevation_mean: ``[nx, ny]`` elevation means, metres.
             elevation_count: ``[nx, ny]`` fused returns per cell (0: no data).
             occupancy_state: ``[nx, ny]`` int8 (1 occupied) or None.
@@ -504,9 +508,15 @@ class DropoffLayer:
         hit = np.ascontiguousarray(hit, dtype=np.bool_).ravel()
         if hit.shape[0] != points.shape[0]:
             raise ValueError(f"dropoff hit has {hit.shape[0]} rows for {points.shape[0]} points")
-        origin = np.ascontiguousarray(origin_world, dtype=np.float64).ravel()
-        if origin.shape != (3,) or not np.all(np.isfinite(origin)):
-            raise ValueError(f"dropoff origin_world must be 3 finite values, got {origin!r}")
+        origin = np.asarray(origin_world, dtype=np.float64)
+        if origin.shape not in ((3,), (1, 3), (points.shape[0], 3)):
+            raise ValueError(
+                f"dropoff origin_world must have shape [3] or [{points.shape[0]}, 3], "
+                f"got {origin.shape}"
+            )
+        if not np.all(np.isfinite(origin)):
+            raise ValueError("dropoff origin_world must be finite")
+        origin = kernel_origins(origin.reshape(-1, 3), origin.ndim == 2 and len(origin) > 1)
         if known_cells is None:
             known = np.flatnonzero(~np.isnan(self._state.ceiling))
         else:

@@ -30,9 +30,11 @@ import numpy as np
 from numba import njit
 
 from offroad.mapping.arrays import read_only_view
+from offroad.mapping.beams import beam_length
 from offroad.mapping.config import ElevationConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
+from offroad.mapping.origins import beam_origin, kernel_origins
 from offroad.mapping.scan import finite_row
 
 #: Returns higher or lower than this (metres, world z) are not fused.
@@ -55,7 +57,7 @@ ElevationState = namedtuple(
 
 
 @njit(cache=True, nogil=True)
-def _fuse_kernel(points, origin, lower, resolution, nx, ny, model, state, scan_id):
+def _fuse_kernel(points, origins, lower, resolution, nx, ny, model, state, scan_id):
     """Fuse the height of each point into its cell's Kalman estimate, in place.
 
     A return's height variance grows with range, ``(sigma0 + sigma_r * range)^2``; a
@@ -66,7 +68,8 @@ def _fuse_kernel(points, origin, lower, resolution, nx, ny, model, state, scan_i
 
     Args:
         points: ``[N, 3]`` float64, metres, world frame.
-        origin: ``[3]`` sensor origin, metres, world frame.
+        origins: Beam origins, metres, world frame: a ``(x, y, z)`` tuple for all, or
+            ``[N, 3]``, one per point (:mod:`offroad.mapping.origins`).
         lower: ``[2]`` grid corner, metres; ``resolution``: cell size, metres; ``nx``,
             ``ny``: grid shape, cells.
         model: :data:`ElevationModel`.
@@ -94,10 +97,7 @@ def _fuse_kernel(points, origin, lower, resolution, nx, ny, model, state, scan_i
             continue
         k = int(gx) * ny + int(gy)
         z = points[i, 2]
-        dx = points[i, 0] - origin[0]
-        dy = points[i, 1] - origin[1]
-        dz = z - origin[2]
-        sd = sigma0 + sigma_r * np.sqrt(dx * dx + dy * dy + dz * dz)
+        sd = sigma0 + sigma_r * beam_length(points, i, beam_origin(origins, i))
         vm = sd * sd
         if not (abs(z) <= MAX_ABS_HEIGHT and vm < np.inf):
             continue  # non-physical height: never fused
@@ -219,7 +219,8 @@ class ElevationMap:
         :meth:`insert`)."""
         points = ctx.returns.elevation_points
         ctx.stats.elevation_points = int(points.shape[0])
-        return self.insert(points, ctx.scan.origin_world)
+        # the Mapper's own arrays: validated where they were made
+        return self._fuse(points, ctx.returns.elevation_origins)
 
     def outputs(self) -> LayerOutputs:
         """``mean``, ``variance``, ``min``, ``max``, ``count`` (see the properties)."""
@@ -231,7 +232,8 @@ class ElevationMap:
         Args:
             points_world: ``[N, 3]`` finite returns, metres, world frame (already
                 validated and filtered, see :func:`offroad.mapping.scan.validate_scan`).
-            origin_world: ``[3]`` sensor origin, metres, world frame.
+            origin_world: ``[3]`` sensor origin, metres, world frame; or ``[N, 3]``, the
+                start of each point's beam (a sweep taken while moving).
 
         Returns:
             Flat indices (C order on ``grid``) of the cells that gained data or whose mean
@@ -240,6 +242,19 @@ class ElevationMap:
         pts = np.ascontiguousarray(points_world, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
+        origins = np.asarray(origin_world, dtype=np.float64)
+        if origins.shape not in ((3,), (1, 3), (pts.shape[0], 3)):
+            raise ValueError(
+                f"origin_world must have shape [3] or [{pts.shape[0]}, 3], got {origins.shape}"
+            )
+        if not np.isfinite(origins).all():
+            raise ValueError("origin_world must be finite")
+        origins = kernel_origins(origins.reshape(-1, 3), origins.ndim == 2 and len(origins) > 1)
+        return self._fuse(pts, origins)
+
+    def _fuse(self, pts: np.ndarray, origins) -> np.ndarray:
+        """:meth:`insert` of checked ``[N, 3]`` float64 points and their kernel origins
+        (:mod:`offroad.mapping.origins`)."""
         self._scan_id += 1
         nx, ny = self.grid.shape
         model = ElevationModel(
@@ -254,7 +269,7 @@ class ElevationMap:
         )
         touched, _, bad = _fuse_kernel(
             pts,
-            np.asarray(origin_world, dtype=np.float64),
+            origins,
             self.grid.lower,
             self.grid.resolution,
             nx,

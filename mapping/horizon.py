@@ -65,14 +65,15 @@ def direction_bins(x0, x1, y0, y1):
 
 
 @njit(cache=True, nogil=True)
-def obstacle_horizon(cells, ny, gx, gy):
+def obstacle_horizon(cells, ny, gx, gy, grow):
     """Per direction bin from a grid point, the least distance to one of the listed cells
-    that covers any direction of the bin.
+    (each grown by ``grow`` on every side) that covers any direction of the bin.
 
     Args:
         cells: ``[K]`` int64 flat indices of 2D cells (``ix * ny + iy``).
         ny: Cells along y.
         gx, gy: The point, grid coordinates (the sensor's x-y position).
+        grow: Growth of each cell on every side, cells (>= 0; 0: the cells as they are).
 
     Returns:
         ``[HORIZON_BINS]`` float64 distances, cells (inf: no listed cell in the bin; all 0
@@ -81,10 +82,10 @@ def obstacle_horizon(cells, ny, gx, gy):
     near = np.full(HORIZON_BINS, np.inf)
     for q in range(cells.shape[0]):
         ix = cells[q] // ny
-        x0 = ix - gx
-        x1 = x0 + 1.0
-        y0 = (cells[q] - ix * ny) - gy
-        y1 = y0 + 1.0
+        x0 = ix - gx - grow
+        x1 = ix - gx + 1.0 + grow
+        y0 = (cells[q] - ix * ny) - gy - grow
+        y1 = (cells[q] - ix * ny) - gy + 1.0 + grow
         cx = min(max(0.0, x0), x1)
         cy = min(max(0.0, y0), y1)
         d = np.sqrt(cx * cx + cy * cy)

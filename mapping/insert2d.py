@@ -40,6 +40,7 @@ from offroad.mapping.free_band import band_interval
 from offroad.mapping.ground import GROUND, OBSTACLE
 from offroad.mapping.hash_table import table_slots
 from offroad.mapping.horizon import direction_bin, obstacle_horizon
+from offroad.mapping.origins import beam_origin, has_beam_origins
 from offroad.mapping.records import (
     N_STATS,
     STAT_ENDPOINT_OUTSIDE,
@@ -54,7 +55,7 @@ _HORIZON_MARGIN = 1e-6
 
 
 @njit(cache=True, nogil=True)
-def mark_occupied(arrays, scan_id, points, hit, cls, origin, grid, model, params, stats):
+def mark_occupied(arrays, scan_id, points, hit, cls, origins, grid, model, params, stats):
     """Stage 1: obstacle returns inside the range limits mark their cell occupied.
 
     Also stamps the cells and blocks holding obstacle returns of this scan (``occ_stamp``,
@@ -67,7 +68,8 @@ def mark_occupied(arrays, scan_id, points, hit, cls, origin, grid, model, params
         points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
         hit: ``[N]`` bool, False for no-return rows.
         cls: ``[N]`` int8 return class (:mod:`offroad.mapping.ground`).
-        origin: ``[3]`` sensor origin, world frame, metres.
+        origins: Beam origins, world frame, metres: a ``(x, y, z)`` tuple for the scan,
+            or ``[N, 3]``, one per beam (:mod:`offroad.mapping.origins`).
         grid: :data:`offroad.mapping.records.GridArrays` (2D).
         model: :data:`offroad.mapping.records.LogOddsParams`.
         params: :data:`offroad.mapping.records.Clearing2D`.
@@ -95,7 +97,7 @@ def mark_occupied(arrays, scan_id, points, hit, cls, origin, grid, model, params
     obstacles = np.empty(n, np.int64)
     n_obstacles = 0
     for i in range(n):
-        r = beam_length(points, i, origin)
+        r = beam_length(points, i, beam_origin(origins, i))
         rng[i] = r
         if r <= params.min_range or r > params.max_range or not hit[i]:
             continue
@@ -122,7 +124,7 @@ def mark_occupied(arrays, scan_id, points, hit, cls, origin, grid, model, params
 
 
 @njit(cache=True, nogil=True, inline="always")
-def beam_end(stats, points, rng, cell, i, kind, origin, params):
+def beam_end(stats, points, rng, cell, i, kind, o, params):
     """The end of beam ``i`` (of kind ``kind``, not too close) as the clearing rules see it.
 
     Returns:
@@ -131,7 +133,7 @@ def beam_end(stats, points, rng, cell, i, kind, origin, params):
         cell; a return outside is counted in ``stats``).
     """
     if kind == BEAM_TRUNCATED:
-        ex, ey, ez = truncated_end(points, i, origin, rng[i], params.max_range)
+        ex, ey, ez = truncated_end(points, i, o, rng[i], params.max_range)
     else:
         ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
     measured = False
@@ -144,40 +146,50 @@ def beam_end(stats, points, rng, cell, i, kind, origin, params):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def aim_at_cell_centre(mark, slot, scan_id, ex, ey, origin, grid, inv):
+def aim_at_cell_centre(mark, slot, scan_id, ex, ey, ox, oy, grid, inv):
     """OctoMap-style discretisation of one beam: whether this scan casts it (the first
-    beam to take ``slot``), and its x-y direction from ``origin`` to the x-y centre of
-    its end cell (metres); ``inv`` is ``1 / grid.resolution``."""
+    beam to take ``slot``), and its x-y direction from its origin ``(ox, oy)`` to the x-y
+    centre of its end cell (metres); ``inv`` is ``1 / grid.resolution``."""
     if not take_mark(mark, slot, scan_id):
         return False, 0.0, 0.0
-    wx = cell_centre(ex, grid.lower[0], inv, grid.resolution) - origin[0]
-    wy = cell_centre(ey, grid.lower[1], inv, grid.resolution) - origin[1]
+    wx = cell_centre(ex, grid.lower[0], inv, grid.resolution) - ox
+    wy = cell_centre(ey, grid.lower[1], inv, grid.resolution) - oy
     return True, wx, wy
 
 
 @njit(cache=True, nogil=True)
-def insert_scan_2d_band(arrays, scan_id, points, hit, cls, height, origin, grid, model, params):
+def insert_scan_2d_band(
+    arrays, scan_id, points, hit, cls, height, origin, origins, grid, model, params
+):
     """Scan insertion with the band rule; arguments and result as :func:`insert_scan_2d`.
 
     The ground return's beam ends on the ground; a beam stops clearing at the first cell
     holding an obstacle return of this scan that it does not pass entirely above (it
     passes under an overhang there, or through a porous obstacle, or grazes it: the cells
     beyond are not proven free), see :func:`offroad.mapping.free_band.traverse_band_2d`.
+
+    The obstacle horizon is taken from the scan's origin ``origin``, with every obstacle
+    cell grown by ``params.origin_spread``: then it holds for a beam from any origin
+    within that distance (a point of a cell, seen from an origin moved by ``v``, lies in
+    the same direction as the point moved by ``-v`` seen from ``origin``, which is in the
+    grown cell, and no nearer than the grown cell).
     """
     stats = np.zeros(N_STATS, np.int64)
     rng, cell, obstacles = mark_occupied(
-        arrays, scan_id, points, hit, cls, origin, grid, model, params, stats
+        arrays, scan_id, points, hit, cls, origins, grid, model, params, stats
     )
     lower = grid.lower
     inv = 1.0 / grid.resolution
-    ox = origin[0]
-    oy = origin[1]
-    oz = origin[2]
     # how near the obstacle returns come in each direction from the sensor
-    gx0 = (ox - lower[0]) * inv
-    gy0 = (oy - lower[1]) * inv
-    near = obstacle_horizon(obstacles, grid.strides[0], gx0, gy0)
-    h0 = oz - params.ground_z
+    near = obstacle_horizon(
+        obstacles,
+        grid.strides[0],
+        (origin[0] - lower[0]) * inv,
+        (origin[1] - lower[1]) * inv,
+        params.origin_spread * inv,
+    )
+    # the sensor's height above its ground (the mount is rigid over a sweep)
+    h0 = origin[2] - params.ground_z
     discretize = arrays.mark.shape[0] > 0
     for i in range(points.shape[0]):
         # (written out here, not through beam_end: in this hot loop the helper's inlined
@@ -186,8 +198,10 @@ def insert_scan_2d_band(arrays, scan_id, points, hit, cls, height, origin, grid,
         kind = classify_beam(stats, r, hit[i], params)
         if kind == BEAM_TOO_CLOSE:
             continue
+        o = beam_origin(origins, i)
+        ox, oy, oz = o
         if kind == BEAM_TRUNCATED:
-            ex, ey, ez = truncated_end(points, i, origin, r, params.max_range)
+            ex, ey, ez = truncated_end(points, i, o, r, params.max_range)
         else:
             ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
         measured = False
@@ -210,10 +224,12 @@ def insert_scan_2d_band(arrays, scan_id, points, hit, cls, height, origin, grid,
         wy = ey - oy
         if discretize and measured:
             cast, wx, wy = aim_at_cell_centre(
-                arrays.mark, 2 * cell[i] + (1 if ground else 0), scan_id, ex, ey, origin, grid, inv
+                arrays.mark, 2 * cell[i] + (1 if ground else 0), scan_id, ex, ey, ox, oy, grid, inv
             )
             if not cast:
                 continue
+        gx0 = (ox - lower[0]) * inv
+        gy0 = (oy - lower[1]) * inv
         beam = (gx0, gy0, (ox + wx - lower[0]) * inv, (oy + wy - lower[1]) * inv, oz, ez)
         # the first obstacle return of the scan the part before t0 may meet
         reach = t0 * np.sqrt(wx * wx + wy * wy) * inv
@@ -226,17 +242,21 @@ def insert_scan_2d_band(arrays, scan_id, points, hit, cls, height, origin, grid,
 
 
 @njit(cache=True, nogil=True)
-def insert_scan_2d_ceiling(arrays, scan_id, points, hit, cls, height, origin, grid, model, params):
+def insert_scan_2d_ceiling(
+    arrays, scan_id, points, hit, cls, height, origin, origins, grid, model, params
+):
     """Scan insertion with the ceiling rule; arguments and result as :func:`insert_scan_2d`.
 
     Ground returns below the ceiling mark their cell free; every beam clears its x-y
     projection below the ceiling. Beams with the same x-y direction from the origin lie on
     one line, so their parts are merged into disjoint intervals, each traversed once
-    (:mod:`offroad.mapping.ceiling`). ``height`` is not used.
+    (:mod:`offroad.mapping.ceiling`); beams from their own origins (a sweep taken while
+    moving) are parallel there, not on one line, and each is traversed by itself.
+    ``height`` is not used.
     """
     stats = np.zeros(N_STATS, np.int64)
     rng, cell, _ = mark_occupied(
-        arrays, scan_id, points, hit, cls, origin, grid, model, params, stats
+        arrays, scan_id, points, hit, cls, origins, grid, model, params, stats
     )
     logodds = arrays.logodds
     stamp = arrays.stamp
@@ -253,17 +273,18 @@ def insert_scan_2d_ceiling(arrays, scan_id, points, hit, cls, height, origin, gr
             stats[STAT_FREE_CELLS] += 1
     lower = grid.lower
     inv = 1.0 / grid.resolution
-    ox = origin[0]
-    oy = origin[1]
-    oz = origin[2]
-    parts = collinear_parts(n, table_slots(n))
+    # beams from their own origins are traversed one by one: no collinear parts
+    n_parts = 0 if has_beam_origins(origins) else n
+    parts = collinear_parts(n_parts, table_slots(n_parts))
     n_used = 0
     discretize = arrays.mark.shape[0] > 0
     for i in range(n):
         kind = classify_beam(stats, rng[i], hit[i], params)
         if kind == BEAM_TOO_CLOSE:
             continue
-        ex, ey, ez, measured = beam_end(stats, points, rng, cell, i, kind, origin, params)
+        o = beam_origin(origins, i)
+        ox, oy, oz = o
+        ex, ey, ez, measured = beam_end(stats, points, rng, cell, i, kind, o, params)
         t0, t1 = ceiling_interval(oz, ez, params.ceiling_z)
         if not t0 < t1:
             continue
@@ -273,11 +294,11 @@ def insert_scan_2d_ceiling(arrays, scan_id, points, hit, cls, height, origin, gr
         if discretize and measured:
             cast, wx, wy = aim_at_cell_centre(
                 arrays.mark, 2 * cell[i] + (1 if cls[i] == GROUND else 0), scan_id, ex, ey,
-                origin, grid, inv,
+                ox, oy, grid, inv,
             )  # fmt: skip
             if not cast:
                 continue
-        if (discretize and measured) or (wx == 0.0 and wy == 0.0):
+        if (discretize and measured) or (wx == 0.0 and wy == 0.0) or n_parts == 0:
             g_o = ((ox + t0 * wx - lower[0]) * inv, (oy + t0 * wy - lower[1]) * inv, 0.0)
             g_e = ((ox + t1 * wx - lower[0]) * inv, (oy + t1 * wy - lower[1]) * inv, 0.0)
             stats[STAT_FREE_CELLS] += traverse(
@@ -310,7 +331,7 @@ def insert_scan_2d_ceiling(arrays, scan_id, points, hit, cls, height, origin, gr
     return stats
 
 
-def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, grid, model, params):
+def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, origins, grid, model, params):
     """Scan insertion into a 2D log-odds grid, on the x-y projection of every beam, with
     the clearing rule ``params.band`` names (band or ceiling kernel).
 
@@ -325,7 +346,10 @@ def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, grid, mode
         cls: ``[N]`` int8 return class (:mod:`offroad.mapping.ground`: ground,
             obstacle, overhead).
         height: ``[N]`` float64 height of each return above its local ground, metres.
-        origin: ``[3]`` sensor origin, world frame, metres.
+        origin: ``[3]`` the scan's sensor origin, world frame, metres.
+        origins: Beam origins, world frame, metres: ``[N, 3]``, one per beam (a sweep
+            taken while moving, each within ``params.origin_spread`` of ``origin``), or
+            the ``(x, y, z)`` tuple of the scan (:mod:`offroad.mapping.origins`).
         grid: :data:`offroad.mapping.records.GridArrays` (2D).
         model: :data:`offroad.mapping.records.LogOddsParams`.
         params: :data:`offroad.mapping.records.Clearing2D`.
@@ -335,4 +359,4 @@ def insert_scan_2d(arrays, scan_id, points, hit, cls, height, origin, grid, mode
         :mod:`offroad.mapping.records`).
     """
     kernel = insert_scan_2d_band if params.band else insert_scan_2d_ceiling
-    return kernel(arrays, scan_id, points, hit, cls, height, origin, grid, model, params)
+    return kernel(arrays, scan_id, points, hit, cls, height, origin, origins, grid, model, params)

@@ -20,6 +20,7 @@ from offroad.mapping.beams import (
     truncated_end,
 )
 from offroad.mapping.label_counts import add_label
+from offroad.mapping.origins import beam_origin
 from offroad.mapping.records import (
     N_STATS,
     STAT_ENDPOINT_OUTSIDE,
@@ -32,7 +33,19 @@ from offroad.mapping.traversal import point_cell, traverse, update_cell
 
 @njit(cache=True, nogil=True)
 def mark_returns_3d(
-    cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, stats, surface, record
+    cells,
+    scan_id,
+    points,
+    hit,
+    origins,
+    grid,
+    model,
+    limits,
+    counts,
+    labels,
+    stats,
+    surface,
+    record,
 ):
     """Occupied update of the end voxels of the returns inside the range limits (pass 1
     of OctoMap's insertion; each voxel once per scan); arguments as in
@@ -50,7 +63,7 @@ def mark_returns_3d(
     for i in range(n):
         if not hit[i]:
             continue
-        r = beam_length(points, i, origin)
+        r = beam_length(points, i, beam_origin(origins, i))
         if r <= limits.min_range or r > limits.max_range:
             continue
         for a in range(3):
@@ -79,7 +92,7 @@ def mark_returns_3d(
 
 @njit(cache=True, nogil=True)
 def insert_scan_3d(
-    cells, scan_id, points, hit, origin, grid, model, limits, counts, labels, surface, record
+    cells, scan_id, points, hit, origins, grid, model, limits, counts, labels, surface, record
 ):
     """OctoMap-style scan insertion into a dense 3D log-odds grid.
 
@@ -88,7 +101,8 @@ def insert_scan_3d(
         scan_id: Id of this scan (>= 2).
         points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
         hit: ``[N]`` bool, False for no-return rows.
-        origin: ``[3]`` sensor origin, world frame, metres.
+        origins: Beam origins, world frame, metres: a ``(x, y, z)`` tuple for the scan,
+            or ``[N, 3]``, one per beam (:mod:`offroad.mapping.origins`).
         grid: :data:`offroad.mapping.records.GridArrays` (3D).
         model: :data:`offroad.mapping.records.LogOddsParams`.
         limits: :data:`offroad.mapping.records.BeamLimits`.
@@ -115,17 +129,12 @@ def insert_scan_3d(
     n = points.shape[0]
     g_e = np.empty(3)
     inv = 1.0 / grid.resolution
-    g_o = (
-        (origin[0] - lower[0]) * inv,
-        (origin[1] - lower[1]) * inv,
-        (origin[2] - lower[2]) * inv,
-    )
     mark_returns_3d(
         cells,
         scan_id,
         points,
         hit,
-        origin,
+        origins,
         grid,
         model,
         limits,
@@ -141,14 +150,16 @@ def insert_scan_3d(
     held_t = np.empty((n_held, 2))
     # pass 2: free cells along every beam
     for i in range(n):
-        r = beam_length(points, i, origin)
+        o = beam_origin(origins, i)
+        r = beam_length(points, i, o)
         kind = classify_beam(stats, r, hit[i], limits)
         if kind == BEAM_TOO_CLOSE:
             continue
         if kind == BEAM_TRUNCATED:
-            ex, ey, ez = truncated_end(points, i, origin, r, limits.max_range)
+            ex, ey, ez = truncated_end(points, i, o, r, limits.max_range)
         else:
             ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
+        g_o = ((o[0] - lower[0]) * inv, (o[1] - lower[1]) * inv, (o[2] - lower[2]) * inv)
         g_e[0] = (ex - lower[0]) * inv
         g_e[1] = (ey - lower[1]) * inv
         g_e[2] = (ez - lower[2]) * inv

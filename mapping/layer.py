@@ -76,11 +76,15 @@ class ScanReturns(NamedTuple):
         elevation_points: ``[E, 3]`` supporting-surface returns, metres, world frame.
         semantic_points: ``[S, 3]`` labelled returns that are not overhead, metres, world.
         semantic_labels: ``[S]`` int64 labels of ``semantic_points``.
+        elevation_origins: Where the beams of ``elevation_points`` start, metres, world,
+            as the kernels take it (:mod:`offroad.mapping.origins`): ``[E, 3]`` for a
+            sweep taken while moving, else the scan's ``(x, y, z)``.
     """
 
     elevation_points: np.ndarray
     semantic_points: np.ndarray
     semantic_labels: np.ndarray
+    elevation_origins: np.ndarray | tuple[float, float, float]
 
 
 class LayerOutputs(Mapping):

@@ -39,6 +39,7 @@ from types import MappingProxyType
 import numpy as np
 from numba import njit
 
+from offroad.mapping.beams import beam_length
 from offroad.mapping.config import MapperConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.ground import OVERHEAD, segment_ground
@@ -52,6 +53,7 @@ from offroad.mapping.layer import (
     is_registered,
     order_layers,
 )
+from offroad.mapping.origins import beam_origin, keep_origin, kept_origins, origin_buffer
 from offroad.mapping.scan import UpdateStats, validate_scan
 from offroad.mapping.serial import drop_lock, serialized
 
@@ -59,7 +61,7 @@ from offroad.mapping.serial import drop_lock, serialized
 @njit(cache=True, nogil=True)
 def _select_returns(
     points,
-    origin,
+    origins,
     hit,
     classes,
     labels,
@@ -74,14 +76,17 @@ def _select_returns(
 
     A return is a ``hit`` inside ``(min_range, max_range]``. Elevation takes the returns
     whose label is a surface label (all, without labels) and, if ``exclude_overhead``,
-    not overhead; semantics takes the labelled returns that are not overhead.
+    not overhead; semantics takes the labelled returns that are not overhead. ``origins``
+    are the beam origins (:mod:`offroad.mapping.origins`).
 
     Returns:
-        ``(elevation points [E, 3], semantic points [S, 3], semantic labels [S],
-        class counts [3])``.
+        ``(elevation points [E, 3], their origins, semantic points [S, 3], semantic
+        labels [S], class counts [3])``; the origins are ``[E, 3]`` with one per beam,
+        else the scan's tuple.
     """
     n = points.shape[0]
     elev = np.empty((n, 3))
+    elev_o = origin_buffer(origins, n)
     sem = np.empty((n if has_labels else 0, 3))
     sem_lab = np.empty(n if has_labels else 0, np.int64)
     counts = np.zeros(3, np.int64)
@@ -92,10 +97,7 @@ def _select_returns(
             continue
         c = classes[i]
         counts[c] += 1
-        dx = points[i, 0] - origin[0]
-        dy = points[i, 1] - origin[1]
-        dz = points[i, 2] - origin[2]
-        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        r = beam_length(points, i, beam_origin(origins, i))
         if r <= min_range or r > max_range:
             continue
         overhead = c == OVERHEAD
@@ -112,8 +114,9 @@ def _select_returns(
         elev[ne, 0] = points[i, 0]
         elev[ne, 1] = points[i, 1]
         elev[ne, 2] = points[i, 2]
+        keep_origin(elev_o, ne, origins, i)
         ne += 1
-    return elev[:ne], sem[:ns], sem_lab[:ns], counts
+    return elev[:ne], kept_origins(elev_o, ne, origins), sem[:ns], sem_lab[:ns], counts
 
 
 @dataclass
@@ -379,18 +382,24 @@ class Mapper:
         labels: np.ndarray | None = None,
         hit: np.ndarray | None = None,
         robot_pose: np.ndarray | None = None,
+        beam_origins_world: np.ndarray | None = None,
     ) -> MapperStats:
         """Update every layer from one scan.
 
         Args:
             points_world: ``[N, 3]`` endpoints, metres, world frame.
-            origin_world: ``[3]`` sensor origin, metres, world frame.
+            origin_world: ``[3]`` sensor origin, metres, world frame (at the time the
+                sweep ends, for a sweep taken while moving).
             labels: ``[N]`` integer label ids in ``[0, num_labels)`` or None.
             hit: ``[N]`` bool; False rows are no-returns (clear only) or None (all hits).
             robot_pose: ``(x, y, z, roll, pitch, yaw)`` of the robot base, world frame,
                 metres/radians; centres the voxel window and gives the ground under the
                 sensor (``z - occupancy.base_height``) for the 2D free band. Default:
                 ``(*origin_world, 0, 0, 0)``.
+            beam_origins_world: ``[N, 3]`` where each beam starts, metres, world frame:
+                the sensor's position at the beam's time, for a sweep taken while moving
+                (every layer then traces each beam from its own origin), or None: every
+                beam starts at ``origin_world``.
 
         Returns:
             Per-layer statistics and timings.
@@ -400,7 +409,9 @@ class Mapper:
         """
         timings: dict[str, float] = {}
         t = time.perf_counter()
-        scan = validate_scan(points_world, origin_world, labels, hit, self.num_labels)
+        scan = validate_scan(
+            points_world, origin_world, labels, hit, self.num_labels, beam_origins_world
+        )
         if robot_pose is None:
             pose = np.concatenate([scan.origin_world, np.zeros(3)])
         else:
@@ -493,9 +504,9 @@ class Mapper:
         t = time.perf_counter()
         scan = ctx.scan
         has_labels = scan.labels is not None
-        elev_pts, sem_pts, sem_lab, counts = _select_returns(
+        elev_pts, elev_origins, sem_pts, sem_lab, counts = _select_returns(
             scan.points_world,
-            scan.origin_world,
+            scan.kernel_origins,
             scan.hit,
             ctx.classes,
             scan.labels if has_labels else self._no_labels,
@@ -505,7 +516,7 @@ class Mapper:
             self.surface_labels,
             self.exclude_overhead,
         )
-        ctx.returns = ScanReturns(elev_pts, sem_pts, sem_lab)
+        ctx.returns = ScanReturns(elev_pts, sem_pts, sem_lab, elev_origins)
         ctx.stats.ground = {
             "ground": int(counts[0]),
             "obstacle": int(counts[1]),

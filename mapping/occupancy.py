@@ -491,14 +491,17 @@ class OccupancyGrid2D(_LogOddsGrid):
         robot_z: float | None = None,
         classes: np.ndarray | None = None,
         heights: np.ndarray | None = None,
+        beam_origins_world: np.ndarray | None = None,
     ) -> UpdateStats:
         """Update from one scan.
 
         Args:
             points_world: ``[N, 3]`` endpoints, metres, world frame; or an already
-                validated :class:`offroad.mapping.scan.Scan`, whose origin, labels and hit flags
-                are then used instead of the next three arguments.
-            origin_world: ``[3]`` sensor origin, metres, world frame.
+                validated :class:`offroad.mapping.scan.Scan`, whose origins, labels and hit
+                flags are then used instead of ``origin_world``, ``labels``, ``hit`` and
+                ``beam_origins_world``.
+            origin_world: ``[3]`` sensor origin, metres, world frame (the reference for
+                ``robot_z``).
             labels: Unused by the geometric map; accepted for a uniform interface.
             max_range: Override of the configured max range, metres.
             hit: ``[N]`` bool; False rows are no-returns (clear only).
@@ -509,6 +512,8 @@ class OccupancyGrid2D(_LogOddsGrid):
             classes, heights: Precomputed ``[N]`` classes and heights from
                 :meth:`classify` of the same rows (only with an already validated
                 :class:`Scan` as ``points_world``; both or neither).
+            beam_origins_world: ``[N, 3]`` start of each beam, metres, world frame (a
+                sweep taken while moving), or None: all start at ``origin_world``.
 
         Returns:
             Update statistics.
@@ -516,7 +521,9 @@ class OccupancyGrid2D(_LogOddsGrid):
         scan = (
             points_world
             if isinstance(points_world, Scan)
-            else validate_scan(points_world, origin_world, labels, hit)
+            else validate_scan(
+                points_world, origin_world, labels, hit, beam_origins_world=beam_origins_world
+            )
         )
         max_r = self.max_range if max_range is None else validate_range(max_range)[0]
         if (classes is None) != (heights is None):
@@ -532,6 +539,7 @@ class OccupancyGrid2D(_LogOddsGrid):
             z_ref - self.base_height,
             self.free_height,
             z_ref + self.clearance_height,
+            scan.origin_spread,
         )
         raw = insert_scan_2d(
             self._arrays,
@@ -541,6 +549,7 @@ class OccupancyGrid2D(_LogOddsGrid):
             classes,
             heights,
             scan.origin_world,
+            scan.kernel_origins,
             grid,
             model,
             clearing,
@@ -731,18 +740,22 @@ class VoxelGrid3D(_LogOddsGrid):
         max_range: float | None = None,
         hit: np.ndarray | None = None,
         center_world: np.ndarray | None = None,
+        beam_origins_world: np.ndarray | None = None,
     ) -> UpdateStats:
         """Update from one scan.
 
         Args:
             points_world: ``[N, 3]`` endpoints, metres, world frame; or an already
-                validated :class:`offroad.mapping.scan.Scan`, whose origin, labels and hit flags
-                are then used instead of the next three arguments.
+                validated :class:`offroad.mapping.scan.Scan`, whose origins, labels and hit
+                flags are then used instead of ``origin_world``, ``labels``, ``hit`` and
+                ``beam_origins_world``.
             origin_world: ``[3]`` sensor origin, metres, world frame.
             labels: ``[N]`` label ids in ``[0, num_labels)`` (optional).
             max_range: Override of the configured max range, metres.
             hit: ``[N]`` bool; False rows are no-returns (clear only).
             center_world: If given, the window is first scrolled to this robot position.
+            beam_origins_world: ``[N, 3]`` start of each beam, metres, world frame (a
+                sweep taken while moving), or None: all start at ``origin_world``.
 
         Returns:
             Update statistics.
@@ -751,7 +764,12 @@ class VoxelGrid3D(_LogOddsGrid):
             points_world
             if isinstance(points_world, Scan)
             else validate_scan(
-                points_world, origin_world, labels, hit, num_labels=self.num_labels or None
+                points_world,
+                origin_world,
+                labels,
+                hit,
+                num_labels=self.num_labels or None,
+                beam_origins_world=beam_origins_world,
             )
         )
         if center_world is not None:
@@ -767,7 +785,7 @@ class VoxelGrid3D(_LogOddsGrid):
         grid, model = self._kernel_records()
         limits = records.beam_limits(self.min_range, max_r)
         scan_id = np.uint8(self._next_scan_id())
-        pts, hit_a = scan.points_world, scan.hit
+        pts, hit_a, origins = scan.points_world, scan.hit, scan.kernel_origins
         surface, record = None, False
         if self.mode == "surface":
             surface, record = (self._extents, self._guard()), True
@@ -779,11 +797,11 @@ class VoxelGrid3D(_LogOddsGrid):
                     if self.mode == "surface"
                     else np.zeros(self._spec.size, dtype=np.uint8)
                 )
-            pts, hit_a = discretize_scan_3d(
+            pts, hit_a, origins = discretize_scan_3d(
                 pts,
                 hit_a,
                 self._no_labels if counts is None else scan.labels,
-                scan.origin_world,
+                origins,
                 grid,
                 limits,
                 self._mark,
@@ -797,7 +815,7 @@ class VoxelGrid3D(_LogOddsGrid):
             scan_id,
             pts,
             hit_a,
-            scan.origin_world,
+            origins,
             grid,
             model,
             limits,

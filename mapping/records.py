@@ -29,9 +29,12 @@ BeamLimits = namedtuple("BeamLimits", ["min_range", "max_range"])
 #: ``min_range``, ``max_range`` as in :data:`BeamLimits`; ``band``, True for the free-band
 #: rule and False for the ceiling rule; ``ground_z``, the ground height under the sensor
 #: (band rule); ``free_height``, the half-width of the free band around the ground (band
-#: rule); ``ceiling_z``, the height below which beams clear (ceiling rule).
+#: rule); ``ceiling_z``, the height below which beams clear (ceiling rule);
+#: ``origin_spread``, the largest distance from the scan's origin to a beam's own origin
+#: (0 with one origin for the scan).
 Clearing2D = namedtuple(
-    "Clearing2D", ["min_range", "max_range", "band", "ground_z", "free_height", "ceiling_z"]
+    "Clearing2D",
+    ["min_range", "max_range", "band", "ground_z", "free_height", "ceiling_z", "origin_spread"],
 )
 
 #: The storage of a 3D log-odds map, flat (C order): ``logodds`` ``[cells]`` float32;
@@ -94,6 +97,7 @@ def clearing_2d(
     ground_z: float,
     free_height: float,
     ceiling_z: float,
+    origin_spread: float = 0.0,
 ) -> Clearing2D:
     """:data:`Clearing2D` with fixed dtypes (bool ``band``, float64 metres otherwise)."""
     return Clearing2D(
@@ -103,4 +107,5 @@ def clearing_2d(
         float(ground_z),
         float(free_height),
         float(ceiling_z),
+        float(origin_spread),
     )

@@ -8,6 +8,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
+from offroad.mapping.origins import kernel_origins
+
 
 @dataclass
 class UpdateStats:
@@ -50,11 +52,18 @@ class Scan:
 
     Attributes:
         points_world: ``[M, 3]`` float64, metres, world frame (C-contiguous).
-        origin_world: ``[3]`` float64 sensor origin, metres, world frame.
+        origin_world: ``[3]`` float64 sensor origin at the scan's reference time (the
+            sweep's end), metres, world frame.
         labels: ``[M]`` int64 label ids, or None.
         hit: ``[M]`` bool, False for no-return rows.
         points_in: Rows passed in (before dropping).
         nonfinite_dropped: Rows dropped for NaN/inf coordinates.
+        beam_origins: ``[K, 3]`` float64 where each beam starts, metres, world frame
+            (C-contiguous): ``K = M``, the sensor's position at each beam's time, for a
+            sweep taken while moving; ``K = 1``, ``origin_world`` for every beam. Kernels
+            take :attr:`kernel_origins`.
+        origin_spread: Largest distance from ``origin_world`` to a beam origin, metres
+            (0 with one origin).
     """
 
     points_world: np.ndarray
@@ -63,9 +72,28 @@ class Scan:
     hit: np.ndarray
     points_in: int
     nonfinite_dropped: int
+    beam_origins: np.ndarray
+    origin_spread: float = 0.0
+
+    @property
+    def per_beam_origins(self) -> bool:
+        """Whether the beams start from their own origins (a sweep taken while moving;
+        then ``beam_origins`` has a row per beam)."""
+        return self.origin_spread > 0.0
+
+    @property
+    def kernel_origins(self):
+        """The beam origins as the compiled kernels take them: the ``[M, 3]`` array with
+        per-beam origins, else the ``(x, y, z)`` tuple (:mod:`offroad.mapping.origins`)."""
+        return kernel_origins(self.beam_origins, self.per_beam_origins)
 
     def select(self, keep: np.ndarray) -> Scan:
         """Subset of rows (counters unchanged)."""
+        origins = self.beam_origins
+        if self.per_beam_origins:
+            origins = np.ascontiguousarray(origins[keep])
+            if not origins.shape[0]:
+                origins = self.origin_world[None]
         return Scan(
             np.ascontiguousarray(self.points_world[keep]),
             self.origin_world,
@@ -73,6 +101,8 @@ class Scan:
             self.hit[keep],
             self.points_in,
             self.nonfinite_dropped,
+            origins,
+            self.origin_spread,
         )
 
 
@@ -119,15 +149,21 @@ def validate_scan(
     labels: np.ndarray | None = None,
     hit: np.ndarray | None = None,
     num_labels: int | None = None,
+    beam_origins_world: np.ndarray | None = None,
 ) -> Scan:
     """Check shapes and dtypes and drop non-finite rows.
 
     Args:
         points_world: ``[N, 3]`` real array, metres, world frame.
-        origin_world: ``[3]`` finite sensor origin, metres, world frame.
+        origin_world: ``[3]`` finite sensor origin, metres, world frame (at the scan's
+            reference time, the sweep's end).
         labels: Optional ``[N]`` integer label ids in ``[0, num_labels)``.
         hit: Optional ``[N]`` bool; False marks no-return rows.
         num_labels: Size of the label tables, for range checking ``labels``.
+        beam_origins_world: Optional ``[N, 3]`` finite start of each beam, metres, world
+            frame: the sensor's position at the beam's time, for a sweep taken while
+            moving (None: every beam starts at ``origin_world``). Rows equal to
+            ``origin_world`` throughout give the same scan as None.
 
     Raises:
         ValueError: naming the argument whose shape, dtype or values are wrong.
@@ -169,12 +205,17 @@ def validate_scan(
         if hit_in.shape != (n,):
             raise ValueError(f"hit must have shape [{n}] to match points_world, got {hit_in.shape}")
         hit_a = hit_in
+    origins, spread = _beam_origins(beam_origins_world, org, n)
     if n_bad:
         finite = np.isfinite(pts).all(axis=1)
         pts = pts[finite]
         hit_a = hit_a[finite]
         if lab is not None:
             lab = lab[finite]
+        if spread:
+            origins = np.ascontiguousarray(origins[finite])
+            if not origins.shape[0]:
+                origins, spread = org[None], 0.0
     return Scan(
         np.ascontiguousarray(pts),
         org,
@@ -182,7 +223,30 @@ def validate_scan(
         np.ascontiguousarray(hit_a),
         n,
         int(n_bad),
+        origins,
+        spread,
     )
+
+
+def _beam_origins(
+    beam_origins_world: np.ndarray | None, origin_world: np.ndarray, n: int
+) -> tuple[np.ndarray, float]:
+    """``(beam origins [K, 3] float64, spread in metres)`` for :class:`Scan`: one row
+    (``origin_world``) unless some beam starts elsewhere."""
+    if beam_origins_world is None:
+        return origin_world[None], 0.0
+    o = np.asarray(beam_origins_world)
+    if not _is_real(o):
+        raise ValueError(f"beam_origins_world must be a real numeric array, got dtype {o.dtype}")
+    if o.shape != (n, 3):
+        raise ValueError(
+            f"beam_origins_world must have shape [{n}, 3] to match points_world, got {o.shape}"
+        )
+    o = np.ascontiguousarray(o, dtype=np.float64)
+    if not np.isfinite(o).all():
+        raise ValueError("beam_origins_world must be finite")
+    spread = float(np.sqrt(((o - origin_world) ** 2).sum(axis=1)).max()) if n else 0.0
+    return (o, spread) if spread > 0.0 else (origin_world[None], 0.0)
 
 
 def validate_range(max_range: float, min_range: float = 0.0) -> tuple[float, float]:

@@ -132,7 +132,7 @@ def quat_to_rpy(wxyz: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _to_world(xyz, dirs, rmax, rotation, position, keep_no_returns):
+def _to_world(xyz, dirs, rmax, rotation, position, keep_no_returns, origins):
     """Sensor-frame rows -> map-frame endpoints: ``(points [K, 3] float32, finite [N])``.
 
     Args:
@@ -144,6 +144,8 @@ def _to_world(xyz, dirs, rmax, rotation, position, keep_no_returns):
         position: ``[3]`` float64 sensor origin, map frame.
         keep_no_returns: True: no-returns become endpoints at ``rmax`` (K = N); False:
             they are dropped.
+        origins: ``[N, 3]`` float64 each beam's origin in the sensor frame, where a
+            no-return's endpoint starts from, or ``[0, 3]``: the sensor's.
     """
     n = xyz.shape[0]
     finite = np.empty(n, np.bool_)
@@ -156,6 +158,7 @@ def _to_world(xyz, dirs, rmax, rotation, position, keep_no_returns):
         k += finite[i]
     out = np.empty((n if keep_no_returns else k, 3), np.float32)
     local = np.empty(3)
+    per_beam = origins.shape[0] > 0
     k = 0
     for i in range(n):
         if finite[i]:
@@ -164,6 +167,8 @@ def _to_world(xyz, dirs, rmax, rotation, position, keep_no_returns):
         elif keep_no_returns:
             for j in range(3):
                 local[j] = dirs[i, j] * rmax
+                if per_beam:
+                    local[j] = local[j] + origins[i, j]
         else:
             continue
         for j in range(3):
@@ -172,6 +177,19 @@ def _to_world(xyz, dirs, rmax, rotation, position, keep_no_returns):
             out[k, j] = v + position[j]
         k += 1
     return out, finite
+
+
+@numba.njit(cache=True, nogil=True)
+def _origins_to_world(origins, rotation, position):
+    """``[N, 3]`` float64 sensor-frame beam origins -> map frame (the operations of
+    :func:`_to_world`, in float64)."""
+    out = np.empty_like(origins)
+    for i in range(origins.shape[0]):
+        for j in range(3):
+            v = origins[i, 0] * rotation[j, 0] + origins[i, 1] * rotation[j, 1]
+            v = v + origins[i, 2] * rotation[j, 2]
+            out[i, j] = v + position[j]
+    return out
 
 
 def compose(parent: Pose, child: Pose) -> Pose:
@@ -281,6 +299,8 @@ class MapperInput:
         robot_pose: ``(x, y, z, roll, pitch, yaw)`` of ``base_link``, metres/radians.
         nonfinite_dropped: No-return rows (NaN, inf or the origin) dropped because no beam
             direction was known.
+        beam_origins_world: ``[N, 3]`` float64 where each beam starts, metres, map frame
+            (a sweep taken while moving), or None: all start at ``origin_world``.
     """
 
     points_world: np.ndarray
@@ -289,6 +309,7 @@ class MapperInput:
     hit: np.ndarray
     robot_pose: np.ndarray
     nonfinite_dropped: int = 0
+    beam_origins_world: np.ndarray | None = None
 
     def update(self, mapper):
         """``mapper.update(...)`` with this input; returns its ``MapperStats``."""
@@ -298,6 +319,7 @@ class MapperInput:
             labels=self.labels,
             hit=self.hit,
             robot_pose=self.robot_pose,
+            beam_origins_world=self.beam_origins_world,
         )
 
 
@@ -309,6 +331,7 @@ def sweep_to_mapper_input(
     labels: np.ndarray | None = None,
     no_return_directions: np.ndarray | None = None,
     max_range: float | None = None,
+    beam_origins_sensor: np.ndarray | None = None,
 ) -> MapperInput:
     """Turn one sweep into mapper input (see the module table for the poses).
 
@@ -321,6 +344,12 @@ def sweep_to_mapper_input(
         no_return_directions: ``[N, 3]`` unit beam directions in the sensor frame (the
             beam pattern, organised like ``points_sensor``), or None: drop no-returns.
         max_range: Where no-returns are placed, metres (needed with directions).
+        beam_origins_sensor: For a sweep taken while moving, ``[N, 3]`` the sensor's
+            position when each row's beam was fired, metres, in the sensor frame at the
+            sweep's reference time (the time of ``base_world``, where ``points_sensor``
+            are deskewed to); ``no_return_directions`` are then the beams' directions in
+            that frame too, and a no-return is placed at ``max_range`` from its own
+            origin. None: every beam starts at the sensor.
 
     Returns:
         The input; ``nonfinite_dropped`` counts the rows dropped.
@@ -347,13 +376,26 @@ def sweep_to_mapper_input(
             raise ValueError(f"max_range must be a finite number > 0, got {max_range!r}")
     else:
         dirs, max_range = np.zeros((1, 3), np.float32), 0.0
+    origins = None
+    if beam_origins_sensor is not None:
+        origins = np.asarray(beam_origins_sensor)
+        if origins.shape != (n, 3) or origins.dtype.kind not in "fiu":
+            raise ValueError(
+                f"beam_origins_sensor must be a real [{n}, 3] array, got shape "
+                f"{origins.shape} and dtype {origins.dtype}"
+            )
+        origins = np.ascontiguousarray(origins, np.float64)
+        if not np.isfinite(origins).all():
+            raise ValueError("beam_origins_sensor must be finite")
+    rotation = quat_to_matrix(sensor_world[1])
     points_world, finite = _to_world(
         np.ascontiguousarray(xyz, np.float32),
         dirs,
         np.float32(max_range),
-        quat_to_matrix(sensor_world[1]),
+        rotation,
         sensor_world[0],
         keep_no_returns,
+        np.zeros((0, 3)) if origins is None else origins,
     )
     dropped = n - points_world.shape[0]
     if dropped:
@@ -361,6 +403,11 @@ def sweep_to_mapper_input(
         hit = np.ones(points_world.shape[0], bool)
     else:
         hit = finite
+    beam_origins_world = None
+    if origins is not None:
+        beam_origins_world = _origins_to_world(
+            origins[finite] if dropped else origins, rotation, sensor_world[0]
+        )
     return MapperInput(
         points_world=points_world,
         origin_world=sensor_world[0],
@@ -368,4 +415,5 @@ def sweep_to_mapper_input(
         hit=hit,
         robot_pose=np.concatenate([base_p, quat_to_rpy(base_q)]),
         nonfinite_dropped=dropped,
+        beam_origins_world=beam_origins_world,
     )

@@ -12,21 +12,24 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from offroad.mapping.origins import beam_origin, kernel_origins
 from offroad.mapping.traversal import advance, walk_start
 
 
 @njit(cache=True, nogil=True)
-def _mark_segments(seen, g_origin, g_ends, shape, strides):
-    """Set ``seen`` on every cell of each segment ``g_origin -> g_ends[k]`` (grid
+def _mark_segments(seen, g_origins, g_ends, shape, strides):
+    """Set ``seen`` on every cell of each segment ``g_origins[k] -> g_ends[k]`` (grid
     coordinates: a cell ``i`` covers ``[i, i + 1)``), the end cell included.
 
     Args:
         seen: Flat ``[nx * ny * nz]`` bool, written in place.
-        g_origin: ``[3]`` float64 segment start.
+        g_origins: ``[K, 3]`` float64 segment starts, or an ``(x, y, z)`` tuple for all
+            (:mod:`offroad.mapping.origins`).
         g_ends: ``[K, 3]`` float64 segment ends.
         shape, strides: ``[3]`` int64 grid shape and flat strides.
     """
     for k in range(g_ends.shape[0]):
+        g_origin = beam_origin(g_origins, k)
         n_steps, idx, ax, ay, az, _, _ = walk_start(g_origin, g_ends[k], shape, strides, True, 3)
         if n_steps < 0:
             continue
@@ -46,7 +49,8 @@ def beam_voxels(
     """The voxels that beams from ``origin`` to ``ends`` passed through or ended in.
 
     Args:
-        origin: ``[3]`` beam origin, metres (the grid's frame).
+        origin: ``[3]`` beam origin, metres (the grid's frame); or ``[K, 3]``, each
+            beam's own (a sweep taken while moving).
         ends: ``[K, 3]`` beam ends, metres: the return, or the maximum range along the
             beam for a no-return.
         lower: ``[3]`` the grid's lower corner, metres.
@@ -62,11 +66,22 @@ def beam_voxels(
     if not (np.isfinite(resolution) and resolution > 0):
         raise ValueError(f"resolution must be finite and > 0, got {resolution}")
     lower = np.asarray(lower, dtype=np.float64)
-    g_origin = (np.asarray(origin, dtype=np.float64) - lower) / resolution
     g_ends = (np.asarray(ends, dtype=np.float64).reshape(-1, 3) - lower) / resolution
+    origin = np.asarray(origin, dtype=np.float64)
+    if origin.shape not in ((3,), (g_ends.shape[0], 3)):
+        raise ValueError(
+            f"beam_voxels: origin must have shape [3] or [{g_ends.shape[0]}, 3], got {origin.shape}"
+        )
+    g_origin = (origin.reshape(-1, 3) - lower) / resolution
     if not (np.all(np.isfinite(g_origin)) and np.all(np.isfinite(g_ends))):
         raise ValueError("beam_voxels: origin and ends must be finite")
     seen = np.zeros(int(np.prod(shape)), dtype=np.bool_)
     strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
-    _mark_segments(seen, g_origin, np.ascontiguousarray(g_ends), np.array(shape, np.int64), strides)
+    _mark_segments(
+        seen,
+        kernel_origins(g_origin, origin.ndim == 2),
+        np.ascontiguousarray(g_ends),
+        np.array(shape, np.int64),
+        strides,
+    )
     return seen.reshape(shape)

@@ -169,6 +169,28 @@ class LidarScan:
         """Whether each column was cast from its own pose (:meth:`Lidar.scan_sweep`)."""
         return self.column_origins_world is not None
 
+    def beams_in_reference_frame(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Every beam in the sensor frame at the reference pose (``origin_world``,
+        ``quat_world``): ``(directions [C*H, 3] float32, origins)``, the unit directions
+        and, for a sweep taken while moving, ``[C*H, 3]`` float64 the sensor's position
+        when each beam was fired (None for a scan from one pose: its beams all start at
+        the frame's origin). Beams are in the order of ``ranges.ravel()``."""
+        rot_ref = quat_to_matrices(self.quat_world[None])[0]
+        directions = _inverse_rotate(self.directions_world, rot_ref).astype(np.float32)
+        if not self.moving:
+            return directions, None
+        columns = _inverse_rotate(self.column_origins_world - self.origin_world, rot_ref)
+        return directions, np.tile(columns, (self.ranges.shape[0], 1))
+
+    def beam_origins_world(self) -> np.ndarray | None:
+        """For a sweep taken while moving, ``[C*H, 3]`` float64 the sensor's position
+        when each beam was fired, world frame, metres, in the order of
+        ``ranges.ravel()``; None for a scan from one pose (every beam starts at
+        ``origin_world``)."""
+        if not self.moving:
+            return None
+        return np.tile(self.column_origins_world, (self.ranges.shape[0], 1))
+
     def beam_endpoints_world(self, max_range: float | None = None):
         """Every beam's endpoint for map updates: ``(points [C*H, 3], hit [C*H])``.
 
@@ -190,6 +212,16 @@ class LidarScan:
             np.float32(rmax),
         )
         return pts, hit
+
+
+def _inverse_rotate(v: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``[N, 3]`` float64 ``rot.T @ v[k]`` per row, elementwise in a fixed order (no BLAS:
+    the same bits on every machine)."""
+    v = np.asarray(v, np.float64)
+    return np.stack(
+        [v[:, 0] * rot[0, j] + v[:, 1] * rot[1, j] + v[:, 2] * rot[2, j] for j in range(3)],
+        axis=1,
+    )
 
 
 @numba.njit(cache=True, nogil=True)

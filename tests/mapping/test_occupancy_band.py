@@ -197,10 +197,13 @@ def test_slopes_below_the_limit_stay_ground(slope_deg):
     assert (cls == GROUND).all() and height.max() < 0.2
 
 
-def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
+@pytest.mark.parametrize("grow", [0.0, 0.5])
+def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses(grow):
     """The per-direction nearest obstacle distance that lets beams skip their walk to the
     band: every point of a listed cell, seen from the sensor, lies at least that far in
-    its direction bin (cells all around, across the -x branch cut, at 0.5-60 cells)."""
+    its direction bin (cells all around, across the -x branch cut, at 0.5-60 cells).
+    With the cells grown by ``grow``, that holds seen from any point within ``grow`` of
+    the sensor (the beam origins of a sweep taken while moving)."""
     from offroad.mapping.horizon import direction_bin, obstacle_horizon
 
     rng = np.random.default_rng(5)
@@ -208,20 +211,25 @@ def test_obstacle_horizon_is_never_beyond_a_cell_a_beam_crosses():
     gx, gy = 500.37, 499.81
     ang = rng.uniform(-math.pi, math.pi, 400)
     ang[:40] = math.pi - rng.uniform(0, 0.05, 40) * rng.choice([-1, 1], 40)  # the cut
-    dist = rng.uniform(0.5, 60.0, 400)
+    dist = rng.uniform(0.5 + 2 * grow, 60.0, 400)
     ix = np.floor(gx + dist * np.cos(ang)).astype(np.int64)
     iy = np.floor(gy + dist * np.sin(ang)).astype(np.int64)
     cells = np.unique(ix * ny + iy)
-    near = obstacle_horizon(cells, ny, gx, gy)
+    near = obstacle_horizon(cells, ny, gx, gy, grow)
     for c in cells:
         px = c // ny + rng.random(200)
         py = c % ny + rng.random(200)
         px[:4] = c // ny + np.array([0.0, 1.0, 0.0, 1.0])  # the corners too
         py[:4] = c % ny + np.array([0.0, 0.0, 1.0, 1.0])
-        for x, y in zip(px - gx, py - gy, strict=True):
+        # seen from the sensor, or from points up to ``grow`` away (on the circle too)
+        a = rng.uniform(-math.pi, math.pi, 200)
+        s = grow * np.sqrt(rng.random(200))
+        s[:8] = grow
+        ox, oy = gx + s * np.cos(a), gy + s * np.sin(a)
+        for x, y in zip(px - ox, py - oy, strict=True):
             assert near[direction_bin(x, y)] <= math.hypot(x, y) + 1e-12
     assert 0.0 < near.min() < near.max()
-    one = obstacle_horizon(cells[-1:], ny, gx, gy)  # one cell covers a few bins only
+    one = obstacle_horizon(cells[-1:], ny, gx, gy, grow)  # one cell covers a few bins only
     assert 2 <= np.isfinite(one).sum() < 60
-    inside = obstacle_horizon(np.array([int(gx) * ny + int(gy)]), ny, gx, gy)
+    inside = obstacle_horizon(np.array([int(gx) * ny + int(gy)]), ny, gx, gy, grow)
     assert (inside == 0.0).all()

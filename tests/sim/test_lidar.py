@@ -270,3 +270,29 @@ def test_the_env_world_moving_scan_is_deskewed_for_the_mapper():
 
     placed = scan.points_undistorted @ quat_to_matrix(scan.quat_world).T + scan.origin_world
     np.testing.assert_allclose(placed, scan.points_world, atol=2e-4)
+
+
+def test_a_moving_sweeps_beams_in_the_reference_frame_are_where_they_were_fired():
+    """Each beam's origin and direction in the sensor frame at the sweep's end, placed
+    back by the end pose, are the column's sensor position and the beam's world direction;
+    a scan from one pose has no per-beam origins."""
+    from offroad.mapping.sweep import quat_to_matrix
+
+    world = _box_world(True)
+    for _ in range(10):
+        world.step(1.0, 1.0)
+    scan = world.scan()
+    directions, origins = scan.beams_in_reference_frame()
+    rot = quat_to_matrix(scan.quat_world)
+    h = scan.ranges.shape[1]
+    np.testing.assert_allclose(origins @ rot.T + scan.origin_world,
+                               np.tile(scan.column_origins_world, (scan.ranges.shape[0], 1)),
+                               atol=1e-12)  # fmt: skip
+    np.testing.assert_array_equal(
+        scan.beam_origins_world()[5 * h : 6 * h], scan.column_origins_world
+    )
+    np.testing.assert_allclose(directions @ rot.T, scan.directions_world, atol=1e-6)
+    assert np.linalg.norm(origins[0]) > 0.05  # the first column was fired well before the end
+    assert not np.any(origins[h - 1 :: h])  # the last column is the reference pose
+    still = _box_world(False).scan()
+    assert still.beam_origins_world() is None and still.beams_in_reference_frame()[1] is None

@@ -38,12 +38,14 @@ def sweep_input(world, scan, state) -> MapperInput:
     origin, the sensor's position when the beam was fired, so that every layer traces
     the beam from there (:meth:`offroad.sim.lidar.LidarScan.beams_in_reference_frame`).
     """
-    directions = pattern_directions(world.lidar.pattern)
-    points = points_from_ranges(scan.ranges, scan.hit, directions)
     origins = None
     if scan.moving:
         directions, origins = scan.beams_in_reference_frame()
+        points = np.full((directions.shape[0], 3), np.nan, np.float32)
         points[scan.hit.ravel()] = scan.points_undistorted
+    else:
+        directions = pattern_directions(world.lidar.pattern)
+        points = points_from_ranges(scan.ranges, scan.hit, directions)
     return sweep_to_mapper_input(
         points,
         (state.position, state.quat),

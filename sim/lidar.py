@@ -176,11 +176,11 @@ class LidarScan:
         when each beam was fired (None for a scan from one pose: its beams all start at
         the frame's origin). Beams are in the order of ``ranges.ravel()``."""
         rot_ref = quat_to_matrices(self.quat_world[None])[0]
-        directions = _inverse_rotate(self.directions_world, rot_ref).astype(np.float32)
-        if not self.moving:
-            return directions, None
-        columns = _inverse_rotate(self.column_origins_world - self.origin_world, rot_ref)
-        return directions, np.tile(columns, (self.ranges.shape[0], 1))
+        columns = self.column_origins_world if self.moving else self.origin_world[None]
+        directions, origins = _to_reference_frame(
+            self.directions_world, columns, self.origin_world, rot_ref
+        )
+        return directions, origins if self.moving else None
 
     def beam_origins_world(self) -> np.ndarray | None:
         """For a sweep taken while moving, ``[C*H, 3]`` float64 the sensor's position
@@ -214,14 +214,28 @@ class LidarScan:
         return pts, hit
 
 
-def _inverse_rotate(v: np.ndarray, rot: np.ndarray) -> np.ndarray:
-    """``[N, 3]`` float64 ``rot.T @ v[k]`` per row, elementwise in a fixed order (no BLAS:
-    the same bits on every machine)."""
-    v = np.asarray(v, np.float64)
-    return np.stack(
-        [v[:, 0] * rot[0, j] + v[:, 1] * rot[1, j] + v[:, 2] * rot[2, j] for j in range(3)],
-        axis=1,
-    )
+@numba.njit(cache=True, nogil=True)
+def _to_reference_frame(dirs_world, columns_world, origin_world, rot):
+    """Beams in the reference sensor frame (``rot``: world from that frame, at
+    ``origin_world``): ``(directions [N, 3] float32, origins [N, 3] float64)``, beam
+    ``k`` fired from ``columns_world[k % H]`` (``H`` rows; one row: every beam from
+    there). ``rot.T @ v`` per row, in a fixed order of float64 operations."""
+    n = dirs_world.shape[0]
+    h = columns_world.shape[0]
+    directions = np.empty((n, 3), np.float32)
+    origins = np.empty((n, 3))
+    for k in range(n):
+        c = k % h
+        dx = np.float64(dirs_world[k, 0])
+        dy = np.float64(dirs_world[k, 1])
+        dz = np.float64(dirs_world[k, 2])
+        ox = columns_world[c, 0] - origin_world[0]
+        oy = columns_world[c, 1] - origin_world[1]
+        oz = columns_world[c, 2] - origin_world[2]
+        for j in range(3):
+            directions[k, j] = dx * rot[0, j] + dy * rot[1, j] + dz * rot[2, j]
+            origins[k, j] = ox * rot[0, j] + oy * rot[1, j] + oz * rot[2, j]
+    return directions, origins
 
 
 @numba.njit(cache=True, nogil=True)

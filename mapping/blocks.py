@@ -4,7 +4,10 @@ Before the part of a beam that runs through the free band, only obstacle returns
 scan matter (they may stop the beam, see :mod:`offroad.mapping.free_band`). The cells
 holding them also flag their ``BLOCK x BLOCK`` block; the beam is walked over the
 coarse block grid and cell by cell only inside flagged blocks, which checks the same
-cells as a walk from the sensor.
+cells as a walk from the sensor. (A beam through a cell corner exactly, as one from a
+sensor on the lattice to a cell centre can be, may go round the corner on either side,
+depending on where its walk starts: such ties are measure-zero and either side is the
+beam.)
 """
 
 from __future__ import annotations

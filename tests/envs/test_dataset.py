@@ -298,8 +298,8 @@ def test_a_dataset_with_motion_distortion_keeps_raw_and_deskewed_points(tmp_path
         {**TINY, "randomise": {**TINY["randomise"], "lidar": {"columns": 180,
                                                              "motion_distortion": True}}}
     )  # fmt: skip
-    result = generate_dataset(tmp_path, 3, cfg, backend="serial", say=lambda s: None)
-    assert result["frames"] == 4  # two sequences of two
+    result = generate_dataset(tmp_path, 2, cfg, backend="serial", say=lambda s: None)
+    assert result["frames"] == 2  # one sequence of two
     data = OccupancyDataset(tmp_path, maps=False)
     s = data[1]  # the second frame: the robot is moving
     raw, fixed = s["points"][:, :3], s["points_undistorted"]

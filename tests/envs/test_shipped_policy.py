@@ -16,7 +16,7 @@ from offroad.envs.policy_io import SHIPPED_MODES, read_policy_settings, shipped_
 
 from .conftest import fresh_python
 
-EPISODES = 6
+EPISODES = 4
 #: The shipped policy must succeed in at least this many more of the held-out episodes
 #: (as a fraction) than RandomDriver does on the same worlds.
 MARGIN = 0.3

@@ -66,12 +66,12 @@ def test_sb3_subproc_vec_env_runs():
 
 
 @pytest.mark.slow
-def test_four_async_envs_a_thousand_steps_match_serial():
+def test_four_async_envs_through_autoresets_match_serial():
     seeds = [10, 11, 12, 13]
-    steps = 1000  # two time-limit autoresets per env and more where an episode ends early
+    steps = 500  # two time-limit autoresets per env and more where an episode ends early
     actions = _actions(len(seeds), steps, seed=1)
     vec = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make(envs.ENV_ID, max_episode_steps=400, **GT_KW) for _ in seeds],
+        [lambda: gym.make(envs.ENV_ID, max_episode_steps=200, **GT_KW) for _ in seeds],
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
     )
     vec.reset(seed=seeds)
@@ -83,7 +83,7 @@ def test_four_async_envs_a_thousand_steps_match_serial():
     rewards = np.array(rewards)
     # Serial reference with the same seeds, time limit and same-step autoreset.
     for i, seed in enumerate(seeds):
-        env = gym.make(envs.ENV_ID, max_episode_steps=400, **GT_KW)
+        env = gym.make(envs.ENV_ID, max_episode_steps=200, **GT_KW)
         env.reset(seed=seed)
         ref = []
         for a in actions[:, i]:

@@ -16,7 +16,7 @@ Then ``Mapper.update`` (the env's default ``MapperConfig``, ``threads=2``) over 
 scans, each mapper fresh: with distortion off, in this tree and in the ``mapping``
 package of revision ``--mapper-against`` (run in a subprocess on the same inputs, rounds
 alternating); with it on, each beam traced from its own origin and, for the cost of
-that, from the sweep's end as before.
+that, from the sweep's end as before. This tree's three cases take each scan in turn.
 """
 
 from __future__ import annotations
@@ -122,25 +122,51 @@ def drive_inputs(motion: bool, n: int) -> list[dict]:
     return out
 
 
-def time_updates(inputs: list[dict], per_beam: bool, warmup: int = 3) -> list[float]:
-    """``Mapper.update`` wall times (s) over ``inputs`` on a fresh default Mapper, after
-    ``warmup`` scans; ``per_beam``: pass the beam origins."""
+def _mapper():
     from offroad.mapping.config import MapperConfig
     from offroad.mapping.grid import GridSpec
     from offroad.mapping.mapper import Mapper
 
-    mapper = Mapper.from_config(MapperConfig(), GridSpec((-50.0, -50.0), 0.2, (500, 500)))
-    times = []
-    for k, kw in enumerate(inputs):
-        kw = dict(kw)
-        origins = kw.pop("beam_origins_world")
-        if per_beam:
-            kw["beam_origins_world"] = origins
-        t = time.perf_counter()
-        mapper.update(**kw)
-        if k >= warmup:
-            times.append(time.perf_counter() - t)
+    return Mapper.from_config(MapperConfig(), GridSpec((-50.0, -50.0), 0.2, (500, 500)))
+
+
+def _update(mapper, kw: dict, per_beam: bool) -> float:
+    """One ``Mapper.update`` of the input ``kw``, seconds; ``per_beam``: pass the beam
+    origins."""
+    kw = dict(kw)
+    origins = kw.pop("beam_origins_world")
+    if per_beam:
+        kw["beam_origins_world"] = origins
+    t = time.perf_counter()
+    mapper.update(**kw)
+    return time.perf_counter() - t
+
+
+def time_updates(inputs: list[dict], per_beam: bool, warmup: int = 3) -> list[float]:
+    """``Mapper.update`` wall times (s) over ``inputs`` on a fresh default Mapper, after
+    ``warmup`` scans; ``per_beam``: pass the beam origins."""
+    mapper = _mapper()
+    times = [_update(mapper, kw, per_beam) for kw in inputs]
     mapper.close()
+    return times[warmup:]
+
+
+def time_interleaved(cases: dict, warmup: int = 3) -> dict[str, list[float]]:
+    """``Mapper.update`` wall times (s) per case ``name -> (inputs, per_beam)``, each on
+    its own fresh Mapper, scan ``k`` of every case in turn (the order alternating), so
+    that the machine's drift hits the cases alike."""
+    mappers = {name: _mapper() for name in cases}
+    names = list(cases)
+    times = {name: [] for name in names}
+    n = len(next(iter(cases.values()))[0])
+    for k in range(n):
+        for name in names if k % 2 else names[::-1]:
+            inputs, per_beam = cases[name]
+            dt = _update(mappers[name], inputs[k], per_beam)
+            if k >= warmup:
+                times[name].append(dt)
+    for mapper in mappers.values():
+        mapper.close()
     return times
 
 
@@ -179,9 +205,13 @@ def bench_mapper(rev: str, n: int, rounds: int) -> None:
             where, times = out.split("\n", 1)
             assert where.startswith(tree), f"the anchor run imported {where}"
             t["anchor off"] += [float(v) for v in times.split()]
-            t["off"] += time_updates(off, False)
-            t["on, per-beam origins"] += time_updates(on, True)
-            t["on, one origin"] += time_updates(on, False)
+            cases = {
+                "off": (off, False),
+                "on, per-beam origins": (on, True),
+                "on, one origin": (on, False),
+            }
+            for name, v in time_interleaved(cases).items():
+                t[name] += v
     ms = {k: 1e3 * float(np.median(v)) for k, v in t.items()}
     print(f"| Mapper.update, {n} scans of a drive, {rounds} rounds | median [ms] |")
     print("|---|---|")

@@ -59,7 +59,7 @@ from offroad.mapping.arrays import flat_array, read_only_view
 from offroad.mapping.config_base import Section
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
-from offroad.mapping.origins import beam_origin, kernel_origins
+from offroad.mapping.origins import beam_origin, checked_origins
 
 #: The parameters of one evidence pass: ``lower`` ``[2]`` float64 grid corner (world
 #: frame, metres), ``resolution`` (metres), ``nx``, ``ny`` (cells); ``max_range``
@@ -508,15 +508,7 @@ class DropoffLayer:
         hit = np.ascontiguousarray(hit, dtype=np.bool_).ravel()
         if hit.shape[0] != points.shape[0]:
             raise ValueError(f"dropoff hit has {hit.shape[0]} rows for {points.shape[0]} points")
-        origin = np.asarray(origin_world, dtype=np.float64)
-        if origin.shape not in ((3,), (1, 3), (points.shape[0], 3)):
-            raise ValueError(
-                f"dropoff origin_world must have shape [3] or [{points.shape[0]}, 3], "
-                f"got {origin.shape}"
-            )
-        if not np.all(np.isfinite(origin)):
-            raise ValueError("dropoff origin_world must be finite")
-        origin = kernel_origins(origin.reshape(-1, 3), origin.ndim == 2 and len(origin) > 1)
+        origin = checked_origins(origin_world, points.shape[0], "dropoff origin_world")
         if known_cells is None:
             known = np.flatnonzero(~np.isnan(self._state.ceiling))
         else:

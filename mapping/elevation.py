@@ -34,7 +34,7 @@ from offroad.mapping.beams import beam_length
 from offroad.mapping.config import ElevationConfig
 from offroad.mapping.grid import GridSpec
 from offroad.mapping.layer import LayerOutputs, ScanContext, register_layer
-from offroad.mapping.origins import beam_origin, kernel_origins
+from offroad.mapping.origins import beam_origin, checked_origins
 from offroad.mapping.scan import finite_row
 
 #: Returns higher or lower than this (metres, world z) are not fused.
@@ -242,15 +242,7 @@ class ElevationMap:
         pts = np.ascontiguousarray(points_world, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_world must have shape [N, 3], got {pts.shape}")
-        origins = np.asarray(origin_world, dtype=np.float64)
-        if origins.shape not in ((3,), (1, 3), (pts.shape[0], 3)):
-            raise ValueError(
-                f"origin_world must have shape [3] or [{pts.shape[0]}, 3], got {origins.shape}"
-            )
-        if not np.isfinite(origins).all():
-            raise ValueError("origin_world must be finite")
-        origins = kernel_origins(origins.reshape(-1, 3), origins.ndim == 2 and len(origins) > 1)
-        return self._fuse(pts, origins)
+        return self._fuse(pts, checked_origins(origin_world, pts.shape[0]))
 
     def _fuse(self, pts: np.ndarray, origins) -> np.ndarray:
         """:meth:`insert` of checked ``[N, 3]`` float64 points and their kernel origins

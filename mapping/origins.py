@@ -29,6 +29,21 @@ def kernel_origins(beam_origins: np.ndarray, per_beam: bool):
     return (float(o[0]), float(o[1]), float(o[2]))
 
 
+def checked_origins(origin_world, n: int, name: str = "origin_world"):
+    """Kernel origins of ``n`` points from a caller's ``origin_world``: ``[3]`` (or
+    ``[1, 3]``) for all of them, or ``[n, 3]``, one each.
+
+    Raises:
+        ValueError: naming ``name``, for another shape or a non-finite value.
+    """
+    origins = np.asarray(origin_world, dtype=np.float64)
+    if origins.shape not in ((3,), (1, 3), (n, 3)):
+        raise ValueError(f"{name} must have shape [3] or [{n}, 3], got {origins.shape}")
+    if not np.isfinite(origins).all():
+        raise ValueError(f"{name} must be finite")
+    return kernel_origins(origins.reshape(-1, 3), origins.ndim == 2 and len(origins) > 1)
+
+
 def beam_origin(origins, i):
     """Start ``(x, y, z)`` (metres) of beam ``i``."""
     if isinstance(origins, tuple):

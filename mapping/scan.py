@@ -89,11 +89,9 @@ class Scan:
 
     def select(self, keep: np.ndarray) -> Scan:
         """Subset of rows (counters unchanged)."""
-        origins = self.beam_origins
-        if self.per_beam_origins:
-            origins = np.ascontiguousarray(origins[keep])
-            if not origins.shape[0]:
-                origins = self.origin_world[None]
+        origins, spread = _keep_origins(
+            self.beam_origins, self.origin_spread, self.origin_world, keep
+        )
         return Scan(
             np.ascontiguousarray(self.points_world[keep]),
             self.origin_world,
@@ -102,7 +100,7 @@ class Scan:
             self.points_in,
             self.nonfinite_dropped,
             origins,
-            self.origin_spread,
+            spread,
         )
 
 
@@ -212,10 +210,7 @@ def validate_scan(
         hit_a = hit_a[finite]
         if lab is not None:
             lab = lab[finite]
-        if spread:
-            origins = np.ascontiguousarray(origins[finite])
-            if not origins.shape[0]:
-                origins, spread = org[None], 0.0
+        origins, spread = _keep_origins(origins, spread, org, finite)
     return Scan(
         np.ascontiguousarray(pts),
         org,
@@ -226,6 +221,19 @@ def validate_scan(
         origins,
         spread,
     )
+
+
+def _keep_origins(
+    origins: np.ndarray, spread: float, origin_world: np.ndarray, keep: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """The beam origins (and spread) of the rows ``keep`` selects: per-beam rows are
+    subset; none left, or one origin for the scan, is ``origin_world``'s one row."""
+    if not spread:
+        return origins, spread
+    origins = np.ascontiguousarray(origins[keep])
+    if not origins.shape[0]:
+        return origin_world[None], 0.0
+    return origins, spread
 
 
 def _beam_origins(

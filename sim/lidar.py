@@ -200,8 +200,7 @@ class LidarScan:
         rmax = self.max_range if max_range is None else float(max_range)
         hit = self.hit.ravel()
         if self.moving:
-            h = self.ranges.shape[1]
-            origins = np.tile(self.column_origins_world.astype(np.float32), (len(hit) // h, 1))
+            origins = self.beam_origins_world().astype(np.float32)
             r = np.where(hit, self.ranges.ravel(), np.float32(rmax)).astype(np.float32)
             return origins + self.directions_world * r[:, None], hit
         pts = _endpoints(

@@ -190,3 +190,27 @@ def test_beam_voxels_from_per_beam_origins_is_the_union_of_each_origin():
     assert not np.array_equal(got, beam_voxels(origins[0], ends, lower, 0.5, shape))
     with pytest.raises(ValueError, match=r"origin must have shape \[3\] or \[300, 3\]"):
         beam_voxels(origins[:5], ends, lower, 0.5, shape)
+
+
+def test_the_layers_own_insert_takes_one_origin_or_one_per_point():
+    """``ElevationMap.insert`` and ``DropoffLayer.update`` take ``[3]`` or ``[N, 3]``
+    origins; an ``[N, 3]`` of one repeated point fuses as that point, and other shapes
+    or NaN are one-line errors naming the argument."""
+    m = Mapper.from_config(config("default"), GRID)
+    pts = np.array([[3.0, 0.5, 0.1], [-2.0, 4.0, 0.2]])
+    elevation = m.layer("elevation")
+    elevation.insert(pts, ORIGIN)
+    once = np.array(elevation.variance)
+    elevation.reset()
+    elevation.insert(pts, np.tile(ORIGIN, (2, 1)))
+    np.testing.assert_array_equal(once, elevation.variance)
+    dropoff = m.layer("dropoff")
+    mean, count = np.array(elevation.mean), np.array(elevation.count)
+    for insert, name in (
+        (lambda o: elevation.insert(pts, o), "origin_world"),
+        (lambda o: dropoff.update(pts, np.ones(2, bool), o, mean, count), "dropoff origin_world"),
+    ):
+        with pytest.raises(ValueError, match=rf"^{name} must have shape \[3\] or \[2, 3\]"):
+            insert(np.zeros((3, 3)))
+        with pytest.raises(ValueError, match=rf"^{name} must be finite$"):
+            insert(np.array([0.0, np.nan, 0.7]))

@@ -84,19 +84,20 @@ class ConvexParts:
     """
 
     def __init__(self, meshes) -> None:
-        normals, offsets, start, end = [], [], [], []
-        count = 0
-        for vertices, faces in meshes:
-            n, d = _planes(vertices, faces)
-            normals.append(n)
-            offsets.append(d)
-            start.append(count)
-            count += len(faces)
-            end.append(count)
-        self.normals = np.concatenate(normals) if normals else np.zeros((0, 3))
-        self.offsets = np.concatenate(offsets) if offsets else np.zeros(0)
-        self.start = np.array(start, dtype=np.int64)
-        self.end = np.array(end, dtype=np.int64)
+        meshes = list(meshes)
+        n_faces = np.array([len(f) for _, f in meshes], dtype=np.int64)
+        self.end = np.cumsum(n_faces)
+        self.start = self.end - n_faces
+        if not meshes:
+            self.normals, self.offsets = np.zeros((0, 3)), np.zeros(0)
+            return
+        # every part's faces at once, re-indexed into the stacked vertices (row by row
+        # the same arithmetic as one part at a time)
+        n_vertices = np.array([len(v) for v, _ in meshes], dtype=np.int64)
+        shift = np.repeat(np.cumsum(n_vertices) - n_vertices, n_faces)
+        vertices = np.concatenate([np.asarray(v, dtype=np.float64) for v, _ in meshes])
+        faces = np.concatenate([np.asarray(f).reshape(-1, 3) for _, f in meshes]) + shift[:, None]
+        self.normals, self.offsets = _planes(vertices, faces)
 
     @property
     def planes(self) -> PartPlanes:

@@ -17,12 +17,14 @@ Geom groups (MuJoCo has six):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull, QhullError
 
 from offroad.sim.config import ObjectsConfig, PlacedObject
 from offroad.sim.semantics import CLASS_TABLE, SemanticClass
@@ -81,10 +83,75 @@ class SceneObject:
         return max(p.footprint_radius for p in self.parts if p.label != SemanticClass.TREE_CANOPY)
 
 
-def _convex(points: np.ndarray) -> trimesh.Trimesh:
+def _convex(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Convex hull of ``[N, 3]`` points: ``(vertices [V, 3], faces [F, 3])``, outward
+    counter-clockwise triangles over the hull's vertices in input order.
+
+    The mesh is the one ``trimesh.convex.convex_hull`` gives (the same qhull options, the
+    same re-indexing and the same flip of the faces whose normal points to the centroid),
+    without building a ``Trimesh``: about 5x faster, which a world with hundreds of rocks
+    and bushes feels at every reset. A hull that is not a closed, consistently wound,
+    outward surface after the flip (qhull precision, degenerate input) takes trimesh's
+    own repairing path.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    try:
+        hull = ConvexHull(pts, qhull_options="QbB Pp Qt")
+    except QhullError:
+        return _convex_trimesh(pts)
+    vid = np.sort(hull.vertices)
+    index = np.zeros(len(pts), dtype=np.int64)
+    index[vid] = np.arange(len(vid))
+    faces = index[hull.simplices]
+    vertices = pts[vid]
+    tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(cross, axis=1)
+    # trimesh drops the faces too small to give a unit normal
+    valid = norm > trimesh.util.TOL_ZERO
+    faces, cross, tri, norm = faces[valid], cross[valid], tri[valid], norm[valid]
+    centre = tri.mean(axis=1)
+    centroid = (centre * norm[:, None]).sum(axis=0) / max(float(norm.sum()), 1e-300)
+    backwards = np.einsum("ij,ij->i", cross, centre - centroid) < 0.0
+    faces[backwards] = faces[backwards][:, ::-1]
+    if not _closed_outward(vertices, faces):
+        return _convex_trimesh(pts)
+    return vertices, faces
+
+
+def _closed_outward(vertices: np.ndarray, faces: np.ndarray) -> bool:
+    """Whether ``faces`` form one closed surface, every edge shared by two faces in
+    opposite directions, enclosing a positive volume."""
+    n = len(vertices)
+    if len(faces) < 4:
+        return False
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    key = np.sort(edges[:, 0] * n + edges[:, 1])
+    if np.any(key[1:] == key[:-1]):
+        return False
+    reverse = edges[:, 1] * n + edges[:, 0]
+    at = np.minimum(np.searchsorted(key, reverse), len(key) - 1)
+    if not np.array_equal(key[at], reverse):
+        return False
+    tri = vertices[faces]
+    volume = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()
+    return bool(volume > 0.0)
+
+
+def _convex_trimesh(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_convex` through trimesh, which repairs the winding of a difficult hull."""
     hull = trimesh.convex.convex_hull(points)
     hull.fix_normals()
-    return hull
+    return np.asarray(hull.vertices), np.asarray(hull.faces)
+
+
+@functools.cache
+def _icosphere() -> np.ndarray:
+    """Vertices of the unit icosphere (one subdivision) that bushes and canopies start
+    from, ``[42, 3]`` (read-only; built once)."""
+    v = np.array(trimesh.creation.icosphere(subdivisions=1).vertices, dtype=np.float64)
+    v.flags.writeable = False
+    return v
 
 
 def _rotz(yaw: float) -> np.ndarray:
@@ -98,25 +165,25 @@ def make_rock(name, x, y, diameter, yaw, terrain: Terrain, rng) -> SceneObject:
     dirs = rng.normal(size=(48, 3))
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     pts = dirs * axes * rng.uniform(0.75, 1.0, (48, 1))
-    mesh = _convex(pts)
-    v = mesh.vertices @ _rotz(yaw).T
+    vertices, faces = _convex(pts)
+    v = vertices @ _rotz(yaw).T
     ground = terrain.height_at(x + v[:, 0], y + v[:, 1])
     sink = 0.2 * (v[:, 2].max() - v[:, 2].min())
     z = float(np.max(ground)) - float(v[:, 2].min()) - sink
-    part = Part(name, SemanticClass.ROCK, v + [x, y, z], mesh.faces.copy(), collides=True)
+    part = Part(name, SemanticClass.ROCK, v + [x, y, z], faces, collides=True)
     return SceneObject("rock", (x, y), [part])
 
 
 def make_bush(name, x, y, diameter, yaw, terrain: Terrain, rng) -> SceneObject:
     """A convex, LiDAR-visible but non-colliding bush."""
-    sphere = trimesh.creation.icosphere(subdivisions=1)
+    sphere = _icosphere()
     axes = diameter / 2 * np.array([1.0, rng.uniform(0.8, 1.0), rng.uniform(0.5, 0.8)])
-    pts = sphere.vertices * axes * rng.uniform(0.85, 1.0, (len(sphere.vertices), 1))
-    mesh = _convex(pts)
-    v = mesh.vertices @ _rotz(yaw).T
+    pts = sphere * axes * rng.uniform(0.85, 1.0, (len(sphere), 1))
+    vertices, faces = _convex(pts)
+    v = vertices @ _rotz(yaw).T
     ground = float(terrain.height_at(x, y))
     z = ground - float(v[:, 2].min()) - 0.05
-    part = Part(name, SemanticClass.BUSH, v + [x, y, z], mesh.faces.copy(), collides=False)
+    part = Part(name, SemanticClass.BUSH, v + [x, y, z], faces, collides=False)
     return SceneObject("bush", (x, y), [part])
 
 
@@ -137,12 +204,11 @@ def make_tree(name, x, y, trunk_radius, canopy_radius, canopy_base, terrain, rng
         collides=True,
         cylinder=(trunk_radius, height / 2, x, y, cz),
     )
-    sphere = trimesh.creation.icosphere(subdivisions=1)
+    sphere = _icosphere()
     axes = np.array([canopy_radius, canopy_radius * rng.uniform(0.8, 1.0), canopy_half_h])
-    mesh = _convex(sphere.vertices * axes * rng.uniform(0.9, 1.0, (len(sphere.vertices), 1)))
-    v = mesh.vertices
+    v, faces = _convex(sphere * axes * rng.uniform(0.9, 1.0, (len(sphere), 1)))
     v = v + [x, y, ground + canopy_base - v[:, 2].min()]
-    canopy = Part(f"{name}_canopy", SemanticClass.TREE_CANOPY, v, mesh.faces.copy(), collides=False)
+    canopy = Part(f"{name}_canopy", SemanticClass.TREE_CANOPY, v, faces, collides=False)
     return SceneObject("tree", (x, y), [trunk, canopy])
 
 

@@ -170,19 +170,21 @@ def time_interleaved(cases: dict, warmup: int = 3) -> dict[str, list[float]]:
     return times
 
 
-def anchor_tree(rev: str) -> str:
-    """A folder holding revision ``rev``'s ``mapping`` package as ``offroad.mapping``
-    (first on ``PYTHONPATH``, it is imported instead of this tree's)."""
+def anchor_tree(rev: str, packages: tuple[str, ...] = ("mapping",)) -> str:
+    """A folder holding revision ``rev``'s ``packages`` (top-level folders of the
+    repository) as ``offroad.<name>``: first on ``PYTHONPATH``, they are imported instead
+    of this tree's, and the other packages come from this tree."""
     here = Path(__file__).resolve().parents[1]
     root = Path(tempfile.mkdtemp())
-    dest = root / "offroad" / "mapping"
-    dest.mkdir(parents=True)
-    archive = subprocess.run(
-        ["git", "-C", str(here), "archive", rev, "mapping"], capture_output=True, check=True
-    ).stdout
-    subprocess.run(
-        ["tar", "-x", "--strip-components=1", "-C", str(dest)], input=archive, check=True
-    )
+    for package in packages:
+        dest = root / "offroad" / package
+        dest.mkdir(parents=True)
+        archive = subprocess.run(
+            ["git", "-C", str(here), "archive", rev, package], capture_output=True, check=True
+        ).stdout
+        subprocess.run(
+            ["tar", "-x", "--strip-components=1", "-C", str(dest)], input=archive, check=True
+        )
     return str(root)
 
 

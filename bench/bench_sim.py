@@ -1,6 +1,11 @@
 """Simulator benchmark: LiDAR rays/s per backend, physics steps/s, world build time.
 
-Run: ``python bench/bench_sim.py`` (one core is enough; prints Markdown tables).
+Run: ``python bench/bench_sim.py [--build-against d5e629f]`` (one core is enough; prints
+Markdown tables; ``--build-against`` needs a git checkout).
+
+The world build is timed in fresh processes, this tree's and one with revision
+``--build-against``'s ``sim`` package first on ``PYTHONPATH`` (the anchor), in
+alternating rounds, on the same seeds of the default world.
 
 Every LiDAR row casts the same beams from the same pose on the default world. The fast
 backend runs complete scans (noise, porosity, labels and world points included); the
@@ -12,8 +17,13 @@ because they need seconds per scan.
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -25,6 +35,55 @@ from offroad.sim.lidar import make_pattern  # noqa: E402
 from offroad.sim.objects import LIDAR_GEOMGROUP  # noqa: E402
 from offroad.sim.presets import ramp_world  # noqa: E402
 from offroad.sim.world import World  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_motion import anchor_tree  # noqa: E402
+
+_BUILD_SNIPPET = """
+import json, sys, time
+from offroad.sim.config import WorldConfig
+from offroad.sim.world import World
+seeds = json.loads(sys.argv[1])
+World(WorldConfig(seed=seeds[0] + 1000))  # imports, numba caches, first-call setup
+out = []
+for s in seeds:
+    t = time.perf_counter()
+    World(WorldConfig(seed=s))
+    out.append(time.perf_counter() - t)
+print(json.dumps(out))
+"""
+
+
+def build_rows(rev: str, seeds: list[int], rounds: int) -> list[str]:
+    """World build times of this tree and of revision ``rev``'s ``sim`` package, each in
+    fresh processes, rounds alternating which goes first; Markdown rows."""
+    anchor_env = dict(
+        os.environ,
+        PYTHONPATH=anchor_tree(rev, ("sim",)) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    )
+    runs = {"this tree": (dict(os.environ), []), rev: (anchor_env, [])}
+    for r in range(rounds):
+        for name in list(runs) if r % 2 == 0 else list(runs)[::-1]:
+            env, times = runs[name]
+            out = subprocess.run(
+                [sys.executable, "-c", _BUILD_SNIPPET, json.dumps(seeds)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            times.extend(json.loads(out.stdout.strip().splitlines()[-1]))
+    base = statistics.median(runs[rev][1])
+    rows = [
+        f"## World build (default world, seeds {seeds[0]}..{seeds[-1]}, {rounds} rounds of "
+        "fresh processes)\n",
+        "| sim package | median [s] | min [s] | max [s] | x anchor |",
+        "|---|---|---|---|---|",
+    ]
+    for name, (_, times) in runs.items():
+        m = statistics.median(times)
+        rows.append(f"| {name} | {m:.2f} | {min(times):.2f} | {max(times):.2f} | {m / base:.2f} |")
+    return rows
 
 
 def _best(fn, repeat):
@@ -154,7 +213,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--subset", type=int, default=2048, help="beams for MuJoCo rows")
     parser.add_argument("--repeat", type=int, default=20)
+    parser.add_argument(
+        "--build-against", default="d5e629f", help="anchor revision of the world build"
+    )
+    parser.add_argument("--build-rounds", type=int, default=4)
+    parser.add_argument("--build-seeds", type=int, default=4, help="worlds per process")
     args = parser.parse_args()
+
+    if args.build_against:
+        seeds = list(range(1, 1 + args.build_seeds))
+        print("\n".join(build_rows(args.build_against, seeds, args.build_rounds)) + "\n")
 
     t = time.perf_counter()
     World(WorldConfig())

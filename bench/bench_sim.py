@@ -44,12 +44,14 @@ import json, sys, time
 from offroad.sim.config import WorldConfig
 from offroad.sim.world import World
 seeds = json.loads(sys.argv[1])
-World(WorldConfig(seed=seeds[0] + 1000))  # imports, numba caches, first-call setup
+World(WorldConfig(seed=seeds[0] + 1000)).scan()  # imports, numba caches, first calls
 out = []
 for s in seeds:
     t = time.perf_counter()
-    World(WorldConfig(seed=s))
-    out.append(time.perf_counter() - t)
+    world = World(WorldConfig(seed=s))
+    t1 = time.perf_counter()
+    world.scan()
+    out.append((t1 - t, time.perf_counter() - t))
 print(json.dumps(out))
 """
 
@@ -73,16 +75,20 @@ def build_rows(rev: str, seeds: list[int], rounds: int) -> list[str]:
                 check=True,
             )
             times.extend(json.loads(out.stdout.strip().splitlines()[-1]))
-    base = statistics.median(runs[rev][1])
+    base = [statistics.median(t[k] for t in runs[rev][1]) for k in (0, 1)]
     rows = [
         f"## World build (default world, seeds {seeds[0]}..{seeds[-1]}, {rounds} rounds of "
-        "fresh processes)\n",
-        "| sim package | median [s] | min [s] | max [s] | x anchor |",
+        "fresh processes; medians, min-max)\n",
+        "| sim package | World() [s] | x anchor | World() and its first scan [s] | x anchor |",
         "|---|---|---|---|---|",
     ]
     for name, (_, times) in runs.items():
-        m = statistics.median(times)
-        rows.append(f"| {name} | {m:.2f} | {min(times):.2f} | {max(times):.2f} | {m / base:.2f} |")
+        cells = []
+        for k in (0, 1):
+            v = [t[k] for t in times]
+            m = statistics.median(v)
+            cells.append(f"{m:.2f} ({min(v):.2f}-{max(v):.2f}) | {m / base[k]:.2f}")
+        rows.append(f"| {name} | {' | '.join(cells)} |")
     return rows
 
 
@@ -223,14 +229,6 @@ def main() -> None:
     if args.build_against:
         seeds = list(range(1, 1 + args.build_seeds))
         print("\n".join(build_rows(args.build_against, seeds, args.build_rounds)) + "\n")
-
-    t = time.perf_counter()
-    World(WorldConfig())
-    cold = time.perf_counter() - t
-    build = _best(lambda: World(WorldConfig()), 3)
-    print("## World build (default world, 100 m, 0.2 m, 230 objects)\n")
-    print("| | seconds |\n|---|---|")
-    print(f"| first build in this process | {cold:.2f} |\n| best of 3 | {build:.2f} |\n")
 
     for preset in ("vlp16", "os1_64"):
         rows = lidar_rows(preset, args.subset, args.repeat)

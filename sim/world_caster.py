@@ -53,15 +53,27 @@ def scene_mesh(terrain: Terrain, parts):
         ``face_part`` is -1 on the terrain, ``k`` on part ``k``.
     """
     tv, tf = terrain.triangles()
-    vertices, faces = [tv], [tf]
-    labels = [np.full(len(tf), TERRAIN_LABEL, np.uint8)]
-    face_part = [np.full(len(tf), -1, np.int64)]
-    offset = len(tv)
-    for k, (v, f, label) in enumerate(parts):
+    return _stack(
+        [(tv, tf, TERRAIN_LABEL, -1)] + [(v, f, lab, k) for k, (v, f, lab) in enumerate(parts)]
+    )
+
+
+def parts_mesh(parts):
+    """The object parts alone as one mesh, as :func:`scene_mesh` without the terrain
+    (``face_part`` is ``k`` on part ``k``)."""
+    return _stack([(v, f, lab, k) for k, (v, f, lab) in enumerate(parts)])
+
+
+def _stack(meshes):
+    """``[(vertices, faces, label, part), ...]`` as one mesh: ``(vertices, faces
+    re-indexed, labels [F] uint8, face_part [F] int64)``."""
+    vertices, faces, labels, face_part = [], [], [], []
+    offset = 0
+    for v, f, label, part in meshes:
         vertices.append(v)
         faces.append(np.asarray(f) + offset)
         labels.append(np.full(len(f), label, np.uint8))
-        face_part.append(np.full(len(f), k, np.int64))
+        face_part.append(np.full(len(f), part, np.int64))
         offset += len(v)
     return tuple(np.concatenate(a) for a in (vertices, faces, labels, face_part))
 
@@ -88,25 +100,16 @@ class WorldCaster:
     name = "embree"
 
     def __init__(self, terrain: Terrain, parts, convex: ConvexParts) -> None:
-        vertices, faces, labels, face_part = scene_mesh(terrain, parts)
+        parts = list(parts)
         self.surface_label_fn = terrain.label_map
-        self._full = EmbreeCaster(
-            vertices, faces, labels, self.surface_label_fn, face_part=face_part, robust=False
-        )
-        # the objects alone: the faces after the terrain's, re-indexed past its vertices
-        n_terrain = int(np.count_nonzero(face_part < 0))
-        v0 = terrain.heights.size
-        self.objects = (
-            EmbreeCaster(
-                vertices[v0:],
-                faces[n_terrain:] - v0,
-                labels[n_terrain:],
-                face_part=face_part[n_terrain:],
-                robust=True,
-            )
-            if parts
-            else None
-        )
+        self._mesh = (terrain, parts)
+        self._full: EmbreeCaster | None = None
+        self.objects = None
+        z_top = float(np.max(terrain.heights))
+        if parts:
+            vertices, faces, labels, face_part = parts_mesh(parts)
+            self.objects = EmbreeCaster(vertices, faces, labels, face_part=face_part, robust=True)
+            z_top = max(z_top, float(vertices[:, 2].max()))
         heights = np.ascontiguousarray(terrain.heights, dtype=np.float64)
         self._terrain = (
             heights,
@@ -115,12 +118,23 @@ class WorldCaster:
             float(terrain.resolution),
         )
         self._parts = (convex.normals, convex.offsets, convex.start, convex.end)
-        self.z_top = float(vertices[:, 2].max())
+        self.z_top = z_top
         self.recast = 0
 
     @property
     def scene(self) -> EmbreeCaster:
-        """The whole scene with Embree's fast traversal (first hits without the guard)."""
+        """The whole scene with Embree's fast traversal (first hits without the guard).
+
+        Built at the first cast: putting the terrain's triangles into Embree is most of
+        a world's build time, and a world that is never scanned (an env in
+        ``ground_truth`` mode, the ground-truth maps, which cast against the objects
+        alone) never needs it.
+        """
+        if self._full is None:
+            vertices, faces, labels, face_part = scene_mesh(*self._mesh)
+            self._full = EmbreeCaster(
+                vertices, faces, labels, self.surface_label_fn, face_part=face_part, robust=False
+            )
         return self._full
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray):
@@ -133,7 +147,7 @@ class WorldCaster:
         origins = np.ascontiguousarray(origins, dtype=np.float32)
         dirs = np.ascontiguousarray(dirs, dtype=np.float32)
         tmax = np.ascontiguousarray(tmax, dtype=np.float32)
-        full = self._full
+        full = self.scene
         prim = full.first_hits(origins, dirs, tmax)
         dist, labels, back, part, suspect = _resolve_guarded(
             prim,

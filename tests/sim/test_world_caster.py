@@ -174,3 +174,39 @@ def test_a_nan_ray_hits_nothing(default_world):
     d = np.array([[0.0, 0.0, -1.0]], np.float32)
     dist, _, _ = caster.cast(o, d, np.array([10.0], np.float32))
     assert not np.isfinite(dist).any()
+
+
+def test_the_whole_scene_is_built_at_the_first_cast_only():
+    """A world that is never scanned never puts its terrain into Embree (most of its build
+    time); its ground-truth rasters need the objects alone. The first scan builds it,
+    and scans are then those of the scene built eagerly."""
+    from offroad.sim.config import WorldConfig
+    from offroad.sim.world import World
+
+    objects = {"rocks": {"count": 20}, "bushes": {"count": 10}, "trees": {"count": 5}}
+    world = World(WorldConfig(seed=3, terrain={"size": 40.0}, objects=objects))
+    caster = world.ground_truth.caster
+    world.ground_truth.elevation(GridSpec((-10.0, -10.0), 0.5, (40, 40)))
+    world.ground_truth.semantic_bev(GridSpec((-10.0, -10.0), 0.5, (40, 40)))
+    assert caster._full is None
+    scan = world.scan()
+    assert caster._full is caster.scene
+    vertices, faces, labels, face_part = scene_mesh(
+        world.terrain, [(p.vertices_world, p.faces, p.label) for p in world.ground_truth.parts]
+    )
+    eager = EmbreeCaster(
+        vertices, faces, labels, caster.surface_label_fn, face_part=face_part, robust=False
+    )
+    for a, b in zip(
+        (eager.normals, eager.offsets, eager.face_labels, eager.face_part),
+        (
+            caster.scene.normals,
+            caster.scene.offsets,
+            caster.scene.face_labels,
+            caster.scene.face_part,
+        ),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(a, b)
+    assert np.isfinite(scan.ranges).any()
+    assert caster.z_top == float(vertices[:, 2].max())

@@ -41,19 +41,38 @@ from bench_motion import anchor_tree  # noqa: E402
 
 _BUILD_SNIPPET = """
 import json, sys, time
+from offroad.envs.offroad_nav import OffRoadNavEnv
 from offroad.sim.config import WorldConfig
 from offroad.sim.world import World
 seeds = json.loads(sys.argv[1])
 World(WorldConfig(seed=seeds[0] + 1000)).scan()  # imports, numba caches, first calls
+envs = {m: OffRoadNavEnv(observation_mode=m) for m in ("ground_truth", "online")}
+for env in envs.values():
+    env.reset(seed=seeds[0] + 1000)
 out = []
 for s in seeds:
     t = time.perf_counter()
     world = World(WorldConfig(seed=s))
     t1 = time.perf_counter()
     world.scan()
-    out.append((t1 - t, time.perf_counter() - t))
+    t2 = time.perf_counter()
+    del world
+    row = [t1 - t, t2 - t]
+    for env in envs.values():
+        t = time.perf_counter()
+        env.reset(seed=s)
+        row.append(time.perf_counter() - t)
+    out.append(row)
 print(json.dumps(out))
 """
+
+#: The columns of :data:`_BUILD_SNIPPET`'s rows.
+_BUILD_COLUMNS = (
+    "World()",
+    "World() and its first scan",
+    "env reset, ground_truth",
+    "env reset, online",
+)
 
 
 def build_rows(rev: str, seeds: list[int], rounds: int) -> list[str]:
@@ -75,16 +94,17 @@ def build_rows(rev: str, seeds: list[int], rounds: int) -> list[str]:
                 check=True,
             )
             times.extend(json.loads(out.stdout.strip().splitlines()[-1]))
-    base = [statistics.median(t[k] for t in runs[rev][1]) for k in (0, 1)]
+    cols = range(len(_BUILD_COLUMNS))
+    base = [statistics.median(t[k] for t in runs[rev][1]) for k in cols]
     rows = [
-        f"## World build (default world, seeds {seeds[0]}..{seeds[-1]}, {rounds} rounds of "
-        "fresh processes; medians, min-max)\n",
-        "| sim package | World() [s] | x anchor | World() and its first scan [s] | x anchor |",
-        "|---|---|---|---|---|",
+        f"## World build (default world and OffRoadNav-v0's, seeds {seeds[0]}..{seeds[-1]}, "
+        f"{rounds} rounds of fresh processes; medians, min-max)\n",
+        "| sim package | " + " | ".join(f"{c} [s] | x anchor" for c in _BUILD_COLUMNS) + " |",
+        "|---|" + "---|---|" * len(_BUILD_COLUMNS),
     ]
     for name, (_, times) in runs.items():
         cells = []
-        for k in (0, 1):
+        for k in cols:
             v = [t[k] for t in times]
             m = statistics.median(v)
             cells.append(f"{m:.2f} ({min(v):.2f}-{max(v):.2f}) | {m / base[k]:.2f}")

@@ -63,15 +63,7 @@ class GroundTruth:
         self.convex_parts = ConvexParts([(p.vertices_world, p.faces) for p in parts])
         # every part packed for one compiled call, world frame: vertices, face planes
         # (part k owns rows start[k]:start[k + 1]), and a bounding sphere to skip far parts
-        planes = [_planes(p.vertices_world, p.faces) for p in parts]
-        self._packed = _PackedParts(
-            vertices=_concat([p.vertices_world for p in parts], (0, 3)),
-            vertex_start=_starts([len(p.vertices_world) for p in parts]),
-            normals=_concat([n for n, _ in planes], (0, 3)),
-            offsets=_concat([d for _, d in planes], (0,)),
-            plane_start=_starts([len(d) for _, d in planes]),
-            labels=np.array([p.label for p in parts], np.uint8),
-        )
+        self._packed = _pack(parts)
         self._centres = np.array([p.vertices_world.mean(axis=0) for p in parts]).reshape(-1, 3)
         self._radii = np.array(
             [
@@ -240,15 +232,40 @@ def _window_parts(
     return near
 
 
-def _planes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit outward normals ``[F, 3]`` and offsets ``[F]`` of a convex mesh's faces
-    (outward-wound; degenerate faces dropped): inside is ``normal . p <= offset``."""
+def _planes(vertices: np.ndarray, faces: np.ndarray):
+    """Unit outward normals ``[F', 3]`` and offsets ``[F']`` of convex meshes' faces
+    (outward-wound; degenerate faces dropped), inside is ``normal . p <= offset``; and
+    ``[F]`` bool, the faces kept."""
     a, b, cc = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
     normals = np.cross(b - a, cc - a)
     norm = np.linalg.norm(normals, axis=1)
     keep = norm > 1e-12
     normals = np.ascontiguousarray(normals[keep] / norm[keep, None])
-    return normals, np.einsum("ij,ij->i", normals, a[keep])
+    return normals, np.einsum("ij,ij->i", normals, a[keep]), keep
+
+
+def _pack(parts: list[Part]) -> _PackedParts:
+    """Every part in one :class:`_PackedParts`, the face planes of all of them in one
+    pass (row by row the arithmetic of one part at a time)."""
+    n_vertices = [len(p.vertices_world) for p in parts]
+    n_faces = np.array([len(p.faces) for p in parts], dtype=np.int64)
+    vertices = _concat([p.vertices_world for p in parts], (0, 3))
+    vertex_start = _starts(n_vertices)
+    if parts:
+        shift = np.repeat(vertex_start[:-1], n_faces)
+        faces = np.concatenate([np.asarray(p.faces).reshape(-1, 3) for p in parts])
+        normals, offsets, keep = _planes(vertices, faces + shift[:, None])
+        kept = np.bincount(np.repeat(np.arange(len(parts)), n_faces)[keep], minlength=len(parts))
+    else:
+        normals, offsets, kept = np.zeros((0, 3)), np.zeros(0), []
+    return _PackedParts(
+        vertices=vertices,
+        vertex_start=vertex_start,
+        normals=np.ascontiguousarray(normals, dtype=np.float64),
+        offsets=np.ascontiguousarray(offsets, dtype=np.float64),
+        plane_start=_starts(list(kept)),
+        labels=np.array([p.label for p in parts], np.uint8),
+    )
 
 
 class _PackedParts(NamedTuple):

@@ -1045,10 +1045,11 @@ OradWindow = namedtuple(
 
 @njit(cache=True, nogil=True)
 def _orad_rows(logodds, stamp, counts, l_occ, shape, lower, res, origin, rot, window):
-    """:meth:`VoxelGrid3D.to_orad` in one pass over the voxels: each occupied voxel's
-    centre, moved into FLU (``(c - origin) @ rot``), binned into the ORAD ``window`` (an
-    :data:`OradWindow`); per ORAD cell the voxel with the most label counts wins (the
-    lowest voxel index on a tie), labelled with its majority label (0 if none).
+    """:meth:`VoxelGrid3D.to_orad` in one pass over the voxels that can reach the window
+    (those of the world box around it): each occupied voxel's centre, moved into FLU
+    (``(c - origin) @ rot``), binned into the ORAD ``window`` (an :data:`OradWindow`); per
+    ORAD cell the voxel with the most label counts wins (the lowest voxel index on a
+    tie), labelled with its majority label (0 if none).
 
     Returns:
         ``[N, 4]`` int32 rows ``(ix, iy, iz, label)`` in flat ORAD order.
@@ -1059,36 +1060,43 @@ def _orad_rows(logodds, stamp, counts, l_occ, shape, lower, res, origin, rot, wi
     best_l = np.zeros(nx * ny * nz, np.int64)
     sy, sz = shape[1], shape[2]
     n_labels = counts.shape[1]
-    for f in range(logodds.shape[0]):
-        if not (logodds[f] > l_occ and stamp[f] != 0):
-            continue
-        i = f // (sy * sz)
-        j = (f // sz) % sy
-        k = f % sz
-        dx = (lower[0] + (i + 0.5) * res) - origin[0]
-        dy = (lower[1] + (j + 0.5) * res) - origin[1]
-        dz = (lower[2] + (k + 0.5) * res) - origin[2]
-        fx = dx * rot[0, 0] + dy * rot[1, 0] + dz * rot[2, 0]
-        fy = dx * rot[0, 1] + dy * rot[1, 1] + dz * rot[2, 1]
-        fz = dx * rot[0, 2] + dy * rot[1, 2] + dz * rot[2, 2]
-        a = np.floor((-fy + window.lateral_half) / wres)
-        b = np.floor((fx - window.forward_min) / wres)
-        c = np.floor((fz - window.z_min) / wres)
-        if not (0 <= a < nx and 0 <= b < ny and 0 <= c < nz):
-            continue
-        w = 0
-        label = 0
-        top = 0
-        for q in range(n_labels):
-            n = counts[f, q]
-            w += n
-            if n > top:
-                top = n
-                label = q
-        cell = (int(a) * ny + int(b)) * nz + int(c)
-        if w > best_w[cell]:
-            best_w[cell] = w
-            best_l[cell] = label
+    # only the voxels inside the world box that holds the ORAD window (a box widened by
+    # a voxel: every voxel whose centre can fall in the window), in flat order
+    f_lo = (window.forward_min, window.lateral_half - nx * wres, window.z_min)
+    f_hi = (window.forward_min + ny * wres, window.lateral_half, window.z_min + nz * wres)
+    box = np.empty((3, 2), np.int64)
+    for a in range(3):
+        d_lo = 0.0
+        d_hi = 0.0
+        for b in range(3):
+            u, v = rot[a, b] * f_lo[b], rot[a, b] * f_hi[b]
+            d_lo += min(u, v)
+            d_hi += max(u, v)
+        # clamped as floats first: a far pose must not overflow the cast
+        lo = np.floor((origin[a] + d_lo - lower[a]) / res - 0.5) - 1.0
+        hi = np.ceil((origin[a] + d_hi - lower[a]) / res - 0.5) + 1.0
+        box[a, 0] = int(min(max(lo, 0.0), float(shape[a])))
+        box[a, 1] = int(min(max(hi, -1.0), shape[a] - 1.0))
+    for i in range(box[0, 0], box[0, 1] + 1):
+        for j in range(box[1, 0], box[1, 1] + 1):
+            for k in range(box[2, 0], box[2, 1] + 1):
+                f = (i * sy + j) * sz + k
+                if logodds[f] > l_occ and stamp[f] != 0:
+                    _orad_take(
+                        f,
+                        i,
+                        j,
+                        k,
+                        counts,
+                        n_labels,
+                        lower,
+                        res,
+                        origin,
+                        rot,
+                        window,
+                        best_w,
+                        best_l,
+                    )
     n = 0
     for cell in range(best_w.shape[0]):
         n += best_w[cell] >= 0
@@ -1102,3 +1110,35 @@ def _orad_rows(logodds, stamp, counts, l_occ, shape, lower, res, origin, rot, wi
             out[r, 3] = best_l[cell]
             r += 1
     return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _orad_take(f, i, j, k, counts, n_labels, lower, res, origin, rot, window, best_w, best_l):
+    """One occupied voxel ``f`` (cell ``(i, j, k)``) of :func:`_orad_rows`: binned into the
+    ORAD window, it takes its ORAD cell if it has more label counts than the voxel there."""
+    nx, ny, nz = window.shape[0], window.shape[1], window.shape[2]
+    wres = window.resolution
+    dx = (lower[0] + (i + 0.5) * res) - origin[0]
+    dy = (lower[1] + (j + 0.5) * res) - origin[1]
+    dz = (lower[2] + (k + 0.5) * res) - origin[2]
+    fx = dx * rot[0, 0] + dy * rot[1, 0] + dz * rot[2, 0]
+    fy = dx * rot[0, 1] + dy * rot[1, 1] + dz * rot[2, 1]
+    fz = dx * rot[0, 2] + dy * rot[1, 2] + dz * rot[2, 2]
+    a = np.floor((-fy + window.lateral_half) / wres)
+    b = np.floor((fx - window.forward_min) / wres)
+    c = np.floor((fz - window.z_min) / wres)
+    if not (0 <= a < nx and 0 <= b < ny and 0 <= c < nz):
+        return
+    w = 0
+    label = 0
+    top = 0
+    for q in range(n_labels):
+        n = counts[f, q]
+        w += n
+        if n > top:
+            top = n
+            label = q
+    cell = (int(a) * ny + int(b)) * nz + int(c)
+    if w > best_w[cell]:
+        best_w[cell] = w
+        best_l[cell] = label

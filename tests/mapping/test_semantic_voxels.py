@@ -128,3 +128,22 @@ def test_to_orad_equals_the_whole_array_reference():
             np.testing.assert_array_equal(
                 v.to_orad(pose, yaw_only=yaw_only), _to_orad_reference(v, pose, yaw_only)
             )
+
+
+def test_to_orad_of_a_window_larger_than_orads_sees_only_the_voxels_near_it():
+    """A window 2.4x the ORAD grid's size, poses anywhere in it (tilted too) and off it:
+    the voxels searched are those of the box around the ORAD grid, and the rows are the
+    whole-array reference's, voxels just outside that box included."""
+    rng = np.random.default_rng(8)
+    v = VoxelGrid3D(0.5, (240, 240, 16), z_below=3.0)
+    for _ in range(4):
+        pts = rng.uniform([-60, -60, -2.9], [60, 60, 4.9], (40000, 3))
+        v.insert_scan(pts, rng.uniform(-1, 1, 3), labels=rng.integers(0, 8, 40000))
+    yaws = [0.0, np.pi / 2, -np.pi, 0.3, 2.0, -2.5] + list(rng.uniform(-4, 4, 6))
+    for k, yaw in enumerate(yaws):
+        tilt = rng.uniform(-0.4, 0.4, 2) if k % 2 else np.zeros(2)  # axis-aligned edges too
+        pose = np.concatenate([rng.uniform(-40, 40, 2), rng.uniform(-2, 2, 1), tilt, [yaw]])
+        for yaw_only in (True, False):
+            got = v.to_orad(pose, yaw_only=yaw_only)
+            np.testing.assert_array_equal(got, _to_orad_reference(v, pose, yaw_only))
+    assert len(got) and v.to_orad(np.array([1e30, -1e30, 0.0, 0.3])).shape == (0, 4)

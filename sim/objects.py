@@ -120,8 +120,8 @@ def _convex(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _closed_outward(vertices: np.ndarray, faces: np.ndarray) -> bool:
-    """Whether ``faces`` form one closed surface, every edge shared by two faces in
-    opposite directions, enclosing a positive volume."""
+    """Whether ``faces`` form a closed, consistently wound surface (every directed edge
+    once, its reverse once) enclosing a positive volume."""
     n = len(vertices)
     if len(faces) < 4:
         return False

@@ -1081,22 +1081,32 @@ def _orad_rows(logodds, stamp, counts, l_occ, shape, lower, res, origin, rot, wi
         for j in range(box[1, 0], box[1, 1] + 1):
             for k in range(box[2, 0], box[2, 1] + 1):
                 f = (i * sy + j) * sz + k
-                if logodds[f] > l_occ and stamp[f] != 0:
-                    _orad_take(
-                        f,
-                        i,
-                        j,
-                        k,
-                        counts,
-                        n_labels,
-                        lower,
-                        res,
-                        origin,
-                        rot,
-                        window,
-                        best_w,
-                        best_l,
-                    )
+                if not (logodds[f] > l_occ and stamp[f] != 0):
+                    continue
+                dx = (lower[0] + (i + 0.5) * res) - origin[0]
+                dy = (lower[1] + (j + 0.5) * res) - origin[1]
+                dz = (lower[2] + (k + 0.5) * res) - origin[2]
+                fx = dx * rot[0, 0] + dy * rot[1, 0] + dz * rot[2, 0]
+                fy = dx * rot[0, 1] + dy * rot[1, 1] + dz * rot[2, 1]
+                fz = dx * rot[0, 2] + dy * rot[1, 2] + dz * rot[2, 2]
+                a = np.floor((-fy + window.lateral_half) / wres)
+                b = np.floor((fx - window.forward_min) / wres)
+                c = np.floor((fz - window.z_min) / wres)
+                if not (0 <= a < nx and 0 <= b < ny and 0 <= c < nz):
+                    continue
+                w = 0
+                label = 0
+                top = 0
+                for q in range(n_labels):
+                    n = counts[f, q]
+                    w += n
+                    if n > top:
+                        top = n
+                        label = q
+                cell = (int(a) * ny + int(b)) * nz + int(c)
+                if w > best_w[cell]:
+                    best_w[cell] = w
+                    best_l[cell] = label
     n = 0
     for cell in range(best_w.shape[0]):
         n += best_w[cell] >= 0
@@ -1110,35 +1120,3 @@ def _orad_rows(logodds, stamp, counts, l_occ, shape, lower, res, origin, rot, wi
             out[r, 3] = best_l[cell]
             r += 1
     return out
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _orad_take(f, i, j, k, counts, n_labels, lower, res, origin, rot, window, best_w, best_l):
-    """One occupied voxel ``f`` (cell ``(i, j, k)``) of :func:`_orad_rows`: binned into the
-    ORAD window, it takes its ORAD cell if it has more label counts than the voxel there."""
-    nx, ny, nz = window.shape[0], window.shape[1], window.shape[2]
-    wres = window.resolution
-    dx = (lower[0] + (i + 0.5) * res) - origin[0]
-    dy = (lower[1] + (j + 0.5) * res) - origin[1]
-    dz = (lower[2] + (k + 0.5) * res) - origin[2]
-    fx = dx * rot[0, 0] + dy * rot[1, 0] + dz * rot[2, 0]
-    fy = dx * rot[0, 1] + dy * rot[1, 1] + dz * rot[2, 1]
-    fz = dx * rot[0, 2] + dy * rot[1, 2] + dz * rot[2, 2]
-    a = np.floor((-fy + window.lateral_half) / wres)
-    b = np.floor((fx - window.forward_min) / wres)
-    c = np.floor((fz - window.z_min) / wres)
-    if not (0 <= a < nx and 0 <= b < ny and 0 <= c < nz):
-        return
-    w = 0
-    label = 0
-    top = 0
-    for q in range(n_labels):
-        n = counts[f, q]
-        w += n
-        if n > top:
-            top = n
-            label = q
-    cell = (int(a) * ny + int(b)) * nz + int(c)
-    if w > best_w[cell]:
-        best_w[cell] = w
-        best_l[cell] = label

@@ -12,6 +12,7 @@ is the anchor (default ``ede95c6``, before the speed-up).
 from __future__ import annotations
 
 import argparse
+import importlib
 import importlib.util
 import subprocess
 import sys
@@ -43,6 +44,33 @@ def load_revision(rev: str, source: str = "sim/ground_truth.py"):
     sys.modules[spec.name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def load_package(rev: str, package: str = "mapping"):
+    """The top-level package ``package`` (a folder of the repository) as it was at git
+    revision ``rev``, imported as ``offroad_<rev>.<package>`` beside this tree's: its own
+    imports of ``offroad.<package>`` are renamed to match, so both run in one process
+    (its layer registry, for one, is its own). Kept under ``~/.cache/offroad-bench`` so
+    that numba compiles it once."""
+    here = Path(__file__).resolve().parents[1]
+    name = f"offroad_{rev}"
+    root = Path.home() / ".cache" / "offroad-bench" / rev
+    dest = root / name / package
+    if not dest.is_dir():
+        dest.mkdir(parents=True)
+        archive = subprocess.run(
+            ["git", "-C", str(here), "archive", rev, package], capture_output=True, check=True
+        ).stdout
+        subprocess.run(
+            ["tar", "-x", "--strip-components=1", "-C", str(dest)], input=archive, check=True
+        )
+        (root / name / "__init__.py").write_text("")
+        for path in dest.rglob("*.py"):
+            text = path.read_text()
+            path.write_text(text.replace(f"offroad.{package}", f"{name}.{package}"))
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    return importlib.import_module(f"{name}.{package}")
 
 
 def main() -> None:

@@ -16,7 +16,12 @@ Prints Markdown tables. Run from the repository root::
    at 1 m/s, and real LiDAR scans of the default simulated world (``sim.World``) while
    its robot drives at 0.8 m/s; 10 Hz.
 3. ``Mapper.update`` with the voxel layer in the ``octomap`` and the ``surface`` mode,
-   each scan fed to both mappers in turn (``threads=2``).
+   each scan fed to both mappers in turn (``threads=2``), in ``--rounds`` fresh processes
+   with the mappers' order turned by one each round (the first mapper built and fed in a
+   process ran up to 1 ms slower than an identical one). With ``--against REV`` (such
+   as 6e8586a, the revision before the surface mode, when ``octomap`` was the only one),
+   also to the default mapper of revision ``REV``'s ``mapping`` package, loaded beside
+   this tree's in the same process (``--only-modes``: this section alone).
 4. Map memory, and numba first-call compile time in fresh processes (cold and warm
    cache).
 """
@@ -24,7 +29,10 @@ Prints Markdown tables. Run from the repository root::
 from __future__ import annotations
 
 import argparse
+import importlib
+import json
 import os
+import pickle
 import subprocess
 import sys
 import tempfile
@@ -233,17 +241,22 @@ def bench_mapper(n_scans: int, source: str, threads: int) -> tuple[list[str], li
 
 
 def interleaved_updates(
-    configs: dict[str, MapperConfig], scans, n_scans: int, stage: str, warmup: int = 3
+    configs: dict, scans, n_scans: int, stage: str, warmup: int = 3
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Feed each scan of ``scans(warmup + n_scans)`` to one ``Mapper`` per config in turn
-    (the order alternating), so that the machine's drift hits them alike.
+    (the order alternating), so that the machine's drift hits them alike. A config is a
+    ``MapperConfig``, or a callable that builds a mapper for a grid's ``(lower,
+    resolution, shape)`` (another revision's ``Mapper``).
 
     Returns:
         ``(totals, stages)``: per config, the ``Mapper.update`` wall times and the
         ``timings_s[stage]`` of the scans after the warm-up, seconds.
     """
-    grid = GridSpec((-50.0, -50.0), 0.2, (500, 500))
-    mappers = {name: Mapper.from_config(cfg, grid) for name, cfg in configs.items()}
+    box = ((-50.0, -50.0), 0.2, (500, 500))
+    mappers = {
+        name: cfg(*box) if callable(cfg) else Mapper.from_config(cfg, GridSpec(*box))
+        for name, cfg in configs.items()
+    }
     names = list(mappers)
     totals: dict[str, list[float]] = {n: [] for n in names}
     stages: dict[str, list[float]] = {n: [] for n in names}
@@ -263,26 +276,97 @@ def interleaved_updates(
     )
 
 
-def bench_mapper_modes(n_scans: int, source: str) -> list[str]:
-    """``Mapper.update`` (``threads=2``) with the voxel layer in each mode, the same scans
-    fed to both mappers in turn, so that the machine's drift hits both alike."""
-    modes = ("octomap", "surface")
-    scans = synthetic_scans if source == "synthetic" else world_scans
+def anchor_mapper(rev: str):
+    """A builder of revision ``rev``'s default ``Mapper`` for a grid's ``(lower,
+    resolution, shape)``, from its own ``mapping`` package loaded beside this tree's."""
+    from bench_ground_truth import load_package
+
+    load_package(rev, "mapping")
+    mod = {
+        n: importlib.import_module(f"offroad_{rev}.mapping.{n}")
+        for n in ("config", "grid", "mapper")
+    }
+
+    def build(lower, resolution, shape):
+        grid = mod["grid"].GridSpec(lower, resolution, shape)
+        return mod["mapper"].Mapper.from_config(mod["config"].MapperConfig(), grid)
+
+    return build
+
+
+def mode_configs(against: str | None) -> dict:
+    """Section 3's mappers: this tree's default config with the voxel layer in each mode,
+    and revision ``against``'s default mapper if given (see :func:`interleaved_updates`)."""
+    configs = {m: MapperConfig(voxels={"mode": m}) for m in ("octomap", "surface")}
+    if against:
+        configs[f"{against}'s default"] = anchor_mapper(against)
+    return configs
+
+
+def modes_round(path: str, against: str | None, rotate: int) -> None:
+    """``--modes-round``: one round of section 3 on the pickled scans at ``path``, the
+    mappers built and fed in their order rotated by ``rotate``; prints JSON."""
+    with open(path, "rb") as f:
+        scans = pickle.load(f)
+    configs = mode_configs(against)
+    names = list(configs)
+    names = names[rotate % len(names) :] + names[: rotate % len(names)]
     totals, voxels = interleaved_updates(
-        {m: MapperConfig(voxels={"mode": m}) for m in modes}, scans, n_scans, "voxels"
+        {n: configs[n] for n in names}, lambda _: scans, len(scans) - 3, "voxels"
     )
+    out = {n: {"total": totals[n].tolist(), "voxels": voxels[n].tolist()} for n in names}
+    print(json.dumps(out))
+
+
+def bench_mapper_modes(
+    n_scans: int, source: str, against: str | None = None, rounds: int = 4
+) -> list[str]:
+    """``Mapper.update`` (``threads=2``) with the voxel layer in each mode, and with
+    revision ``against``'s default mapper if given. Each round is a fresh process that
+    feeds the same scans to every mapper in turn, so that the machine's drift hits them
+    alike; the mappers' order turns by one from round to round, so that no mapper keeps
+    the place of the first built or first fed."""
+    warmup = 3
+    scans = list((synthetic_scans if source == "synthetic" else world_scans)(warmup + n_scans))
+    names = list(mode_configs(against))
+    totals = {n: [] for n in names}
+    voxels = {n: [] for n in names}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "scans.pkl")
+        with open(path, "wb") as f:
+            pickle.dump(scans, f)
+        for r in range(rounds):
+            cmd = [sys.executable, __file__, "--modes-round", path, "--rotate", str(r)]
+            out = subprocess.run(
+                cmd + (["--against", against] if against else []),
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout
+            result = json.loads(out.strip().splitlines()[-1])
+            for n in names:
+                totals[n].append(1e3 * np.asarray(result[n]["total"]))
+                voxels[n].append(1e3 * np.asarray(result[n]["voxels"]))
     rows = [
-        f"### Mapper.update by voxel mode, {source} scans, threads=2, {n_scans} scans "
-        "(each scan to both mappers in turn)",
+        f"### Mapper.update by voxel mode, {source} scans, threads=2, {n_scans} scans x "
+        f"{rounds} rounds (each scan to every mapper in turn, a process per round)",
         "",
         "| voxel mode | total median (ms) | total mean (ms) | voxels median (ms) |",
         "|---|---|---|---|",
     ]
-    for m in modes:
-        a, v = 1e3 * np.asarray(totals[m]), 1e3 * np.asarray(voxels[m])
-        rows.append(f"| {m} | {np.median(a):.2f} | {a.mean():.2f} | {np.median(v):.2f} |")
-    d = 1e3 * (np.asarray(totals["surface"]) - np.asarray(totals["octomap"]))
-    rows.append(f"| surface − octomap, per scan | {np.median(d):+.2f} | {d.mean():+.2f} | |")
+    for n in names:
+        a, v = np.concatenate(totals[n]), np.concatenate(voxels[n])
+        rows.append(f"| {n} | {np.median(a):.2f} | {a.mean():.2f} | {np.median(v):.2f} |")
+    for n in names[:1] + names[2:]:
+        # scan by scan, within a round: the same input on the same machine state
+        d = np.concatenate([s - o for s, o in zip(totals["surface"], totals[n], strict=True)])
+        rounds_median = " / ".join(
+            f"{np.median(s - o):+.2f}" for s, o in zip(totals["surface"], totals[n], strict=True)
+        )
+        rows.append(
+            f"| surface − {n}, per scan (rounds: {rounds_median}) | {np.median(d):+.2f} | "
+            f"{d.mean():+.2f} | |"
+        )
     return rows
 
 
@@ -335,7 +419,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions and scans")
     parser.add_argument("--skip-compile", action="store_true", help="skip the compile-time runs")
+    parser.add_argument(
+        "--against",
+        metavar="REV",
+        help="also time Mapper.update against the mapping package of git revision REV "
+        "(6e8586a: the revision before the surface mode)",
+    )
+    parser.add_argument(
+        "--only-modes", action="store_true", help="run section 3 (the voxel modes) only"
+    )
+    parser.add_argument("--rounds", type=int, default=4, help="rounds of section 3")
+    parser.add_argument("--modes-round", help=argparse.SUPPRESS)
+    parser.add_argument("--rotate", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.modes_round:
+        modes_round(args.modes_round, args.against, args.rotate)
+        return
+    n_scans = 10 if args.quick else 40
+    if args.only_modes:
+        for source in ("synthetic", "world"):
+            print("\n".join(bench_mapper_modes(n_scans, source, args.against, args.rounds)))
+            print()
+        return
     reps = 1 if args.quick else 3
     rows3d, mem3d = bench_octomap_vs_voxels(reps)
     print("\n".join(rows3d))
@@ -347,7 +452,7 @@ def main() -> None:
             print("\n".join(rows_mapper))
             print()
     for source in ("synthetic", "world"):
-        print("\n".join(bench_mapper_modes(10 if args.quick else 40, source)))
+        print("\n".join(bench_mapper_modes(n_scans, source, args.against, args.rounds)))
         print()
     print("### Memory (bytes), bounded by each map's window")
     print()

@@ -1,10 +1,12 @@
-"""Per-beam bookkeeping shared by the insertion kernels: length, truncation, statistics."""
+"""Per-beam bookkeeping shared by the insertion kernels: length, truncation, statistics,
+and the order in which a scan's beams are traversed."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
+from offroad.mapping.origins import beam_origin
 from offroad.mapping.records import (
     STAT_BEYOND,
     STAT_HITS,
@@ -18,6 +20,9 @@ BEAM_TOO_CLOSE = 0  # range <= min_range: dropped
 BEAM_TRUNCATED = 1  # range > max_range: cut at max range, clears only
 BEAM_NO_RETURN = 2  # hit=False within max range: clears only
 BEAM_HIT = 3  # a return within the range limits: may mark its end cell
+
+#: Azimuth bins of :func:`azimuth_order` (0.35 degrees each).
+AZIMUTH_BINS = 1024
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -72,3 +77,57 @@ def classify_beam(stats, r, hit, limits):
         return BEAM_NO_RETURN
     stats[STAT_HITS] += 1
     return BEAM_HIT
+
+
+@njit(cache=True, nogil=True, inline="always")
+def pseudo_azimuth(dx, dy):
+    """A stand-in for the azimuth ``atan2(dy, dx)`` of the direction ``(dx, dy)``,
+    increasing with it and in ``[0, 4)`` (the "diamond angle": no trigonometry); 0 for a
+    vertical beam."""
+    if dx == 0.0 and dy == 0.0:
+        return 0.0
+    if dy >= 0.0:
+        if dx >= 0.0:
+            return dy / (dx + dy)
+        return 1.0 - dx / (dy - dx)
+    if dx < 0.0:
+        return 2.0 - dy / (-dx - dy)
+    return 3.0 + dx / (dx - dy)
+
+
+@njit(cache=True, nogil=True)
+def azimuth_order(points, origins, n_bins):
+    """The beams' rows sorted by azimuth bin (a counting sort, stable within a bin).
+
+    A spinning LiDAR delivers its scan ring by ring, so consecutive beams of one ring
+    sweep the whole map before the next ring comes back to the same columns. Traversed
+    by azimuth, the beams that cross the same map columns follow one another while those
+    columns are still in the cache. Where the order does not change the result (the
+    once-per-scan update rule), this is the same map, faster.
+
+    Args:
+        points: ``[N, 3]`` float64 beam ends, metres.
+        origins: Beam origins, metres, in the frame of ``points``: a ``(x, y, z)``
+            tuple, or ``[N, 3]`` (:mod:`offroad.mapping.origins`).
+        n_bins: Azimuth bins over the full turn (>= 1).
+
+    Returns:
+        ``[N]`` int64 row order.
+    """
+    n = points.shape[0]
+    bins = np.empty(n, np.int64)
+    start = np.zeros(n_bins + 1, np.int64)
+    scale = n_bins / 4.0
+    for i in range(n):
+        o = beam_origin(origins, i)
+        b = min(n_bins - 1, int(pseudo_azimuth(points[i, 0] - o[0], points[i, 1] - o[1]) * scale))
+        bins[i] = b
+        start[b + 1] += 1
+    for b in range(n_bins):
+        start[b + 1] += start[b]
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        b = bins[i]
+        order[start[b]] = i
+        start[b] += 1
+    return order

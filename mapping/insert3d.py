@@ -4,6 +4,10 @@ Per scan (OctoMap ``insertPointCloud``): the end voxels of the returns inside th
 limits get an occupied update first, then every beam clears the voxels it traverses
 (exactly, see :mod:`offroad.mapping.traversal`), each voxel at most once per scan. The
 surface mode replaces the clearing by a guarded one (:mod:`offroad.mapping.surface3d`).
+
+Either rule gives every voxel the same update whatever the order of the beams, so the
+clearing pass takes them by azimuth (:func:`offroad.mapping.beams.azimuth_order`), for
+the cache, not in the order of the scan.
 """
 
 from __future__ import annotations
@@ -92,7 +96,19 @@ def mark_returns_3d(
 
 @njit(cache=True, nogil=True)
 def insert_scan_3d(
-    cells, scan_id, points, hit, origins, grid, model, limits, counts, labels, surface, record
+    cells,
+    scan_id,
+    points,
+    hit,
+    origins,
+    grid,
+    model,
+    limits,
+    counts,
+    labels,
+    surface,
+    record,
+    order,
 ):
     """OctoMap-style scan insertion into a dense 3D log-odds grid.
 
@@ -115,6 +131,9 @@ def insert_scan_3d(
             (:func:`offroad.mapping.surface3d.record_return`; False when ``points`` are
             discretised cell centres, whose extents the discretisation recorded from the
             raw returns). Read only in the surface mode.
+        order: ``[N]`` int64, the order in which the beams clear (any permutation of the
+            rows gives the same map; :func:`offroad.mapping.beams.azimuth_order` is the
+            fast one).
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants in
@@ -149,7 +168,8 @@ def insert_scan_3d(
     held = np.empty((n_held, 5), np.int64)
     held_t = np.empty((n_held, 2))
     # pass 2: free cells along every beam
-    for i in range(n):
+    for j in range(n):
+        i = order[j]
         o = beam_origin(origins, i)
         r = beam_length(points, i, o)
         kind = classify_beam(stats, r, hit[i], limits)

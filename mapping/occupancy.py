@@ -54,6 +54,7 @@ from numba import njit
 
 from offroad.mapping import records
 from offroad.mapping.arrays import read_only_view
+from offroad.mapping.beams import AZIMUTH_BINS, azimuth_order
 from offroad.mapping.blocks import BLOCK
 from offroad.mapping.config import OccupancyConfig, VoxelConfig
 from offroad.mapping.discretize import discretize_scan_3d
@@ -823,6 +824,7 @@ class VoxelGrid3D(_LogOddsGrid):
             self._no_labels if scan.labels is None else scan.labels,
             surface,
             record,
+            azimuth_order(pts, origins, AZIMUTH_BINS),
         )
         return self._stats(scan, raw)
 

@@ -211,3 +211,43 @@ def test_a_pickled_copy_goes_on_as_the_original():
     drive(w, [1.0])
     np.testing.assert_array_equal(v.logodds, w.logodds)
     np.testing.assert_array_equal(v._extents, w._extents)
+
+
+
+def scan_order(points, origins, n_bins):
+    """The beams in the scan's own order, instead of by azimuth."""
+    return np.arange(points.shape[0], dtype=np.int64)
+
+
+def moving_drive(v: VoxelGrid3D, rng: np.random.Generator) -> None:
+    """Noisy scans, from beams fired along a moving sweep, of two poles and of a box
+    that is taken away halfway (the beams through its voxels then clear some)."""
+    poles = [(6.25, -2.25, 0.08, 1.5), (-5.2, 3.1, 0.2, 2.0)]
+    box = ((4.0, -1.0, PLANE_Z), (4.6, 1.0, PLANE_Z + 0.7))
+    d = vlp16(450)
+    for k, x in enumerate(np.arange(-3.0, 0.01, 0.25)):
+        o = np.array([x, 0.3 * np.sin(k), SENSOR_Z])
+        pts, hit = cast(o, d, boxes=[box] if k < 6 else [], poles=poles)
+        pts = pts + rng.normal(0.0, 0.02, pts.shape)  # range noise: partly filled voxels
+        shift = np.linspace(0.0, 0.1, len(pts))[:, None] * np.array([1.0, 0.0, 0.0])
+        v.insert_scan(pts + shift, o, hit=hit, beam_origins_world=o + shift)
+
+
+@pytest.mark.parametrize("mode", ["surface", "octomap"])
+@pytest.mark.parametrize("discretize", [True, False])
+def test_clearing_by_azimuth_gives_the_map_of_the_scan_order(mode, discretize, monkeypatch):
+    # the beams clear in azimuth order, for the cache; the rule (each voxel once per
+    # scan, occupied first, the guard fixed by the extents) makes that the same map as
+    # the scan's own order, bit for bit
+    maps = {}
+    for name in ("azimuth", "scan"):
+        if name == "scan":
+            monkeypatch.setattr("offroad.mapping.occupancy.azimuth_order", scan_order)
+        maps[name] = grid(mode, discretize=discretize)
+        moving_drive(maps[name], np.random.default_rng(4))
+    a, b = maps["azimuth"], maps["scan"]
+    assert a.occupied().sum() > 500
+    assert (a.logodds < 0).sum() > 10_000
+    np.testing.assert_array_equal(b.logodds, a.logodds)
+    np.testing.assert_array_equal(b._stamp, a._stamp)
+    np.testing.assert_array_equal(b._extents, a._extents)

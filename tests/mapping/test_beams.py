@@ -1,0 +1,43 @@
+"""Beam bookkeeping shared by the insertion kernels: the azimuth order."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from offroad.mapping.beams import azimuth_order, pseudo_azimuth
+
+
+def test_pseudo_azimuth_increases_with_the_azimuth():
+    a = np.sort(np.random.default_rng(0).uniform(-np.pi, np.pi, 5000))
+    a = np.concatenate([a, np.deg2rad([-180.0, -135.0, -90.0, -45.0, 0.0, 45.0, 90.0, 135.0])])
+    a = np.sort(a)
+    # from -pi up, atan2's turn starts at the negative x axis; the pseudo azimuth's at +x
+    a = np.concatenate([a[a >= 0], a[a < 0]])
+    r = np.random.default_rng(1).uniform(0.1, 50.0, a.size)
+    p = np.array([pseudo_azimuth(x, y) for x, y in zip(r * np.cos(a), r * np.sin(a))])
+    assert np.all((p >= 0.0) & (p < 4.0))
+    assert np.all(np.diff(p) >= 0.0)
+    assert pseudo_azimuth(0.0, 0.0) == 0.0
+    assert pseudo_azimuth(1.0, 0.0) == 0.0 and pseudo_azimuth(0.0, 1.0) == 1.0
+    assert pseudo_azimuth(-1.0, 0.0) == 2.0 and pseudo_azimuth(0.0, -1.0) == 3.0
+
+
+@pytest.mark.parametrize("per_beam", [False, True])
+def test_azimuth_order_is_a_stable_sort_by_azimuth_bin(per_beam):
+    rng = np.random.default_rng(2)
+    n, n_bins = 3000, 64
+    o = np.array([1.0, -2.0, 0.5])
+    origins = o + rng.normal(0.0, 0.5, (n, 3)) if per_beam else o
+    d = rng.normal(size=(n, 3))
+    d[:50, :2] = 0.0  # vertical beams: bin 0
+    points = (origins if per_beam else o) + d
+    order = azimuth_order(points, origins if per_beam else tuple(o), n_bins)
+    assert np.array_equal(np.sort(order), np.arange(n))  # a permutation
+    exact = np.array(
+        [int(pseudo_azimuth(x, y) * n_bins / 4.0) for x, y in d[order, :2]], dtype=np.int64
+    )
+    assert np.all(np.diff(exact) >= 0)  # sorted by bin
+    same = np.diff(exact) == 0
+    assert np.all(np.diff(order)[same] > 0)  # and stable within a bin
+    assert set(order[:50]) == set(range(50))  # the vertical beams come first

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import subprocess
 import sys
 import tempfile
@@ -51,7 +52,14 @@ def load_package(rev: str, package: str = "mapping"):
     revision ``rev``, imported as ``offroad_<rev>.<package>`` beside this tree's: its own
     imports of ``offroad.<package>`` are renamed to match, so both run in one process
     (its layer registry, for one, is its own). Kept under ``~/.cache/offroad-bench`` so
-    that numba compiles it once."""
+    that numba compiles it once.
+
+    Call it only in a process whose numba cache is not this tree's (``NUMBA_CACHE_DIR``
+    set elsewhere): numba can type the two copies' records as one union, and this tree's
+    cached kernels would then name ``offroad_<rev>``, which a later process cannot
+    import."""
+    if not os.environ.get("NUMBA_CACHE_DIR"):
+        raise RuntimeError("load_package needs NUMBA_CACHE_DIR set to a cache of its own, got none")
     here = Path(__file__).resolve().parents[1]
     name = f"offroad_{rev}"
     root = Path.home() / ".cache" / "offroad-bench" / rev

@@ -294,9 +294,15 @@ def anchor_mapper(rev: str):
     return build
 
 
-def mode_configs(against: str | None) -> dict:
+def mode_names(against: str | None) -> list[str]:
     """Section 3's mappers: this tree's default config with the voxel layer in each mode,
-    and revision ``against``'s default mapper if given (see :func:`interleaved_updates`)."""
+    and revision ``against``'s default mapper if given."""
+    return ["octomap", "surface"] + ([f"{against}'s default"] if against else [])
+
+
+def mode_configs(against: str | None) -> dict:
+    """The configs of :func:`mode_names` (see :func:`interleaved_updates`); the other
+    revision's package is loaded here, in the round's own process."""
     configs = {m: MapperConfig(voxels={"mode": m}) for m in ("octomap", "surface")}
     if against:
         configs[f"{against}'s default"] = anchor_mapper(against)
@@ -328,17 +334,25 @@ def bench_mapper_modes(
     the place of the first built or first fed."""
     warmup = 3
     scans = list((synthetic_scans if source == "synthetic" else world_scans)(warmup + n_scans))
-    names = list(mode_configs(against))
+    names = mode_names(against)
     totals = {n: [] for n in names}
     voxels = {n: [] for n in names}
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "scans.pkl")
         with open(path, "wb") as f:
             pickle.dump(scans, f)
+        env = dict(os.environ)
+        if against:
+            # numba types the two copies' records alike, so this tree's cached kernels
+            # would come to name the other revision's package: a cache of their own
+            env["NUMBA_CACHE_DIR"] = os.path.join(
+                os.path.expanduser("~"), ".cache", "offroad-bench", f"numba-{against}"
+            )
         for r in range(rounds):
             cmd = [sys.executable, __file__, "--modes-round", path, "--rotate", str(r)]
             out = subprocess.run(
                 cmd + (["--against", against] if against else []),
+                env=env,
                 capture_output=True,
                 text=True,
                 check=True,

@@ -47,6 +47,18 @@ def load_revision(rev: str, source: str = "sim/ground_truth.py"):
     return module
 
 
+def extract_package(rev: str, package: str, dest: Path) -> None:
+    """Write the folder ``package`` of git revision ``rev`` of this repository into
+    ``dest`` (made if missing)."""
+    here = Path(__file__).resolve().parents[1]
+    dest.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(
+        ["git", "-C", str(here), "archive", rev, package], capture_output=True, check=True
+    ).stdout
+    tar = ["tar", "-x", "--strip-components=1", "-C", str(dest)]
+    subprocess.run(tar, input=archive, check=True)
+
+
 def load_package(rev: str, package: str = "mapping"):
     """The top-level package ``package`` (a folder of the repository) as it was at git
     revision ``rev``, imported as ``offroad_<rev>.<package>`` beside this tree's: its own
@@ -60,18 +72,11 @@ def load_package(rev: str, package: str = "mapping"):
     import."""
     if not os.environ.get("NUMBA_CACHE_DIR"):
         raise RuntimeError("load_package needs NUMBA_CACHE_DIR set to a cache of its own, got none")
-    here = Path(__file__).resolve().parents[1]
     name = f"offroad_{rev}"
     root = Path.home() / ".cache" / "offroad-bench" / rev
     dest = root / name / package
     if not dest.is_dir():
-        dest.mkdir(parents=True)
-        archive = subprocess.run(
-            ["git", "-C", str(here), "archive", rev, package], capture_output=True, check=True
-        ).stdout
-        subprocess.run(
-            ["tar", "-x", "--strip-components=1", "-C", str(dest)], input=archive, check=True
-        )
+        extract_package(rev, package, dest)
         (root / name / "__init__.py").write_text("")
         for path in dest.rglob("*.py"):
             text = path.read_text()

@@ -325,7 +325,7 @@ def modes_round(path: str, against: str | None, rotate: int) -> None:
 
 
 def bench_mapper_modes(
-    n_scans: int, source: str, against: str | None = None, rounds: int = 4
+    n_scans: int, source: str, against: str | None = None, rounds: int = 6
 ) -> list[str]:
     """``Mapper.update`` (``threads=2``) with the voxel layer in each mode, and with
     revision ``against``'s default mapper if given. Each round is a fresh process that
@@ -442,7 +442,12 @@ def main() -> None:
     parser.add_argument(
         "--only-modes", action="store_true", help="run section 3 (the voxel modes) only"
     )
-    parser.add_argument("--rounds", type=int, default=4, help="rounds of section 3")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=6,
+        help="rounds of section 3 (a multiple of 2 and 3 turns every mapper through every place)",
+    )
     parser.add_argument("--modes-round", help=argparse.SUPPRESS)
     parser.add_argument("--rotate", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args()

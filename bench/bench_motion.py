@@ -36,7 +36,7 @@ from offroad.sim.config import LidarConfig, WorldConfig
 from offroad.sim.world import World
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_ground_truth import load_revision  # noqa: E402
+from bench_ground_truth import extract_package, load_revision  # noqa: E402
 
 
 def main() -> None:
@@ -174,17 +174,9 @@ def anchor_tree(rev: str, packages: tuple[str, ...] = ("mapping",)) -> str:
     """A folder holding revision ``rev``'s ``packages`` (top-level folders of the
     repository) as ``offroad.<name>``: first on ``PYTHONPATH``, they are imported instead
     of this tree's, and the other packages come from this tree."""
-    here = Path(__file__).resolve().parents[1]
     root = Path(tempfile.mkdtemp())
     for package in packages:
-        dest = root / "offroad" / package
-        dest.mkdir(parents=True)
-        archive = subprocess.run(
-            ["git", "-C", str(here), "archive", rev, package], capture_output=True, check=True
-        ).stdout
-        subprocess.run(
-            ["tar", "-x", "--strip-components=1", "-C", str(dest)], input=archive, check=True
-        )
+        extract_package(rev, package, root / "offroad" / package)
     return str(root)
 
 

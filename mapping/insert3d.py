@@ -36,24 +36,11 @@ from offroad.mapping.traversal import point_cell, traverse, update_cell
 
 
 @njit(cache=True, nogil=True)
-def mark_returns_3d(
-    cells,
-    scan_id,
-    points,
-    hit,
-    origins,
-    grid,
-    model,
-    limits,
-    counts,
-    labels,
-    stats,
-    surface,
-    record,
-):
+def mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, surface, record):
     """Occupied update of the end voxels of the returns inside the range limits (pass 1
     of OctoMap's insertion; each voxel once per scan); arguments as in
     :func:`insert_scan_3d`, ``stats`` ``[N_STATS]`` int64 is added to."""
+    points, hit, origins, labels = beams.points, beams.hit, beams.origins, beams.labels
     logodds = cells.logodds
     stamp = cells.stamp
     lower = grid.lower
@@ -95,45 +82,24 @@ def mark_returns_3d(
 
 
 @njit(cache=True, nogil=True)
-def insert_scan_3d(
-    cells,
-    scan_id,
-    points,
-    hit,
-    origins,
-    grid,
-    model,
-    limits,
-    counts,
-    labels,
-    surface,
-    record,
-    order,
-):
+def insert_scan_3d(cells, scan_id, beams, grid, model, limits, counts, surface, record):
     """OctoMap-style scan insertion into a dense 3D log-odds grid.
 
     Args:
         cells: :data:`offroad.mapping.records.LogOddsArrays` (modified in place).
         scan_id: Id of this scan (>= 2).
-        points: ``[N, 3]`` float64 endpoints, world frame, metres (all finite).
-        hit: ``[N]`` bool, False for no-return rows.
-        origins: Beam origins, world frame, metres: a ``(x, y, z)`` tuple for the scan,
-            or ``[N, 3]``, one per beam (:mod:`offroad.mapping.origins`).
+        beams: :data:`offroad.mapping.records.Beams3D`, the scan's beams.
         grid: :data:`offroad.mapping.records.GridArrays` (3D).
         model: :data:`offroad.mapping.records.LogOddsParams`.
         limits: :data:`offroad.mapping.records.BeamLimits`.
         counts: ``[cells, C]`` uint8 label counts, updated for every return inside max
             range whose end cell is in the grid (empty ``[0, C]`` to skip).
-        labels: ``[N]`` int64 label ids (used only when ``counts`` is not empty).
         surface: None for OctoMap's clearing, or ``(extents, guard)`` for the surface
             mode's guarded clearing (:mod:`offroad.mapping.surface3d`).
         record: Whether the returns widen the surface extents
-            (:func:`offroad.mapping.surface3d.record_return`; False when ``points`` are
+            (:func:`offroad.mapping.surface3d.record_return`; False when the points are
             discretised cell centres, whose extents the discretisation recorded from the
             raw returns). Read only in the surface mode.
-        order: ``[N]`` int64, the order in which the beams clear (any permutation of the
-            rows gives the same map; :func:`offroad.mapping.beams.azimuth_order` is the
-            fast one).
 
     Returns:
         ``[N_STATS]`` int64 statistics (see the ``STAT_*`` constants in
@@ -144,25 +110,12 @@ def insert_scan_3d(
     lower = grid.lower
     shape = grid.shape
     strides = grid.strides
+    points, hit, origins, order = beams.points, beams.hit, beams.origins, beams.order
     stats = np.zeros(N_STATS, np.int64)
     n = points.shape[0]
     g_e = np.empty(3)
     inv = 1.0 / grid.resolution
-    mark_returns_3d(
-        cells,
-        scan_id,
-        points,
-        hit,
-        origins,
-        grid,
-        model,
-        limits,
-        counts,
-        labels,
-        stats,
-        surface,
-        record,
-    )
+    mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, surface, record)
     # the guarded clearing's scratch: the voxels of one beam at most
     n_held = shape[0] + shape[1] + shape[2] + 1 if surface is not None else 1
     held = np.empty((n_held, 5), np.int64)

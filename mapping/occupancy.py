@@ -811,20 +811,23 @@ class VoxelGrid3D(_LogOddsGrid):
                 self._extents if record else None,
             )
             counts, record = None, False
-        raw = insert_scan_3d(
-            self._cells,
-            scan_id,
+        beams = records.Beams3D(
             pts,
             hit_a,
             origins,
+            self._no_labels if scan.labels is None else scan.labels,
+            azimuth_order(pts, origins, AZIMUTH_BINS),
+        )
+        raw = insert_scan_3d(
+            self._cells,
+            scan_id,
+            beams,
             grid,
             model,
             limits,
             self._no_counts if counts is None else counts,
-            self._no_labels if scan.labels is None else scan.labels,
             surface,
             record,
-            azimuth_order(pts, origins, AZIMUTH_BINS),
         )
         return self._stats(scan, raw)
 

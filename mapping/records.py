@@ -42,6 +42,15 @@ Clearing2D = namedtuple(
 #: observed).
 LogOddsArrays = namedtuple("LogOddsArrays", ["logodds", "stamp"])
 
+#: The beams of one scan for the 3D insertion: ``points`` ``[N, 3]`` float64 endpoints
+#: (world frame, metres, all finite); ``hit`` ``[N]`` bool, False for no-return rows;
+#: ``origins``, the beam origins (world frame, metres): a ``(x, y, z)`` tuple for the
+#: scan, or ``[N, 3]``, one per beam (:mod:`offroad.mapping.origins`); ``labels`` ``[N]``
+#: int64 label ids (read only where label counts are kept); ``order`` ``[N]`` int64, the
+#: order in which the beams clear (any permutation gives the same map;
+#: :func:`offroad.mapping.beams.azimuth_order` is the fast one).
+Beams3D = namedtuple("Beams3D", ["points", "hit", "origins", "labels", "order"])
+
 #: The storage and per-scan scratch of the 2D map, flat (C order): ``logodds``, ``stamp``
 #: as in :data:`LogOddsArrays`; ``changed`` ``[cells + 1]`` int64, the cells whose state
 #: (-1 unknown, 0 free, 1 occupied) the latest scan flipped, their number last; ``mark``

@@ -80,6 +80,7 @@ def warm_up(
     from offroad.envs.offroad_nav import default_env_mapper
     from offroad.mapping.config import MapperConfig
     from offroad.mapping.grid import GridSpec
+    from offroad.mapping.sweep import beam_directions, points_from_ranges, sweep_to_mapper_input
     from offroad.planning.config import PlanningConfig, make_driver
 
     grid = GridSpec.from_extent((-10.0, -10.0), (10.0, 10.0), map_resolution)
@@ -93,22 +94,34 @@ def warm_up(
     for k in range(4):
         costmap[40 + 5 * k : 50 + 5 * k, 30:70] = 254  # a wall that moves: repairs
         driver.step(grid, costmap, pose2d, goal, 10.0 * k, speed=0.5)
-    # 2. the online mapper on a synthetic scan: ground ring and a box of obstacle returns
+    # 2. the online mapper on a synthetic sweep of the ground, taken the env's way
+    # (envs.maps.sweep_input): an organised sensor-frame cloud, NaN rows for the
+    # no-returns, placed by the base pose and the mount, the pattern read-only
     config = default_env_mapper() if mapper is None else MapperConfig.model_validate(mapper)
     maps = OnlineMaps.on_grid(grid, config)
     az = np.linspace(-np.pi, np.pi, 720, endpoint=False)
     el = np.radians(np.linspace(-15.0, 15.0, 16))
-    ce, se = np.cos(el)[:, None], np.sin(el)[:, None] * np.ones_like(az)
-    dirs = np.stack([ce * np.cos(az), ce * np.sin(az), se], axis=-1).reshape(-1, 3)
-    origin = np.array([0.0, 0.0, 0.7])
-    ranges = np.where(dirs[:, 2] < -0.01, -origin[2] / np.minimum(dirs[:, 2], -0.01), 30.0)
+    dirs = beam_directions(el, az)
+    dirs.flags.writeable = False
+    mount_z = 0.4
+    ranges = np.where(dirs[:, 2] < -0.01, -0.7 / np.minimum(dirs[:, 2], -0.01), np.inf)
     hit = ranges < 25.0
-    points = (origin + dirs * np.minimum(ranges, 25.0)[:, None]).astype(np.float32)
+    points = points_from_ranges(ranges, hit, dirs)
     labels = np.where(hit, rng.integers(1, 4, hit.size), 0).astype(np.uint8)
-    robot_pose = np.array([0.0, 0.0, 0.3, 0.0, 0.0, 0.0])
+    base = (np.array([0.0, 0.0, 0.7 - mount_z]), np.array([1.0, 0.0, 0.0, 0.0]))
+    mount = (np.array([0.0, 0.0, mount_z]), np.array([1.0, 0.0, 0.0, 0.0]))
     crop = EgoGridObservation(size=grid_size, resolution=grid_resolution)
     for _ in range(2):
-        maps.mapper.update(points, origin, labels=labels, hit=hit, robot_pose=robot_pose)
+        maps.fuse(
+            sweep_to_mapper_input(
+                points,
+                base,
+                mount,
+                labels=labels,
+                no_return_directions=dirs,
+                max_range=30.0,
+            )
+        )
         maps.costmap("traversability")
         maps.costmap("occupancy")
         # 3. the observation crop
@@ -178,13 +191,40 @@ class _Stop(Exception):
     numba's cache writer removes its temporary file on the way out."""
 
 
+#: Seconds after which a stop that could not unwind is raised again.
+_RETRY_S = 0.005
+
+
 def _stop(signum, frame) -> None:
     raise _Stop(f"signal {signum}")
 
 
+def _stop_hook(default):
+    """A ``sys.unraisablehook`` for the helper. A signal can land while the main thread
+    runs a Python callback that C called (numba's LLVM object cache is one); ``_Stop``
+    cannot unwind through C, so Python would print it as ignored and compile on. This
+    hook swallows it and raises it again ``_RETRY_S`` later (``SIGALRM``), until it lands
+    in a frame it can leave; any other unraisable goes to ``default``."""
+
+    def hook(unraisable) -> None:
+        if isinstance(unraisable.exc_value, _Stop):
+            signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
+            return
+        default(unraisable)
+
+    return hook
+
+
+def _install_stop() -> None:
+    """SIGTERM (and the retry's SIGALRM) raise :class:`_Stop` in the helper."""
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGALRM, _stop)
+    sys.unraisablehook = _stop_hook(sys.unraisablehook)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Helper process entry: ``python -m offroad.envs.warmup '{json keywords}'``."""
-    signal.signal(signal.SIGTERM, _stop)
+    _install_stop()
     args = sys.argv[1:] if argv is None else argv
     with contextlib.suppress(_Stop):  # stopped: the run no longer needs the rest
         warm_up(**(json.loads(args[0]) if args else {}))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import subprocess
 import sys
+import types
 
 import pytest
 
@@ -88,3 +89,36 @@ def test_the_helper_entry_stops_cleanly_on_sigterm(tmp_path):
         proc.kill()
     assert proc.returncode in (0, -15), err.decode()[-500:]
     assert b"Traceback" not in err
+
+
+def test_a_stop_that_lands_in_a_c_callback_is_raised_again_outside(monkeypatch, capfd):
+    # SIGTERM can arrive while numba's LLVM calls back into Python; the stop raised there
+    # cannot unwind through C. It must not print as "Exception ignored", and must stop
+    # the helper once it is back in Python
+    import ctypes
+    import signal
+    import time
+
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGALRM)}
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
+    try:
+        warmup._install_stop()
+        callback = ctypes.CFUNCTYPE(None)(lambda: warmup._stop(signal.SIGTERM, None))
+        t = time.perf_counter()
+        with pytest.raises(warmup._Stop):
+            callback()
+            while time.perf_counter() - t < 5.0:
+                pass
+        assert time.perf_counter() - t < 1.0
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    assert "Exception ignored" not in capfd.readouterr().err
+
+
+def test_other_unraisables_reach_the_default_hook():
+    seen = []
+    hook = warmup._stop_hook(seen.append)
+    hook(types.SimpleNamespace(exc_value=ValueError("x")))
+    assert len(seen) == 1

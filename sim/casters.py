@@ -85,24 +85,33 @@ class ConvexParts:
 
     def __init__(self, meshes) -> None:
         meshes = list(meshes)
-        n_faces = np.array([len(f) for _, f in meshes], dtype=np.int64)
+        # every part's faces at once (row by row the same arithmetic as one at a time)
+        vertices, faces, face_mesh = stack_meshes(meshes)
+        n_faces = np.bincount(face_mesh, minlength=len(meshes)).astype(np.int64)
         self.end = np.cumsum(n_faces)
         self.start = self.end - n_faces
-        if not meshes:
-            self.normals, self.offsets = np.zeros((0, 3)), np.zeros(0)
-            return
-        # every part's faces at once, re-indexed into the stacked vertices (row by row
-        # the same arithmetic as one part at a time)
-        n_vertices = np.array([len(v) for v, _ in meshes], dtype=np.int64)
-        shift = np.repeat(np.cumsum(n_vertices) - n_vertices, n_faces)
-        vertices = np.concatenate([np.asarray(v, dtype=np.float64) for v, _ in meshes])
-        faces = np.concatenate([np.asarray(f).reshape(-1, 3) for _, f in meshes]) + shift[:, None]
         self.normals, self.offsets = _planes(vertices, faces)
 
     @property
     def planes(self) -> PartPlanes:
         """The planes as a :data:`PartPlanes` record."""
         return PartPlanes(self.normals, self.offsets, self.start, self.end)
+
+
+def stack_meshes(meshes):
+    """``[(vertices [V, 3], faces [F, 3]), ...]`` as one mesh: ``(vertices [sum V, 3]
+    float64, faces [sum F, 3] int64 re-indexed into them, face_mesh [sum F] int64)``,
+    ``face_mesh`` the index of each face's mesh in the list."""
+    meshes = list(meshes)
+    if not meshes:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
+    n_vertices = np.array([len(v) for v, _ in meshes], dtype=np.int64)
+    n_faces = np.array([len(f) for _, f in meshes], dtype=np.int64)
+    face_mesh = np.repeat(np.arange(len(meshes), dtype=np.int64), n_faces)
+    vertices = np.concatenate([np.asarray(v, dtype=np.float64) for v, _ in meshes])
+    faces = np.concatenate([np.asarray(f, dtype=np.int64).reshape(-1, 3) for _, f in meshes])
+    faces += (np.cumsum(n_vertices) - n_vertices)[face_mesh][:, None]
+    return vertices, faces, face_mesh
 
 
 def _planes(vertices, faces):

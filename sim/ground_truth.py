@@ -26,7 +26,7 @@ import numba
 import numpy as np
 
 from offroad.mapping.grid import GridSpec
-from offroad.sim.casters import ConvexParts
+from offroad.sim.casters import ConvexParts, stack_meshes
 from offroad.sim.lidar import relabel_surface
 from offroad.sim.objects import Part
 from offroad.sim.semantics import SemanticClass
@@ -247,23 +247,14 @@ def _planes(vertices: np.ndarray, faces: np.ndarray):
 def _pack(parts: list[Part]) -> _PackedParts:
     """Every part in one :class:`_PackedParts`, the face planes of all of them in one
     pass (row by row the arithmetic of one part at a time)."""
-    n_vertices = [len(p.vertices_world) for p in parts]
-    n_faces = np.array([len(p.faces) for p in parts], dtype=np.int64)
-    vertices = _concat([p.vertices_world for p in parts], (0, 3))
-    vertex_start = _starts(n_vertices)
-    if parts:
-        shift = np.repeat(vertex_start[:-1], n_faces)
-        faces = np.concatenate([np.asarray(p.faces).reshape(-1, 3) for p in parts])
-        normals, offsets, keep = _planes(vertices, faces + shift[:, None])
-        kept = np.bincount(np.repeat(np.arange(len(parts)), n_faces)[keep], minlength=len(parts))
-    else:
-        normals, offsets, kept = np.zeros((0, 3)), np.zeros(0), []
+    vertices, faces, face_part = stack_meshes([(p.vertices_world, p.faces) for p in parts])
+    normals, offsets, keep = _planes(vertices, faces)
     return _PackedParts(
         vertices=vertices,
-        vertex_start=vertex_start,
+        vertex_start=_starts([len(p.vertices_world) for p in parts]),
         normals=np.ascontiguousarray(normals, dtype=np.float64),
         offsets=np.ascontiguousarray(offsets, dtype=np.float64),
-        plane_start=_starts(list(kept)),
+        plane_start=_starts(np.bincount(face_part[keep], minlength=len(parts))),
         labels=np.array([p.label for p in parts], np.uint8),
     )
 
@@ -280,12 +271,6 @@ class _PackedParts(NamedTuple):
     offsets: np.ndarray
     plane_start: np.ndarray
     labels: np.ndarray
-
-
-def _concat(arrays: list[np.ndarray], empty_shape: tuple[int, ...]) -> np.ndarray:
-    if not arrays:
-        return np.zeros(empty_shape)
-    return np.ascontiguousarray(np.concatenate(arrays, axis=0), dtype=np.float64)
 
 
 def _starts(counts: list[int]) -> np.ndarray:

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from offroad.sim.casters import BeamHits, ConvexParts, EmbreeCaster, plane_hit
+from offroad.sim.casters import BeamHits, ConvexParts, EmbreeCaster, plane_hit, stack_meshes
 from offroad.sim.semantics import SemanticClass
 from offroad.sim.terrain import Terrain
 
@@ -67,15 +67,10 @@ def parts_mesh(parts):
 def _stack(meshes):
     """``[(vertices, faces, label, part), ...]`` as one mesh: ``(vertices, faces
     re-indexed, labels [F] uint8, face_part [F] int64)``."""
-    vertices, faces, labels, face_part = [], [], [], []
-    offset = 0
-    for v, f, label, part in meshes:
-        vertices.append(v)
-        faces.append(np.asarray(f) + offset)
-        labels.append(np.full(len(f), label, np.uint8))
-        face_part.append(np.full(len(f), part, np.int64))
-        offset += len(v)
-    return tuple(np.concatenate(a) for a in (vertices, faces, labels, face_part))
+    vertices, faces, face_mesh = stack_meshes([(v, f) for v, f, _, _ in meshes])
+    labels = np.array([label for _, _, label, _ in meshes], np.uint8)[face_mesh]
+    face_part = np.array([part for *_, part in meshes], np.int64)[face_mesh]
+    return vertices, faces, labels, face_part
 
 
 class WorldCaster:

@@ -120,7 +120,10 @@ def azimuth_order(points, origins, n_bins):
     scale = n_bins / 4.0
     for i in range(n):
         o = beam_origin(origins, i)
-        b = min(n_bins - 1, int(pseudo_azimuth(points[i, 0] - o[0], points[i, 1] - o[1]) * scale))
+        a = pseudo_azimuth(points[i, 0] - o[0], points[i, 1] - o[1]) * scale
+        # NaN where a difference overflows (ends near the float64 limit): bin 0, never a
+        # wild index
+        b = min(n_bins - 1, int(a)) if a > 0.0 else 0
         bins[i] = b
         start[b + 1] += 1
     for b in range(n_bins):

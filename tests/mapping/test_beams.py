@@ -15,7 +15,7 @@ def test_pseudo_azimuth_increases_with_the_azimuth():
     # from -pi up, atan2's turn starts at the negative x axis; the pseudo azimuth's at +x
     a = np.concatenate([a[a >= 0], a[a < 0]])
     r = np.random.default_rng(1).uniform(0.1, 50.0, a.size)
-    p = np.array([pseudo_azimuth(x, y) for x, y in zip(r * np.cos(a), r * np.sin(a))])
+    p = np.array([pseudo_azimuth(x, y) for x, y in zip(r * np.cos(a), r * np.sin(a), strict=True)])
     assert np.all((p >= 0.0) & (p < 4.0))
     assert np.all(np.diff(p) >= 0.0)
     assert pseudo_azimuth(0.0, 0.0) == 0.0
@@ -41,3 +41,15 @@ def test_azimuth_order_is_a_stable_sort_by_azimuth_bin(per_beam):
     same = np.diff(exact) == 0
     assert np.all(np.diff(order)[same] > 0)  # and stable within a bin
     assert set(order[:50]) == set(range(50))  # the vertical beams come first
+
+
+def test_azimuth_order_bins_an_overflowing_direction_safely():
+    # ends near the float64 limit: the differences overflow to inf and the azimuth is NaN;
+    # the row goes to bin 0 (no index from NaN), and the rest keep their order
+    big = np.finfo(np.float64).max
+    points = np.array([[1.0, 1.0, 0.0], [big, big, 0.0], [-1.0, -1.0, 0.0]])
+    order = azimuth_order(points, (-big, -big, 0.0), 8)
+    assert sorted(order.tolist()) == [0, 1, 2]
+    per_beam = np.array([[0.0, 0.0, 0.0], [-big, -big, 0.0], [0.0, 0.0, 0.0]])
+    order = azimuth_order(points, per_beam, 8)
+    assert order.tolist() == [1, 0, 2]

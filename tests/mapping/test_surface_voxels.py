@@ -213,7 +213,6 @@ def test_a_pickled_copy_goes_on_as_the_original():
     np.testing.assert_array_equal(v._extents, w._extents)
 
 
-
 def scan_order(points, origins, n_bins):
     """The beams in the scan's own order, instead of by azimuth."""
     return np.arange(points.shape[0], dtype=np.int64)

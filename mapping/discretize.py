@@ -120,6 +120,29 @@ def discretize_points(points, hit, lower, resolution):
 
 
 @njit(cache=True, nogil=True)
+def _beam_ends(points, hit, origins, limits):
+    """``[N, 3]`` beam ends: ``points`` with the no-return rows (``hit`` False) beyond
+    ``limits.max_range`` pulled in to it along their beams (metres, the frame of
+    ``points``). A copy; ``points`` itself where no row needs it (rebinding an array inside
+    the caller's loops would slow them)."""
+    n = points.shape[0]
+    first = n
+    for i in range(n):
+        if not hit[i] and beam_length(points, i, beam_origin(origins, i)) > limits.max_range:
+            first = i
+            break
+    ends = points.copy() if first < n else points
+    for i in range(first, n):
+        if hit[i]:
+            continue
+        o = beam_origin(origins, i)
+        r = beam_length(ends, i, o)
+        if r > limits.max_range:
+            ends[i, 0], ends[i, 1], ends[i, 2] = truncated_end(ends, i, o, r, limits.max_range)
+    return ends
+
+
+@njit(cache=True, nogil=True)
 def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id, counts, record):
     """:func:`discretize_points` for a 3D window, with the label counting in the same pass.
 
@@ -161,17 +184,9 @@ def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id
     outside = np.empty(n, np.int64)
     keep = np.zeros(n, np.bool_)
     n_out = 0
-    # no-returns end at max range: they are keyed (and cast) there
-    points = points.copy()
-    for i in range(n):
-        if hit[i]:
-            continue
-        o = beam_origin(origins, i)
-        r = beam_length(points, i, o)
-        if r > limits.max_range:
-            points[i, 0], points[i, 1], points[i, 2] = truncated_end(
-                points, i, o, r, limits.max_range
-            )
+    # no-returns end at max range: they are keyed (and cast) there (a copy only where
+    # one needs it: a scan of returns is read in place)
+    points = _beam_ends(points, hit, origins, limits)
     for i in range(n):
         gx, gy, gz = lattice_cell(points, i, lower, inv)
         if not (

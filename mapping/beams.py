@@ -35,6 +35,28 @@ def beam_length(points, i, o):
     return np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+#: Relative slack of :func:`in_range`'s squared-length test: a beam whose squared length
+#: lies this close to a squared limit is decided by the square root instead.
+RANGE2_SLACK = 1e-9
+
+
+@njit(cache=True, nogil=True, inline="always")
+def in_range(points, i, o, limits):
+    """Whether the beam from ``o`` to row ``i`` of ``points`` (metres) is longer than
+    ``limits.min_range`` and at most ``limits.max_range``: the test on
+    :func:`beam_length`, bit for bit, with a square root only for a beam within a
+    relative :data:`RANGE2_SLACK` of a limit (or shorter than 1e-150 m)."""
+    dx = points[i, 0] - o[0]
+    dy = points[i, 1] - o[1]
+    dz = points[i, 2] - o[2]
+    r2 = dx * dx + dy * dy + dz * dz
+    lo2 = max(limits.min_range * limits.min_range * (1.0 + RANGE2_SLACK), 1e-300)
+    if r2 > lo2 and r2 < limits.max_range * limits.max_range * (1.0 - RANGE2_SLACK):
+        return True
+    r = np.sqrt(r2)
+    return r > limits.min_range and r <= limits.max_range
+
+
 @njit(cache=True, nogil=True, inline="always")
 def truncated_end(points, i, o, r, max_range):
     """End ``(x, y, z)`` (metres, frame of ``points``) of the beam from ``o`` to row

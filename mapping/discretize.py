@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from offroad.mapping.beams import beam_length, truncated_end
+from offroad.mapping.beams import beam_length, in_range, truncated_end
 from offroad.mapping.hash_table import first_slot, next_slot, table_slots
 from offroad.mapping.label_counts import add_label
 from offroad.mapping.origins import beam_origin, keep_origin, kept_origins, origin_buffer
@@ -196,20 +196,22 @@ def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id
             n_out += 1
             continue
         k = int(gx) * strides[0] + int(gy) * strides[1] + int(gz) * strides[2]
-        if (count or record is not None) and hit[i]:
-            r = beam_length(points, i, beam_origin(origins, i))
-            if r > limits.min_range and r <= limits.max_range:
-                if count:
-                    add_label(counts, k, labels[i])
-                if record is not None:
-                    record_return(
-                        record,
-                        k,
-                        (points[i, 0] - lower[0]) * inv - gx,
-                        (points[i, 1] - lower[1]) * inv - gy,
-                        (points[i, 2] - lower[2]) * inv - gz,
-                        scan_id,
-                    )
+        if (
+            (count or record is not None)
+            and hit[i]
+            and in_range(points, i, beam_origin(origins, i), limits)
+        ):
+            if count:
+                add_label(counts, k, labels[i])
+            if record is not None:
+                record_return(
+                    record,
+                    k,
+                    (points[i, 0] - lower[0]) * inv,
+                    (points[i, 1] - lower[1]) * inv,
+                    (points[i, 2] - lower[2]) * inv,
+                    scan_id,
+                )
         keep[i] = take_mark(mark, k, scan_id)
     # points outside the window: de-duplicated on the lattice with the hash
     if n_out:

@@ -21,6 +21,7 @@ from offroad.mapping.beams import (
     BEAM_TRUNCATED,
     beam_length,
     classify_beam,
+    in_range,
     truncated_end,
 )
 from offroad.mapping.label_counts import add_label
@@ -54,8 +55,7 @@ def mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, s
     for i in range(n):
         if not hit[i]:
             continue
-        r = beam_length(points, i, beam_origin(origins, i))
-        if r <= limits.min_range or r > limits.max_range:
+        if not in_range(points, i, beam_origin(origins, i), limits):
             continue
         for a in range(3):
             g_e[a] = (points[i, a] - lower[a]) * inv
@@ -69,9 +69,9 @@ def mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, s
                 record_return(
                     extents,
                     idx,
-                    g_e[0] - np.floor(g_e[0]),
-                    g_e[1] - np.floor(g_e[1]),
-                    g_e[2] - np.floor(g_e[2]),
+                    g_e[0],
+                    g_e[1],
+                    g_e[2],
                     scan_id,
                 )
             if stamp[idx] != scan_id:
@@ -119,7 +119,6 @@ def insert_scan_3d(cells, scan_id, beams, grid, model, limits, counts, surface, 
     # the guarded clearing's scratch: the voxels of one beam at most
     n_held = shape[0] + shape[1] + shape[2] + 1 if surface is not None else 1
     held = np.empty((n_held, 5), np.int64)
-    held_t = np.empty((n_held, 2))
     # pass 2: free cells along every beam
     for j in range(n):
         i = order[j]
@@ -150,7 +149,6 @@ def insert_scan_3d(cells, scan_id, beams, grid, model, limits, counts, surface, 
                 surface[1],
                 kind == BEAM_HIT,
                 held,
-                held_t,
             )
             continue
         stats[STAT_FREE_CELLS] += traverse(

@@ -64,27 +64,27 @@ def has_extent(extents, base):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def widen_axis(extents, base, axis, u):
-    """Widen the extent at byte ``base`` along ``axis`` to the offset ``u`` in ``[0, 1)``
-    (voxels) of a return in its voxel."""
-    q = min(255, int(u * 256.0))
-    if extents[base + 2 * axis] < 255 - q:
-        extents[base + 2 * axis] = 255 - q
-    if extents[base + 2 * axis + 1] < q:
-        extents[base + 2 * axis + 1] = q
+def widen_axis(extents, base, axis, g):
+    """Widen the extent at byte ``base`` along ``axis`` to a return at grid coordinate
+    ``g >= 0`` along it: its quantised offset in its voxel is ``floor(256 g) mod 256``,
+    which is ``floor(256 (g - floor(g)))`` exactly (the difference and the scaling by a
+    power of two are exact in floating point)."""
+    q = np.int64(g * 256.0) & 255
+    extents[base + 2 * axis] = max(np.int64(extents[base + 2 * axis]), 255 - q)
+    extents[base + 2 * axis + 1] = max(np.int64(extents[base + 2 * axis + 1]), q)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def record_return(extents, idx, ux, uy, uz, scan_id):
-    """Widen the extent of voxel ``idx`` to a return at offset ``(ux, uy, uz)`` in it
-    (voxels, each in ``[0, 1)``); a first return (the extent was empty) is marked with
-    ``scan_id`` (:func:`forget_misses` reads the mark)."""
+def record_return(extents, idx, gx, gy, gz, scan_id):
+    """Widen the extent of voxel ``idx`` to a return at grid coordinates ``(gx, gy, gz)``
+    (each ``>= 0``, inside the voxel); a first return (the extent was empty) is marked
+    with ``scan_id`` (:func:`forget_misses` reads the mark)."""
     base = idx * EXTENT_BYTES
     if not has_extent(extents, base):
         extents[base + FIRST_BYTE] = scan_id
-    widen_axis(extents, base, 0, ux)
-    widen_axis(extents, base, 1, uy)
-    widen_axis(extents, base, 2, uz)
+    widen_axis(extents, base, 0, gx)
+    widen_axis(extents, base, 1, gy)
+    widen_axis(extents, base, 2, gz)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -114,34 +114,34 @@ def slab(g0, d, inv_d, lo, hi, t0, t1):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def extent_bounds(extents, base, axis, c):
-    """Lower and upper bound (grid coordinates) of an extent along ``axis``, in cell
-    ``c`` along it."""
-    lo = c + (255 - np.int64(extents[base + 2 * axis])) * (1.0 / 256.0)
-    hi = c + (np.int64(extents[base + 2 * axis + 1]) + 1) * (1.0 / 256.0)
-    return lo, hi
+def extent_bounds(extents, base, axis, c, margin):
+    """Lower and upper bound (grid coordinates) along ``axis`` of the part of cell ``c``
+    (along it) that the extent at byte ``base``, widened by ``margin`` voxels, covers."""
+    lo = (255 - np.int64(extents[base + 2 * axis])) * (1.0 / 256.0) - margin
+    hi = (np.int64(extents[base + 2 * axis + 1]) + 1) * (1.0 / 256.0) + margin
+    return c + max(lo, 0.0), c + min(hi, 1.0)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin, t_in, t_out):
-    """Whether the segment ``g_o + t d``, ``t`` in ``[t_in, t_out]`` (grid coordinates),
-    passes through the extent of voxel ``idx`` (cell ``(cx, cy, cz)``), widened by
-    ``margin`` voxels. A voxel without an extent counts as crossed (nothing is known about
-    its inside). The z slab is tested first: it rejects the beams passing over the
-    ground."""
+def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin):
+    """Whether the segment ``g_o + t d``, ``t`` in ``[0, 1]`` (grid coordinates), passes
+    through the extent of voxel ``idx`` (cell ``(cx, cy, cz)``), widened by ``margin``
+    voxels, inside the voxel. A voxel without an extent counts as crossed (nothing is
+    known about its inside). The z slab is tested first: it rejects the beams passing
+    over the ground."""
     base = idx * EXTENT_BYTES
     if not has_extent(extents, base):
         return True
-    lo, hi = extent_bounds(extents, base, 2, cz)
-    t0, t1 = slab(g_o[2], d[2], inv_d[2], lo - margin, hi + margin, t_in, t_out)
+    lo, hi = extent_bounds(extents, base, 2, cz, margin)
+    t0, t1 = slab(g_o[2], d[2], inv_d[2], lo, hi, 0.0, 1.0)
     if t0 > t1:
         return False
-    lo, hi = extent_bounds(extents, base, 0, cx)
-    t0, t1 = slab(g_o[0], d[0], inv_d[0], lo - margin, hi + margin, t0, t1)
+    lo, hi = extent_bounds(extents, base, 0, cx, margin)
+    t0, t1 = slab(g_o[0], d[0], inv_d[0], lo, hi, t0, t1)
     if t0 > t1:
         return False
-    lo, hi = extent_bounds(extents, base, 1, cy)
-    t0, t1 = slab(g_o[1], d[1], inv_d[1], lo - margin, hi + margin, t0, t1)
+    lo, hi = extent_bounds(extents, base, 1, cy, margin)
+    t0, t1 = slab(g_o[1], d[1], inv_d[1], lo, hi, t0, t1)
     return t0 <= t1
 
 
@@ -153,33 +153,29 @@ def signed(walk):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def may_clear(extents, idx, c, chebyshev, protect, g_o, d, inv_d, margin, t_in, t_out):
-    """Whether a beam may clear the occupied voxel ``idx`` (cell ``c``, ``chebyshev``
-    voxels from the beam's last cell; see the module docstring): it lies farther than
-    ``protect`` voxels from the beam's return (-1: no protection), and the beam part
-    ``t`` in ``[t_in, t_out]`` inside it passes through its extent."""
+def may_clear(extents, idx, c, chebyshev, protect, g_o, d, inv_d, margin):
+    """Whether a beam ``g_o + t d``, ``t`` in ``[0, 1]``, may clear the occupied voxel
+    ``idx`` (cell ``c``, ``chebyshev`` voxels from the beam's last cell; see the module
+    docstring): it lies farther than ``protect`` voxels from the beam's return (-1: no
+    protection), and the beam passes through its extent inside it."""
     if chebyshev <= protect:
         return False
-    return crosses_extent(extents, idx, c[0], c[1], c[2], g_o, d, inv_d, margin, t_in, t_out)
+    return crosses_extent(extents, idx, c[0], c[1], c[2], g_o, d, inv_d, margin)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def hold(held, held_t, n, idx, last, ax, ay, az, t_in, t_out):
+def hold(held, n, idx, last, ax, ay, az):
     """Keep an occupied voxel of the walk for the guarded pass: its flat index, cell and
-    Chebyshev distance to the walk's last cell, and the beam part inside it."""
+    Chebyshev distance to the walk's last cell."""
     held[n, 0] = idx
     held[n, 1] = last[0] - signed(ax)
     held[n, 2] = last[1] - signed(ay)
     held[n, 3] = last[2] - signed(az)
     held[n, 4] = max(ax[3], max(ay[3], az[3]))
-    held_t[n, 0] = t_in
-    held_t[n, 1] = t_out
 
 
 @njit(cache=True, nogil=True, inline="always")
-def traverse_guarded(
-    cells, extents, scan_id, g_o, g_e, grid, model, guard, has_return, held, held_t
-):
+def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_return, held):
     """Guarded free-space update of the voxels of one beam, grid coordinates.
 
     The walk updates the free and unknown voxels as OctoMap does and keeps the occupied
@@ -198,7 +194,7 @@ def traverse_guarded(
         has_return: Whether the beam ends in a return (``guard.protect`` then applies
             around its end cell). As in OctoMap, the end cell of a beam is not cleared
             unless the grid clips the beam.
-        held, held_t: Scratch, ``[nx + ny + nz + 1, 5]`` int64 and ``[.., 2]`` float64.
+        held: Scratch, ``[nx + ny + nz + 1, 5]`` int64.
 
     Returns:
         Number of voxels updated.
@@ -218,21 +214,18 @@ def traverse_guarded(
     last = (cx + signed(ax), cy + signed(ay), cz + signed(az))
     n_updated = 0
     n_held = 0
-    t_in = 0.0
     for _ in range(n_steps):
-        t_out = min(ax[1], min(ay[1], az[1]))
         if stamp[idx] != scan_id:
             if stamp[idx] != 0 and logodds[idx] > model.l_occ:
-                hold(held, held_t, n_held, idx, last, ax, ay, az, t_in, t_out)
+                hold(held, n_held, idx, last, ax, ay, az)
                 n_held += 1
             else:
                 update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
                 n_updated += 1
-        t_in = t_out
         idx, ax, ay, az = advance(idx, ax, ay, az, 3)
     if include_end and stamp[idx] != scan_id:
         if stamp[idx] != 0 and logodds[idx] > model.l_occ:
-            hold(held, held_t, n_held, idx, last, ax, ay, az, t_in, 1.0)
+            hold(held, n_held, idx, last, ax, ay, az)
             n_held += 1
         else:
             update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
@@ -259,8 +252,6 @@ def traverse_guarded(
             d,
             inv_d,
             guard.margin,
-            held_t[k, 0],
-            held_t[k, 1],
         ):
             update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
             n_updated += 1

@@ -1,11 +1,49 @@
-"""Beam bookkeeping shared by the insertion kernels: the azimuth order."""
+"""Beam bookkeeping shared by the insertion kernels: the range test and the azimuth order."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
-from offroad.mapping.beams import azimuth_order, pseudo_azimuth
+from offroad.mapping.beams import azimuth_order, beam_length, in_range, pseudo_azimuth
+from offroad.mapping.records import beam_limits
+
+
+@njit(cache=True)
+def _range_tests(points, o, limits):
+    """``in_range`` and the square-root test it stands for, on every row."""
+    n = points.shape[0]
+    fast = np.empty(n, np.bool_)
+    exact = np.empty(n, np.bool_)
+    for i in range(n):
+        fast[i] = in_range(points, i, o, limits)
+        r = beam_length(points, i, o)
+        exact[i] = r > limits.min_range and r <= limits.max_range
+    return fast, exact
+
+
+@pytest.mark.parametrize(
+    "min_range, max_range",
+    [(0.0, 50.0), (0.3, 100.0), (1e-200, 1e200), (0.0, np.inf), (2.5, 2.5 + 1e-12)],
+)
+def test_in_range_decides_as_the_square_root_does(min_range, max_range):
+    # lengths on, and a few ulps either side of, each limit, and spread between them
+    rng = np.random.default_rng(3)
+    lengths = [0.0, 1e-160, 1e-152, 1e-140, 1.0, 1e300]
+    for limit in (min_range, max_range):
+        if np.isfinite(limit):
+            for k in range(-6, 7):
+                lengths.append(limit + k * np.spacing(limit))
+                lengths.append(limit * (1.0 + k * 1e-10))
+    lengths = np.array(lengths + list(rng.uniform(0.0, 2.0 * min(max_range, 1e3), 500)))
+    o = (0.25, -1.0, 0.5)
+    d = rng.normal(size=(lengths.size, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    points = np.asarray(o) + d * np.abs(lengths)[:, None]
+    fast, exact = _range_tests(points, o, beam_limits(min_range, max_range))
+    assert np.array_equal(fast, exact)
+    assert exact.any() and not exact.all()
 
 
 def test_pseudo_azimuth_increases_with_the_azimuth():

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
 from offroad.mapping.config import MapperConfig, VoxelConfig
 from offroad.mapping.occupancy import VoxelGrid3D
+from offroad.mapping.surface3d import EXTENT_BYTES, record_return
 
 PLANE_Z = 0.25  # mid-voxel: the voxel [0, 0.5) holds the surface, away from its faces
 SENSOR_Z = PLANE_Z + 0.8
@@ -250,3 +252,29 @@ def test_clearing_by_azimuth_gives_the_map_of_the_scan_order(mode, discretize, m
     np.testing.assert_array_equal(b.logodds, a.logodds)
     np.testing.assert_array_equal(b._stamp, a._stamp)
     np.testing.assert_array_equal(b._extents, a._extents)
+
+
+@njit(cache=True)
+def _record(extents, g, scan_id):
+    record_return(extents, 0, g, g, g, scan_id)
+
+
+def test_extent_bytes_quantise_the_offset_in_the_voxel():
+    # a return at grid coordinate g widens its voxel's box to floor(256 (g - floor g))
+    # on each axis; the bytes hold 255 - lowest and highest
+    rng = np.random.default_rng(7)
+    cells = np.array([0, 1, 3, 17, 199, 1023], dtype=np.float64)
+    frac = np.concatenate(
+        [rng.uniform(0.0, 1.0, 200), [0.0, 1.0 / 256.0, 0.5, 255.0 / 256.0]]
+        + [[np.nextafter(1.0, 0.0), np.nextafter(1.0 / 256.0, 0.0)]]
+    )
+    for c in cells:
+        g = np.nextafter(c + frac, c) if c else c + frac  # below an integer by an ulp
+        for gv in np.concatenate([c + frac, g]):
+            if not (c <= gv < c + 1.0):
+                continue
+            q = int(np.floor(256.0 * (gv - np.floor(gv))))
+            extents = np.zeros(EXTENT_BYTES, np.uint8)
+            _record(extents, gv, 5)
+            assert extents[:6].tolist() == [255 - q, q] * 3, (c, gv)
+            assert extents[7] == 5

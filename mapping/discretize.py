@@ -14,7 +14,7 @@ from offroad.mapping.beams import beam_length, in_range, truncated_end
 from offroad.mapping.hash_table import first_slot, next_slot, table_slots
 from offroad.mapping.label_counts import add_label
 from offroad.mapping.origins import beam_origin, keep_origin, kept_origins, origin_buffer
-from offroad.mapping.surface3d import record_return
+from offroad.mapping.surface3d import quantise, record_return
 
 #: Lattice cells farther out than this (per axis) have no integer key: their rows are kept
 #: as they are (the float-to-int64 cast stays exact far below 2**63).
@@ -143,6 +143,33 @@ def _beam_ends(points, hit, origins, limits):
 
 
 @njit(cache=True, nogil=True)
+def _window_cells(points, grid, quantised):
+    """Per row of ``[N, 3]`` ``points`` (metres): the flat index of its cell in the window
+    of ``grid`` (:data:`offroad.mapping.records.GridArrays`; -1 outside) and, where
+    ``quantised`` is set, its packed offsets in the cell
+    (:func:`offroad.mapping.surface3d.quantise`). A loop without a branch, apart from the
+    discretisation's: LLVM vectorises it."""
+    lower, shape, strides = grid.lower, grid.shape, grid.strides
+    inv = 1.0 / grid.resolution
+    n = points.shape[0]
+    cells = np.empty(n, np.int64)
+    q = np.empty(n if quantised else 0, np.int64)
+    for i in range(n):
+        x = (points[i, 0] - lower[0]) * inv
+        y = (points[i, 1] - lower[1]) * inv
+        z = (points[i, 2] - lower[2]) * inv
+        gx, gy, gz = np.floor(x), np.floor(y), np.floor(z)
+        inside = (
+            (gx >= 0) & (gx < shape[0]) & (gy >= 0) & (gy < shape[1]) & (gz >= 0) & (gz < shape[2])
+        )
+        k = int(gx) * strides[0] + int(gy) * strides[1] + int(gz) * strides[2]
+        cells[i] = k if inside else -1
+        if quantised:
+            q[i] = quantise(x, y, z)
+    return cells, q
+
+
+@njit(cache=True, nogil=True)
 def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id, counts, record):
     """:func:`discretize_points` for a 3D window, with the label counting in the same pass.
 
@@ -174,8 +201,6 @@ def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id
     """
     lower = grid.lower
     resolution = grid.resolution
-    shape = grid.shape
-    strides = grid.strides
     count = counts.shape[0] > 0
     n = points.shape[0]
     inv = 1.0 / resolution
@@ -187,15 +212,13 @@ def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id
     # no-returns end at max range: they are keyed (and cast) there (a copy only where
     # one needs it: a scan of returns is read in place)
     points = _beam_ends(points, hit, origins, limits)
+    cells, q = _window_cells(points, grid, record is not None)
     for i in range(n):
-        gx, gy, gz = lattice_cell(points, i, lower, inv)
-        if not (
-            gx >= 0 and gx < shape[0] and gy >= 0 and gy < shape[1] and gz >= 0 and gz < shape[2]
-        ):
+        k = cells[i]
+        if k < 0:
             outside[n_out] = i
             n_out += 1
             continue
-        k = int(gx) * strides[0] + int(gy) * strides[1] + int(gz) * strides[2]
         if (
             (count or record is not None)
             and hit[i]
@@ -204,14 +227,7 @@ def discretize_scan_3d(points, hit, labels, origins, grid, limits, mark, scan_id
             if count:
                 add_label(counts, k, labels[i])
             if record is not None:
-                record_return(
-                    record,
-                    k,
-                    (points[i, 0] - lower[0]) * inv,
-                    (points[i, 1] - lower[1]) * inv,
-                    (points[i, 2] - lower[2]) * inv,
-                    scan_id,
-                )
+                record_return(record, k, q[i], scan_id)
         keep[i] = take_mark(mark, k, scan_id)
     # points outside the window: de-duplicated on the lattice with the hash
     if n_out:

@@ -32,7 +32,7 @@ from offroad.mapping.records import (
     STAT_FREE_CELLS,
     STAT_OCC_CELLS,
 )
-from offroad.mapping.surface3d import forget_misses, record_return, traverse_guarded
+from offroad.mapping.surface3d import forget_misses, quantise, record_return, traverse_guarded
 from offroad.mapping.traversal import point_cell, traverse, update_cell
 
 
@@ -66,14 +66,7 @@ def mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, s
             add_label(counts, idx, labels[i])
         if surface is not None:
             if record:
-                record_return(
-                    extents,
-                    idx,
-                    g_e[0],
-                    g_e[1],
-                    g_e[2],
-                    scan_id,
-                )
+                record_return(extents, idx, quantise(g_e[0], g_e[1], g_e[2]), scan_id)
             if stamp[idx] != scan_id:
                 forget_misses(logodds, extents, idx, scan_id)
         if stamp[idx] != scan_id:

@@ -64,27 +64,37 @@ def has_extent(extents, base):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def widen_axis(extents, base, axis, g):
-    """Widen the extent at byte ``base`` along ``axis`` to a return at grid coordinate
-    ``g >= 0`` along it: its quantised offset in its voxel is ``floor(256 g) mod 256``,
-    which is ``floor(256 (g - floor(g)))`` exactly (the difference and the scaling by a
-    power of two are exact in floating point)."""
-    q = np.int64(g * 256.0) & 255
+def quantise(gx, gy, gz):
+    """The quantised offsets of a return at grid coordinates ``(gx, gy, gz)`` (each
+    ``>= 0``) in its voxel, ``floor(256 u)`` per axis, packed as ``x | y << 8 | z << 16``.
+    ``floor(256 g) mod 256`` is ``floor(256 (g - floor(g)))`` exactly: the difference and
+    the scaling by a power of two are exact in floating point."""
+    return (
+        (np.int64(gx * 256.0) & 255)
+        | ((np.int64(gy * 256.0) & 255) << 8)
+        | ((np.int64(gz * 256.0) & 255) << 16)
+    )
+
+
+@njit(cache=True, nogil=True, inline="always")
+def widen_axis(extents, base, axis, q):
+    """Widen the extent at byte ``base`` along ``axis`` to the quantised offset ``q`` in
+    ``[0, 256)`` of a return."""
     extents[base + 2 * axis] = max(np.int64(extents[base + 2 * axis]), 255 - q)
     extents[base + 2 * axis + 1] = max(np.int64(extents[base + 2 * axis + 1]), q)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def record_return(extents, idx, gx, gy, gz, scan_id):
-    """Widen the extent of voxel ``idx`` to a return at grid coordinates ``(gx, gy, gz)``
-    (each ``>= 0``, inside the voxel); a first return (the extent was empty) is marked
-    with ``scan_id`` (:func:`forget_misses` reads the mark)."""
+def record_return(extents, idx, q, scan_id):
+    """Widen the extent of voxel ``idx`` to a return at the packed quantised offsets
+    ``q`` in it (:func:`quantise`); a first return (the extent was empty) is marked with
+    ``scan_id`` (:func:`forget_misses` reads the mark)."""
     base = idx * EXTENT_BYTES
     if not has_extent(extents, base):
         extents[base + FIRST_BYTE] = scan_id
-    widen_axis(extents, base, 0, gx)
-    widen_axis(extents, base, 1, gy)
-    widen_axis(extents, base, 2, gz)
+    widen_axis(extents, base, 0, q & 255)
+    widen_axis(extents, base, 1, (q >> 8) & 255)
+    widen_axis(extents, base, 2, (q >> 16) & 255)
 
 
 @njit(cache=True, nogil=True, inline="always")

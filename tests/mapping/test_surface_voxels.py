@@ -8,7 +8,7 @@ from numba import njit
 
 from offroad.mapping.config import MapperConfig, VoxelConfig
 from offroad.mapping.occupancy import VoxelGrid3D
-from offroad.mapping.surface3d import EXTENT_BYTES, record_return
+from offroad.mapping.surface3d import EXTENT_BYTES, quantise, record_return
 
 PLANE_Z = 0.25  # mid-voxel: the voxel [0, 0.5) holds the surface, away from its faces
 SENSOR_Z = PLANE_Z + 0.8
@@ -256,7 +256,7 @@ def test_clearing_by_azimuth_gives_the_map_of_the_scan_order(mode, discretize, m
 
 @njit(cache=True)
 def _record(extents, g, scan_id):
-    record_return(extents, 0, g, g, g, scan_id)
+    record_return(extents, 0, quantise(g, g, g), scan_id)
 
 
 def test_extent_bytes_quantise_the_offset_in_the_voxel():

@@ -40,7 +40,8 @@ from offroad.mapping.traversal import point_cell, traverse, update_cell
 def mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, surface, record):
     """Occupied update of the end voxels of the returns inside the range limits (pass 1
     of OctoMap's insertion; each voxel once per scan); arguments as in
-    :func:`insert_scan_3d`, ``stats`` ``[N_STATS]`` int64 is added to."""
+    :func:`insert_scan_3d`, ``stats`` ``[N_STATS]`` int64 is added to (the returns whose
+    end voxel lies outside the grid, here)."""
     points, hit, origins, labels = beams.points, beams.hit, beams.origins, beams.labels
     logodds = cells.logodds
     stamp = cells.stamp
@@ -61,6 +62,7 @@ def mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, s
             g_e[a] = (points[i, a] - lower[a]) * inv
         idx = point_cell(g_e, shape, strides, 3)
         if idx < 0:
+            stats[STAT_ENDPOINT_OUTSIDE] += 1
             continue
         if count_labels:
             add_label(counts, idx, labels[i])
@@ -106,12 +108,11 @@ def insert_scan_3d(cells, scan_id, beams, grid, model, limits, counts, surface, 
     points, hit, origins, order = beams.points, beams.hit, beams.origins, beams.order
     stats = np.zeros(N_STATS, np.int64)
     n = points.shape[0]
-    g_e = np.empty(3)
     inv = 1.0 / grid.resolution
     mark_returns_3d(cells, scan_id, beams, grid, model, limits, counts, stats, surface, record)
     # the guarded clearing's scratch: the voxels of one beam at most
     n_held = shape[0] + shape[1] + shape[2] + 1 if surface is not None else 1
-    held = np.empty((n_held, 5), np.int64)
+    held = np.empty(n_held, np.int64)
     # pass 2: free cells along every beam
     for j in range(n):
         i = order[j]
@@ -125,18 +126,14 @@ def insert_scan_3d(cells, scan_id, beams, grid, model, limits, counts, surface, 
         else:
             ex, ey, ez = points[i, 0], points[i, 1], points[i, 2]
         g_o = ((o[0] - lower[0]) * inv, (o[1] - lower[1]) * inv, (o[2] - lower[2]) * inv)
-        g_e[0] = (ex - lower[0]) * inv
-        g_e[1] = (ey - lower[1]) * inv
-        g_e[2] = (ez - lower[2]) * inv
-        if kind == BEAM_HIT and point_cell(g_e, shape, strides, 3) < 0:
-            stats[STAT_ENDPOINT_OUTSIDE] += 1
+        g_e = ((ex - lower[0]) * inv, (ey - lower[1]) * inv, (ez - lower[2]) * inv)
         if surface is not None:
             stats[STAT_FREE_CELLS] += traverse_guarded(
                 cells,
                 surface[0],
                 scan_id,
                 g_o,
-                (g_e[0], g_e[1], g_e[2]),
+                g_e,
                 grid,
                 model,
                 surface[1],
@@ -150,7 +147,7 @@ def insert_scan_3d(cells, scan_id, beams, grid, model, limits, counts, surface, 
             None,
             scan_id,
             g_o,
-            (g_e[0], g_e[1], g_e[2]),
+            g_e,
             shape,
             strides,
             model,

@@ -156,40 +156,20 @@ def crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, margin):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def signed(walk):
-    """Steps left along an axis, signed by the walk's direction (see
+def beyond_protect(ax, ay, az, protect):
+    """Whether the walk's current cell lies farther than ``protect`` voxels (Chebyshev;
+    -1: everywhere) from its last cell: some axis has more steps left (see
     :func:`offroad.mapping.traversal.axis_walk`)."""
-    return walk[3] if walk[0] > 0 else -walk[3]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def may_clear(extents, idx, c, chebyshev, protect, g_o, d, inv_d, margin):
-    """Whether a beam ``g_o + t d``, ``t`` in ``[0, 1]``, may clear the occupied voxel
-    ``idx`` (cell ``c``, ``chebyshev`` voxels from the beam's last cell; see the module
-    docstring): it lies farther than ``protect`` voxels from the beam's return (-1: no
-    protection), and the beam passes through its extent inside it."""
-    if chebyshev <= protect:
-        return False
-    return crosses_extent(extents, idx, c[0], c[1], c[2], g_o, d, inv_d, margin)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def hold(held, n, idx, last, ax, ay, az):
-    """Keep an occupied voxel of the walk for the guarded pass: its flat index, cell and
-    Chebyshev distance to the walk's last cell."""
-    held[n, 0] = idx
-    held[n, 1] = last[0] - signed(ax)
-    held[n, 2] = last[1] - signed(ay)
-    held[n, 3] = last[2] - signed(az)
-    held[n, 4] = max(ax[3], max(ay[3], az[3]))
+    return max(ax[3], max(ay[3], az[3])) > protect
 
 
 @njit(cache=True, nogil=True, inline="always")
 def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_return, held):
     """Guarded free-space update of the voxels of one beam, grid coordinates.
 
-    The walk updates the free and unknown voxels as OctoMap does and keeps the occupied
-    ones aside (``held``); they are then cleared only where the guard allows. A beam
+    The walk updates the free and unknown voxels as OctoMap does and keeps aside
+    (``held``) the occupied ones that lie farther than ``guard.protect`` voxels from a
+    return it ends in; they are then cleared only where the beam crosses their extent. A beam
     meets each voxel once, so the order does not change the result, and the walk's loop
     stays as small as OctoMap's.
 
@@ -204,7 +184,7 @@ def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_
         has_return: Whether the beam ends in a return (``guard.protect`` then applies
             around its end cell). As in OctoMap, the end cell of a beam is not cleared
             unless the grid clips the beam.
-        held: Scratch, ``[nx + ny + nz + 1, 5]`` int64.
+        held: Scratch, ``[nx + ny + nz + 1]`` int64.
 
     Returns:
         Number of voxels updated.
@@ -217,26 +197,24 @@ def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_
     )
     if n_steps < 0:
         return 0
-    # the last cell of the walk: each cell is the last minus the steps left per axis
-    cx = idx // strides[0]
-    cy = (idx - cx * strides[0]) // strides[1]
-    cz = idx - cx * strides[0] - cy * strides[1]
-    last = (cx + signed(ax), cy + signed(ay), cz + signed(az))
+    protect = guard.protect if has_return and end_inside else -1
     n_updated = 0
     n_held = 0
     for _ in range(n_steps):
         if stamp[idx] != scan_id:
             if stamp[idx] != 0 and logodds[idx] > model.l_occ:
-                hold(held, n_held, idx, last, ax, ay, az)
-                n_held += 1
+                if beyond_protect(ax, ay, az, protect):
+                    held[n_held] = idx
+                    n_held += 1
             else:
                 update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
                 n_updated += 1
         idx, ax, ay, az = advance(idx, ax, ay, az, 3)
     if include_end and stamp[idx] != scan_id:
         if stamp[idx] != 0 and logodds[idx] > model.l_occ:
-            hold(held, n_held, idx, last, ax, ay, az)
-            n_held += 1
+            if beyond_protect(ax, ay, az, protect):
+                held[n_held] = idx
+                n_held += 1
         else:
             update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
             n_updated += 1
@@ -248,21 +226,12 @@ def traverse_guarded(cells, extents, scan_id, g_o, g_e, grid, model, guard, has_
         1.0 / d[1] if d[1] != 0.0 else 0.0,
         1.0 / d[2] if d[2] != 0.0 else 0.0,
     )
-    protect = guard.protect if has_return and end_inside else -1
     for k in range(n_held):
-        idx = held[k, 0]
-        c = (held[k, 1], held[k, 2], held[k, 3])
-        if may_clear(
-            extents,
-            idx,
-            c,
-            held[k, 4],
-            protect,
-            g_o,
-            d,
-            inv_d,
-            guard.margin,
-        ):
+        idx = held[k]
+        cx = idx // strides[0]
+        cy = (idx - cx * strides[0]) // strides[1]
+        cz = idx - cx * strides[0] - cy * strides[1]
+        if crosses_extent(extents, idx, cx, cy, cz, g_o, d, inv_d, guard.margin):
             update_cell(logodds, stamp, None, scan_id, idx, model.l_miss, model)
             n_updated += 1
     return n_updated

@@ -110,6 +110,39 @@ def test_max_range_and_no_return_clear_only():
     assert (v2.state() == 0).sum() == cell(v2, far[0])[0] - cell(v2, origin)[0]
 
 
+@pytest.mark.parametrize("discretize", [False, True])
+@pytest.mark.parametrize("mode", ["octomap", "surface"])
+def test_stats_count_each_kind_of_beam(mode, discretize):
+    # 12 x 12 x 4 m window; origin at its centre, 1 m above its bottom
+    v = voxels(mode=mode, discretize=discretize, max_range=10.0, min_range=0.5)
+    origin = v.spec.lower + np.array([6.0, 6.0, 1.0]) + 0.01
+    rng = np.random.default_rng(4)
+    d = rng.normal(size=(400, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    r = rng.choice([0.3, 2.0, 5.0, 9.0, 12.0], 400)
+    pts = origin + d * r[:, None]
+    hit = rng.random(400) < 0.8
+    st_ = v.insert_scan(pts, origin, hit=hit)
+    inside = np.all((pts >= v.spec.lower) & (pts < v.spec.lower + v.spec.extent), axis=1)
+    ranged = (r > 0.5) & (r <= 10.0)
+    if discretize:
+        # one beam per distinct lattice cell: count the cells, not the rows
+        keys = np.floor((pts - v.spec.lower) / v.spec.resolution).astype(np.int64)
+        kept = np.zeros(400, bool)
+        kept[np.unique(keys, axis=0, return_index=True)[1]] = True
+        # (no-returns beyond max range are keyed at max range, 1 m past the farthest
+        # hits in range, so they share no cell with those)
+        assert st_.rays < 400
+    else:
+        kept = np.ones(400, bool)
+        assert st_.rays == 400 - (r <= 0.5).sum()
+        assert st_.too_close == (r <= 0.5).sum()
+        assert st_.beyond_range == (hit & (r > 10.0)).sum()
+        assert st_.no_returns == (~hit & (r > 0.5)).sum()
+    assert st_.hits == (kept & hit & ranged).sum()
+    assert st_.endpoint_outside == (kept & hit & ranged & ~inside).sum() > 0
+
+
 def test_nonfinite_and_degenerate_points_are_dropped():
     v = voxels()
     origin = np.array([0.05, 0.05, 0.05])

@@ -9,7 +9,8 @@ Prints Markdown tables. Run from the repository root::
    synthetic outdoor scene (ground plane plus boxes), fed to OctoMap (pyoctomap,
    ``insertPointCloud`` with ``lazy_eval`` and ``discretize``, then
    ``updateInnerOccupancy``) and to :class:`offroad.mapping.occupancy.VoxelGrid3D` at 0.2 m
-   (500 x 500 x 50) and 0.5 m (200 x 200 x 20), side by side in this run.
+   (500 x 500 x 50) and 0.5 m (200 x 200 x 20), side by side in this run: each of 5
+   rounds times OctoMap and then every variant, and the ratios are given per round too.
 2. The full :class:`offroad.mapping.mapper.Mapper` update for VLP-16 scans (16 x 1800 beams,
    -15..+15 deg), per layer, with ``threads=1`` (one core) and ``threads=2`` (the
    voxel layer on a second thread): scans of the synthetic scene while the robot drives
@@ -134,33 +135,47 @@ def bench_octomap_vs_voxels(reps: int) -> list[str]:
             grid.insert_scan(pts, origin)
         return time.perf_counter() - t, grid.nbytes
 
+    variants = (
+        (True, "octomap", "VoxelGrid3D octomap, discretize (as OctoMap)"),
+        (False, "octomap", "VoxelGrid3D octomap, exact"),
+        (True, "surface", "VoxelGrid3D surface, discretize (the default)"),
+    )
     rows = [
         "### 3D occupancy: 5 OS1-64-like scans "
-        f"({n_rays / 5:.0f} returns each, max range 50 m), one core",
+        f"({n_rays / 5:.0f} returns each, max range 50 m), one core, {reps} rounds",
+        "",
+        "Each round times OctoMap and then every VoxelGrid3D variant, so that each ratio "
+        "compares runs made in the same state of the machine. Times are the best round; "
+        "'x OctoMap' is the ratio of the best times, with the lowest and highest ratio of "
+        "one round in brackets.",
         "",
         "| resolution | window | implementation | time per scan (ms) | rays/s (M) | x OctoMap |",
         "|---|---|---|---|---|---|",
     ]
     memory = []
     for res, shape in ((0.2, (500, 500, 50)), (0.5, (200, 200, 20))):
-        t_oct = min(run_octomap(res) for _ in range(reps))
+        t_oct, t_ours, nbytes = [], [[] for _ in variants], 0
+        for _ in range(reps):
+            t_oct.append(run_octomap(res))
+            for k, (discretize, mode, _name) in enumerate(variants):
+                t, nbytes_k = run_ours(res, shape, discretize, mode)
+                t_ours[k].append(t)
+                nbytes = nbytes_k if mode == "surface" else nbytes
+        best_oct = min(t_oct)
         rows.append(
             f"| {res} m | unbounded | OctoMap (lazy_eval, discretize) | "
-            f"{1e3 * t_oct / 5:.1f} | {n_rays / t_oct / 1e6:.3f} | 1.0 |"
+            f"{1e3 * best_oct / 5:.1f} | {n_rays / best_oct / 1e6:.3f} | 1.0 |"
         )
-        for discretize, mode, name in (
-            (True, "octomap", "VoxelGrid3D octomap, discretize (as OctoMap)"),
-            (False, "octomap", "VoxelGrid3D octomap, exact"),
-            (True, "surface", "VoxelGrid3D surface, discretize (the default)"),
-        ):
-            results = [run_ours(res, shape, discretize, mode) for _ in range(reps)]
-            t_ours = min(r[0] for r in results)
+        for (_d, _m, name), times in zip(variants, t_ours, strict=True):
+            best = min(times)
+            ratios = [a / b for a, b in zip(t_oct, times, strict=True)]
             rows.append(
-                f"| {res} m | {'x'.join(map(str, shape))} | {name} | {1e3 * t_ours / 5:.1f} | "
-                f"{n_rays / t_ours / 1e6:.3f} | {t_oct / t_ours:.1f} |"
+                f"| {res} m | {'x'.join(map(str, shape))} | {name} | {1e3 * best / 5:.1f} | "
+                f"{n_rays / best / 1e6:.3f} | {best_oct / best:.1f} "
+                f"({min(ratios):.1f}-{max(ratios):.1f}) |"
             )
         memory.append(
-            (f"VoxelGrid3D {res} m {'x'.join(map(str, shape))} (surface, no labels)", results[0][1])
+            (f"VoxelGrid3D {res} m {'x'.join(map(str, shape))} (surface, no labels)", nbytes)
         )
     return rows, memory
 
@@ -460,7 +475,7 @@ def main() -> None:
             print("\n".join(bench_mapper_modes(n_scans, source, args.against, args.rounds)))
             print()
         return
-    reps = 1 if args.quick else 3
+    reps = 1 if args.quick else 5
     rows3d, mem3d = bench_octomap_vs_voxels(reps)
     print("\n".join(rows3d))
     print()

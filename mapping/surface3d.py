@@ -10,8 +10,9 @@ the beam went through, so this update keeps, per voxel, the box spanned by its r
 through that box:
 
 1. **Extents.** Every return inside the range limits widens the extent of its voxel
-   (stored in 1/256 of a voxel per axis, see :func:`record_return`), in the pass that
-   reads the raw returns: the discretisation, or the occupied update.
+   (stored in 1/256 of a voxel per axis, see :func:`quantise` and
+   :func:`record_return`), in the pass that reads the raw returns: the discretisation,
+   or the occupied update.
 2. **Occupied endpoints** as in OctoMap (once per scan, occupied wins).
 3. **Guarded clearing.** A beam clears a free or unknown voxel as in OctoMap. It clears
    an occupied voxel only where it passes through the voxel's extent widened by

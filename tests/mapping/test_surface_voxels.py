@@ -99,6 +99,41 @@ def test_flat_plane_keeps_every_surface_voxel_within_15_m(discretize):
             assert kept < 0.5  # OctoMap's grazing beams clear most of them
 
 
+@pytest.mark.parametrize("slope_deg", [10.0, 30.0])
+def test_a_sloped_plane_keeps_its_surface_voxels(slope_deg):
+    # the plane z = PLANE_Z + x tan(slope), driven up along x with the sensor 0.8 m above it
+    s = np.tan(np.deg2rad(slope_deg))
+    d = vlp16(900)
+    maps = {
+        m: VoxelGrid3D(
+            0.5, (120, 120, 40), z_below=11.0, num_labels=0, mode=m, center_world=(0, 0, 1)
+        )
+        for m in ("surface", "octomap")
+    }
+    returned = set()
+    for x in np.arange(-10.0, 0.01, 0.2):
+        o = np.array([x, 0.3, PLANE_Z + s * x + 0.8])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (PLANE_Z + s * o[0] - o[2]) / (d[:, 2] - s * d[:, 0])
+        t = np.where((t > 0) & np.isfinite(t), t, np.inf)
+        hit = t <= 50.0
+        pts = o + np.where(hit, t, 60.0)[:, None] * d
+        for v in maps.values():
+            v.insert_scan(pts, o, hit=hit)
+        idx, ok = maps["surface"].spec.world_to_index(pts[hit])
+        returned.update(map(tuple, idx[ok].tolist()))
+    v = maps["surface"]
+    idx = np.array(sorted(returned))
+    centres = v.spec.lower + (idx + 0.5) * v.spec.resolution
+    near = idx[np.hypot(centres[:, 0] - o[0], centres[:, 1] - o[1]) <= 15.0]
+    assert len(near) > 2000
+    kept = {m: g.occupied()[tuple(near.T)].mean() for m, g in maps.items()}
+    # the surface mode keeps (all but a few of) the voxels the slope's returns were in;
+    # OctoMap's grazing beams clear many of them
+    assert kept["surface"] >= 0.99
+    assert kept["octomap"] < kept["surface"] - 0.1
+
+
 def test_removed_box_clears_and_the_ground_stays():
     box = ((6.0, -0.75, PLANE_Z), (7.0, 0.75, PLANE_Z + 0.9))
     v = grid("surface")

@@ -26,13 +26,20 @@ AZIMUTH_BINS = 1024
 
 
 @njit(cache=True, nogil=True, inline="always")
-def beam_length(points, i, o):
-    """Length of the beam from ``o`` (``(x, y, z)``, metres) to row ``i`` of ``points``
-    (metres)."""
+def beam_length2(points, i, o):
+    """Squared length of the beam from ``o`` (``(x, y, z)``, metres) to row ``i`` of
+    ``points`` (square metres)."""
     dx = points[i, 0] - o[0]
     dy = points[i, 1] - o[1]
     dz = points[i, 2] - o[2]
-    return np.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True, nogil=True, inline="always")
+def beam_length(points, i, o):
+    """Length of the beam from ``o`` (``(x, y, z)``, metres) to row ``i`` of ``points``
+    (metres)."""
+    return np.sqrt(beam_length2(points, i, o))
 
 
 #: Relative slack of :func:`in_range`'s squared-length test: a beam whose squared length
@@ -46,10 +53,7 @@ def in_range(points, i, o, limits):
     ``limits.min_range`` and at most ``limits.max_range``: the test on
     :func:`beam_length`, bit for bit, with a square root only for a beam within a
     relative :data:`RANGE2_SLACK` of a limit (or shorter than 1e-150 m)."""
-    dx = points[i, 0] - o[0]
-    dy = points[i, 1] - o[1]
-    dz = points[i, 2] - o[2]
-    r2 = dx * dx + dy * dy + dz * dz
+    r2 = beam_length2(points, i, o)
     lo2 = max(limits.min_range * limits.min_range * (1.0 + RANGE2_SLACK), 1e-300)
     if r2 > lo2 and r2 < limits.max_range * limits.max_range * (1.0 - RANGE2_SLACK):
         return True

@@ -5,11 +5,13 @@ Run: ``python bench/bench_train.py [--steps 4096] [--mode ground_truth]
 ``--steps`` env steps on the ``bench/bench_rl.py`` task (40 m world, goals 8-15 m,
 300-step episodes) in this one run, side by side, and reports:
 
-* env steps/s over the whole run, updates included (the throughput target's figure);
-* the share of the wall time in env steps, in env resets (each builds a world and its
-  ground-truth maps), in the rest of the rollout (policy forward, observation transfer,
-  the rollout buffer) and in the gradient epochs (the first reset, before the first
-  rollout, and the set-up are in the wall time only).
+* env steps/s from the first rollout on, updates and later world builds included (the
+  throughput target's figure: a long run's rate);
+* the set-up before it: ``learn``'s first reset of every env, a world build each (a
+  one-off, under a second per env);
+* the share of the training time (from the first rollout on) in env steps, in env resets
+  (each new world builds its ground-truth maps), in the rest of the rollout (policy
+  forward, observation transfer, the rollout buffer) and in the gradient epochs.
 
 Levers (each a change from ``baseline``, the first recipe: NatureCNN, ``n_steps`` 512,
 ``batch_size`` 64, 10 epochs, one env in this process, a world per episode, torch's
@@ -29,7 +31,15 @@ default threads):
 | | 4 epochs, ``reuse10`` |
 | ``dummy8`` | ``sub8`` with the 8 envs in this process |
 | ``batched8`` | ``sub8`` with the 8 envs in 2 workers of 4 (``BatchedSubprocVecEnv``, |
-| | one per core): the default recipe today |
+| | one per core) |
+| ``threaded8`` | ``sub8`` with the 8 envs in this process, a thread per core stepping |
+| | 4 of them (``InProcessVecEnv``) |
+| ``*_heap`` | that lever with glibc's mmap threshold at 1 GiB (``mmap_threshold_mb``), |
+| | so large tensors are reused from the heap, not mapped afresh: |
+| | ``threaded8_heap`` is the default recipe |
+
+Each lever trains in a fresh process (glibc's heap settings are process-wide, and a
+process's heap carries over from one lever to the next otherwise).
 
 Env step and reset times are measured in the env's process (a wrapper), so with
 subprocesses they overlap the main process's work and the shares add up to more than 1.
@@ -38,7 +48,10 @@ subprocesses they overlap the main process's work and the shares add up to more 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
 
@@ -81,6 +94,17 @@ LEVERS: dict[str, dict] = {
     "sub8": {**_EIGHT, "subprocess": True},
     "batched8": {**_EIGHT, "batched": True},
     "dummy8": _EIGHT,
+    "inproc8": {**_EIGHT, "in_process": True},
+    "threaded8": {**_EIGHT, "threaded": True},
+}
+LEVERS |= {
+    f"{name}_heap": {**LEVERS[name], "mmap_threshold_mb": 1024}
+    for name in ("dummy8", "inproc8", "batched8", "threaded8")
+}
+LEVERS["inproc16_heap"] = {**LEVERS["inproc8_heap"], "n_envs": 16, "n_steps": 128}
+LEVERS |= {
+    f"{name}_t1": {**LEVERS[name], "torch_threads": 1}
+    for name in ("batched8_heap", "threaded8_heap")
 }
 
 
@@ -128,9 +152,12 @@ def measure(name: str, lever: dict, steps: int, mode: str) -> dict:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    from offroad.envs.allocator import set_mmap_threshold
     from offroad.envs.policies import policy_kwargs
-    from offroad.envs.vec_env import BatchedSubprocVecEnv
+    from offroad.envs.vec_env import BatchedSubprocVecEnv, InProcessVecEnv
 
+    if lever.get("mmap_threshold_mb"):
+        set_mmap_threshold(lever["mmap_threshold_mb"] << 20)
     n_envs = lever.get("n_envs", 1)
     threads = lever.get("torch_threads")
     before = torch.get_num_threads()
@@ -140,6 +167,8 @@ def measure(name: str, lever: dict, steps: int, mode: str) -> dict:
     fns = [_make(mode, i, n_envs, per_world) for i in range(n_envs)]
     if lever.get("batched"):
         vec = BatchedSubprocVecEnv(fns)
+    elif lever.get("threaded") or lever.get("in_process"):
+        vec = InProcessVecEnv(fns, n_threads=None if lever.get("threaded") else 1)
     else:
         vec = SubprocVecEnv(fns) if lever.get("subprocess") else DummyVecEnv(fns)
     model = PPO(
@@ -176,6 +205,7 @@ def measure(name: str, lever: dict, steps: int, mode: str) -> dict:
 
         def _on_training_start(self) -> None:
             self.at_start = [tuple(v) for v in self.training_env.env_method("times")]
+            self.t0 = time.perf_counter()
 
         def _on_step(self) -> bool:
             return True
@@ -184,19 +214,21 @@ def measure(name: str, lever: dict, steps: int, mode: str) -> dict:
     with tempfile.TemporaryDirectory():
         t = time.perf_counter()
         model.learn(total_timesteps=steps, callback=start)
-        wall = time.perf_counter() - t
+        end = time.perf_counter()
+    setup, wall = start.t0 - t, end - start.t0
     now = vec.env_method("times")
     step_s = sum(v[0] - s0[0] for v, s0 in zip(now, start.at_start, strict=True))
     reset_s = sum(v[1] - s0[1] for v, s0 in zip(now, start.at_start, strict=True))
     vec.close()
     torch.set_num_threads(before)
     trained = model.num_timesteps
-    in_proc = not (lever.get("subprocess") or lever.get("batched"))
+    in_proc = not (lever.get("subprocess") or lever.get("batched") or lever.get("threaded"))
     rest = phases["rollout"] - (step_s + reset_s if in_proc else 0.0)
     return {
         "lever": name,
         "steps": trained,
         "steps_per_s": trained / wall,
+        "setup": setup,
         "wall": wall,
         "env_step": step_s / wall,
         "env_reset": reset_s / wall,
@@ -205,29 +237,52 @@ def measure(name: str, lever: dict, steps: int, mode: str) -> dict:
     }
 
 
+def _in_fresh_process(name: str, steps: int, mode: str) -> dict:
+    """:func:`measure` of one lever in a new Python process (its result as JSON)."""
+    cmd = [sys.executable, __file__, "--one", name, "--steps", str(steps), "--mode", mode]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"lever {name} failed:\n{done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=4096)
     parser.add_argument("--mode", default="ground_truth", choices=["ground_truth", "online"])
     parser.add_argument("--levers", nargs="+", default=list(LEVERS), choices=list(LEVERS))
+    parser.add_argument(
+        "--rounds", type=int, default=1, help="runs per lever, interleaved; the best is shown"
+    )
+    parser.add_argument("--one", choices=list(LEVERS), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.steps < 512:
         parser.error(f"--steps must be >= 512 (one rollout), got {args.steps}")
+    if args.one:  # a child of the run below: one lever, its result as a JSON line
+        print(json.dumps(measure(args.one, LEVERS[args.one], args.steps, args.mode)))
+        return
     print(f"{os.cpu_count()} cores, {args.mode} mode, {args.steps} env steps per lever\n")
     warm = _make(args.mode, 0, 1)()  # compile the kernels before anything is timed
     warm.reset()
     for _ in range(20):
         warm.step(warm.action_space.sample())
     warm.close()
+    runs: dict[str, list[dict]] = {name: [] for name in args.levers}
+    for _ in range(max(args.rounds, 1)):  # interleaved: a drift of the machine hits all
+        for name in args.levers:
+            runs[name].append(_in_fresh_process(name, args.steps, args.mode))
     print(
-        "| lever | env steps | steps/s | wall [s] | env step | env reset | rest of rollout "
-        "| gradient epochs |"
+        "| lever | env steps | steps/s | rounds' steps/s | first reset [s] | training [s] "
+        "| env step | env reset | rest of rollout | gradient epochs |"
     )
-    print("|---|---|---|---|---|---|---|---|")
-    for name in args.levers:
-        r = measure(name, LEVERS[name], args.steps, args.mode)
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for done in runs.values():
+        r = max(done, key=lambda run: run["steps_per_s"])
+        rates = [run["steps_per_s"] for run in done]
+        spread = f"{min(rates):.0f}–{max(rates):.0f}"
         print(
-            f"| {r['lever']} | {r['steps']} | {r['steps_per_s']:.0f} | {r['wall']:.1f} | "
+            f"| {r['lever']} | {r['steps']} | {r['steps_per_s']:.0f} | {spread} | "
+            f"{r['setup']:.1f} | {r['wall']:.1f} | "
             f"{r['env_step']:.0%} | {r['env_reset']:.0%} | {r['rollout_rest']:.0%} | "
             f"{r['train']:.0%} |",
             flush=True,

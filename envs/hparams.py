@@ -60,10 +60,13 @@ class PPOHyperparams(Section):
             episode; more skips most world builds, which cost about as much as a few
             hundred env steps each).
         vec_env: ``dummy`` (every env in the training process, stepped in turn),
-            ``subproc`` (an env per subprocess), ``batched`` (a subprocess per core, each
-            stepping its share of the envs: :mod:`offroad.envs.vec_env`) or ``auto``:
-            ``dummy`` in ``ground_truth`` mode, ``batched`` in the others, the faster of
-            the two in each as ``bench/bench_train.py`` measured them on 2 cores.
+            ``threaded`` (every env in the training process, a thread per core stepping
+            its share), ``subproc`` (an env per subprocess), ``batched`` (a subprocess
+            per core, each stepping its share of the envs) or ``auto``: see
+            :func:`~offroad.envs.train.vec_env_kind` (:mod:`offroad.envs.vec_env`).
+        mmap_threshold_mb: glibc's mmap threshold for the training process, MiB (None:
+            glibc's default): blocks below it are reused from the heap instead of being
+            mapped afresh (:mod:`offroad.envs.allocator`).
     """
 
     timesteps: int = Field(100_000, ge=1)
@@ -89,7 +92,8 @@ class PPOHyperparams(Section):
     torch_threads: int | None = Field(None, ge=1, le=256)
     time_limit_s: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     episodes_per_world: int = Field(10, ge=1, le=100_000)
-    vec_env: Literal["auto", "dummy", "subproc", "batched"] = "auto"
+    vec_env: Literal["auto", "dummy", "threaded", "subproc", "batched"] = "auto"
+    mmap_threshold_mb: int | None = Field(1024, ge=1, le=1024)
 
     @model_validator(mode="after")
     def _consistent(self) -> PPOHyperparams:

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import ctypes.util
 import gc
 import math
 from typing import Any
@@ -13,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from offroad.envs.allocator import release_free_heap
 from offroad.envs.episode import episode_config, sample_mission_on_map
 from offroad.envs.maps import GroundTruthMaps, OnlineMaps
 from offroad.envs.observations import (
@@ -94,13 +92,10 @@ def _release_memory() -> None:
     """Collect the previous episode's world and maps now, and hand freed heap back to the OS.
 
     A world (MuJoCo model, Embree scene, maps) holds ~100 MB; without this, RSS of a
-    long run wanders with the allocator's high-water mark. ``malloc_trim`` is glibc's.
+    long run wanders with the allocator's high-water mark.
     """
     gc.collect()
-    name = ctypes.util.find_library("c")
-    if name:
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(name).malloc_trim(0)
+    release_free_heap()
 
 
 def ground_truth_plan(gt: GroundTruthMaps, start_xy, goal_xy, cost: np.ndarray | None = None):

@@ -79,10 +79,13 @@ def make_env_fn(
 
 
 def vec_env_kind(vec_env: str, n_envs: int, observation_mode: str = "online") -> str:
-    """``dummy``, ``subproc`` or ``batched`` for a recipe's ``vec_env``. ``auto`` is
-    ``dummy`` in ``ground_truth`` mode, where an env step (about 1.3 ms) is too cheap to
-    pay for a process hop, and ``batched`` in the modes that cast the LiDAR and map each
-    step (both measured by ``bench/bench_train.py``); one env is always ``dummy``."""
+    """``dummy``, ``threaded``, ``subproc`` or ``batched`` for a recipe's ``vec_env``.
+
+    ``auto`` is ``dummy`` in ``ground_truth`` mode, where an env step (about 0.5 ms, most
+    of it physics) is too cheap to pay for a process hop and too Python-bound to gain from
+    threads, and ``batched`` in the modes that cast the LiDAR and map each step (all
+    measured by ``bench/bench_train.py``); one env is always ``dummy``.
+    """
     if n_envs <= 1:
         return "dummy"
     if vec_env == "auto":
@@ -91,16 +94,18 @@ def vec_env_kind(vec_env: str, n_envs: int, observation_mode: str = "online") ->
 
 
 def make_vec_env(fns: list[Callable], kind: str):
-    """The SB3 vector env of ``kind`` (see :func:`vec_env_kind`) over env factories."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    """The vector env of ``kind`` (see :func:`vec_env_kind`) over env factories: ``dummy``
+    and ``threaded`` are :class:`~offroad.envs.vec_env.InProcessVecEnv` (one thread, or
+    one per core)."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    from offroad.envs.vec_env import BatchedSubprocVecEnv
+    from offroad.envs.vec_env import BatchedSubprocVecEnv, InProcessVecEnv
 
     if kind == "subproc":
         return SubprocVecEnv(fns)
     if kind == "batched":
         return BatchedSubprocVecEnv(fns)
-    return DummyVecEnv(fns)
+    return InProcessVecEnv(fns, n_threads=None if kind == "threaded" else 1)
 
 
 def usable_cores() -> int:
@@ -154,6 +159,10 @@ def train_ppo(
     hp = hparams or PPOHyperparams()
     if overrides:
         hp = PPOHyperparams.from_mapping({**hp.model_dump(), **overrides}, "train_ppo")
+    if hp.mmap_threshold_mb is not None:
+        from offroad.envs.allocator import set_mmap_threshold
+
+        set_mmap_threshold(hp.mmap_threshold_mb << 20)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = dict(env_kwargs or {})

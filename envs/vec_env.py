@@ -1,4 +1,4 @@
-"""A vector env for few cores: a few worker processes, each stepping a batch of envs.
+"""Vector envs for few cores: threads, or a few worker processes, each stepping a batch.
 
 stable-baselines3's ``SubprocVecEnv`` runs one process per env and ``DummyVecEnv`` steps
 every env in the training process, in turn. On a 2-core machine neither fits 8 envs:
@@ -9,6 +9,14 @@ of the envs; the observations come back through shared memory, the rewards, flag
 infos through one pipe per worker. Its semantics are ``DummyVecEnv``'s (auto-reset,
 ``terminal_observation`` and ``TimeLimit.truncated`` in ``infos``, per-env seeds and
 options at reset), so training is the same as with ``DummyVecEnv`` for the same envs.
+
+:class:`InProcessVecEnv` keeps every env in the training process, as ``DummyVecEnv`` does,
+without its deep copy of every info dict each step, and can step each core's share of the
+envs on a thread of its own. Threads pay no process hop and no pickling: the physics
+(``mj_step``), the Embree ray casts and the compiled mapping and crop kernels release the
+GIL, so the shares overlap on the cores, while the Python between them does not. Each env
+is stepped by one thread at a time and owns its state, so the results are those of
+``DummyVecEnv``, bit for bit.
 """
 
 from __future__ import annotations
@@ -16,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from multiprocessing import shared_memory
 from typing import Any
 
@@ -23,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["BatchedSubprocVecEnv", "split_evenly"]
+__all__ = ["BatchedSubprocVecEnv", "InProcessVecEnv", "split_evenly"]
 
 
 def split_evenly(n: int, parts: int) -> list[range]:
@@ -104,6 +113,88 @@ def _base_vec_env():
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
     return VecEnv
+
+
+def _dummy_vec_env():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv
+
+
+class InProcessVecEnv(_dummy_vec_env()):
+    """``DummyVecEnv`` without the deep copies, its envs stepped in turn (``n_threads``
+    1) or on ``n_threads`` threads, a contiguous share each.
+
+    Semantics are ``DummyVecEnv``'s (auto-reset, ``terminal_observation`` and
+    ``TimeLimit.truncated`` in ``infos``, per-env seeds and options at reset), except that
+    ``step_wait`` returns shallow copies of the envs' info dicts (``DummyVecEnv``
+    deep-copies them, about 60 us per env step for this project's infos): an env must
+    return a new info dict each step, as gymnasium envs do.
+
+    Args:
+        env_fns: One factory per env, called in order in this thread.
+        n_threads: Threads, at most one per env (1: the envs step in turn in the calling
+            thread; None: one per usable core).
+    """
+
+    def __init__(self, env_fns: Sequence[Callable[[], gym.Env]], n_threads: int | None = 1):
+        if n_threads is None:
+            from offroad.envs.train import usable_cores
+
+            n_threads = usable_cores()
+        if int(n_threads) < 1:  # before any env is made: nothing to close
+            raise ValueError(f"n_threads must be >= 1, got {n_threads}")
+        super().__init__(list(env_fns))
+        self.shares = split_evenly(self.num_envs, min(int(n_threads), self.num_envs))
+        n = len(self.shares)
+        self._pool = ThreadPoolExecutor(n, thread_name_prefix="vec-env") if n > 1 else None
+
+    def _each_share(self, work: Callable[[range], None]) -> None:
+        """``work(share)`` for every share, on the pool; the first error is raised once
+        every share has finished (no env is left mid-step)."""
+        if self._pool is None:
+            work(range(self.num_envs))
+            return
+        futures = [self._pool.submit(work, share) for share in self.shares]
+        errors = [f.exception() for f in futures]
+        for error in errors:
+            if error is not None:
+                raise error
+
+    def _step_share(self, share: range) -> None:
+        for i in share:
+            obs, reward, terminated, truncated, info = self.envs[i].step(self.actions[i])
+            self.buf_rews[i] = reward
+            self.buf_dones[i] = terminated or truncated
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[i]:
+                info["terminal_observation"] = obs
+                obs, self.reset_infos[i] = self.envs[i].reset()
+            self.buf_infos[i] = info
+            self._save_obs(i, obs)
+
+    def _reset_share(self, share: range) -> None:
+        for i in share:
+            options = {"options": self._options[i]} if self._options[i] else {}
+            obs, self.reset_infos[i] = self.envs[i].reset(seed=self._seeds[i], **options)
+            self._save_obs(i, obs)
+
+    def step_wait(self):
+        self._each_share(self._step_share)
+        infos = [dict(info) for info in self.buf_infos]
+        return self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones), infos
+
+    def reset(self):
+        self._each_share(self._reset_share)
+        self._reset_seeds()
+        self._reset_options()
+        return self._obs_from_buf()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        super().close()
 
 
 class BatchedSubprocVecEnv(_base_vec_env()):

@@ -164,6 +164,13 @@ def test_bad_recipes_name_the_file_and_key(tmp_path, capsys):
     bad.write_text("learning_rte: 0.1\n")
     assert main(["train", "--hparams", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "learning_rte" in capsys.readouterr().err
+    bad.write_text("mmap_threshold_mb: 0\n")
+    assert main(["train", "--hparams", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "mmap_threshold_mb" in capsys.readouterr().err
+    bad.write_text("vec_env: threads\n")
+    assert main(["train", "--hparams", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "vec_env" in err and "threads" in err
 
 
 def test_evaluate_reports_metrics():

@@ -134,3 +134,66 @@ def test_batched_subproc_vec_env_matches_dummy_bit_for_bit():
     vec.close()
     ref.close()
     assert not any(Path("/dev/shm", name).exists() for name in blocks)
+
+
+@pytest.mark.parametrize("n_threads", [1, 2])
+def test_in_process_vec_env_matches_dummy_bit_for_bit(n_threads):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from offroad.envs.vec_env import InProcessVecEnv
+
+    kw = dict(GT_KW, max_episode_steps=15, episodes_per_world=2)
+    fns = [make_env_fn(kw, 5, i, 3) for i in range(3)]  # shares of 2 + 1 on 2 threads
+    ref, vec = DummyVecEnv(fns), InProcessVecEnv(fns, n_threads=n_threads)
+    assert [len(s) for s in vec.shares] == ([3] if n_threads == 1 else [2, 1])
+    for v in (ref, vec):
+        v.seed(9)
+    got, want = vec.reset(), ref.reset()
+    assert all(np.array_equal(got[k], want[k]) for k in want)
+    ends = 0
+    for a in _actions(3, 35, seed=4):
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = vec.step(a), ref.step(a)
+        assert all(np.array_equal(o1[k], o2[k]) for k in o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for x, y in zip(i1, i2, strict=True):
+            assert x.keys() == y.keys()
+            assert all(np.array_equal(x[k], y[k]) for k in y if k != "terminal_observation")
+            if "terminal_observation" in y:
+                ends += 1
+                t1, t2 = x["terminal_observation"], y["terminal_observation"]
+                assert all(np.array_equal(t1[k], t2[k]) for k in t2)
+    assert ends >= 6  # every env ended at least twice (15-step limit)
+    assert vec.reset_infos[0].keys() == ref.reset_infos[0].keys()
+    vec.close()
+    ref.close()
+
+
+def test_in_process_vec_env_raises_an_env_error_after_every_share_has_stepped():
+    from offroad.envs.vec_env import InProcessVecEnv
+
+    class Fails(gym.Wrapper):
+        def step(self, action):
+            if action[0] > 0.5:
+                raise RuntimeError("env 0 failed")
+            return self.env.step(action)
+
+    stepped = []
+
+    class Counts(gym.Wrapper):
+        def step(self, action):
+            stepped.append(1)
+            return self.env.step(action)
+
+    def make(wrapper):
+        return lambda: wrapper(gym.make(envs.ENV_ID, **GT_KW))
+
+    vec = InProcessVecEnv([make(Fails), make(Counts)], n_threads=2)
+    vec.reset()
+    vec.step(np.zeros((2, 2), np.float32))
+    with pytest.raises(RuntimeError, match="env 0 failed"):
+        vec.step(np.array([[1.0, 0.0], [0.0, 0.0]], np.float32))
+    assert len(stepped) == 2  # the other share finished its step before the error
+    vec.close()
+    with pytest.raises(ValueError, match="n_threads must be >= 1, got 0"):
+        InProcessVecEnv([make(Counts)], n_threads=0)

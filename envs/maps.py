@@ -133,6 +133,8 @@ class GroundTruthMaps(_Costmaps):
     """
 
     privileged = True
+    #: The layers never change: the observation encodes them once.
+    static = True
 
     def __init__(self, world, resolution: float = 0.2, config: MapperConfig | None = None):
         self.grid = world_grid(world, resolution)
@@ -209,6 +211,7 @@ class OnlineMaps(_Costmaps):
     """
 
     privileged = False
+    static = False
 
     def __init__(self, world, resolution: float = 0.2, config: MapperConfig | None = None):
         self._setup(world_grid(world, resolution), config)

@@ -62,6 +62,9 @@ class MapLayers(Protocol):
     """What the observation reads from a map source (all on one 2D world grid)."""
 
     grid: GridSpec
+    # Optional: True where observation_layers never changes (its result is then encoded
+    # once per layers object, see crop_codes).
+    static: bool
 
     # The layers the egocentric crop samples; they must be current under the square of
     # half-size ``half_size`` (metres) at ``pose2d`` (world x, y, yaw), or everywhere when
@@ -99,6 +102,8 @@ class EgoGridObservation:
         fwd = centers  # row 0 is ahead
         left = centers  # column 0 is left
         self._fwd, self._left = np.meshgrid(fwd, left, indexing="ij")  # [H, W]
+        self._static_src: CropLayers | None = None  # the static layers last encoded
+        self._static_codes: np.ndarray | None = None
 
     def space(self) -> spaces.Box:
         return spaces.Box(0, 255, (len(GRID_CHANNELS), self.size, self.size), np.uint8)
@@ -118,20 +123,108 @@ class EgoGridObservation:
         )
 
     def observe(self, layers: MapLayers, pose2d: np.ndarray, z_robot: float) -> np.ndarray:
-        """``[4, H, W]`` uint8 crop at robot pose ``(x, y, yaw)`` (world, m and rad)."""
+        """``[4, H, W]`` uint8 crop at robot pose ``(x, y, yaw)`` (world, m and rad).
+
+        Layers that never change (``layers.static``: ground truth) are encoded to bytes
+        once (:func:`crop_codes`) and the crop gathers those; the bytes are the same.
+        """
         out = np.empty((4, self.size, self.size), dtype=np.uint8)
         g = layers.grid
-        _ego_crop(
-            (float(pose2d[0]), float(pose2d[1]), float(pose2d[2])),
-            self._fwd,
-            self._left,
-            (float(g.origin[0]), float(g.origin[1]), float(g.resolution)),
-            layers.observation_layers(pose2d, self.reach),
-            float(z_robot),
-            self.elevation_range,
-            out,
-        )
+        pose = (float(pose2d[0]), float(pose2d[1]), float(pose2d[2]))
+        grid = (float(g.origin[0]), float(g.origin[1]), float(g.resolution))
+        src = layers.observation_layers(pose2d, self.reach)
+        if getattr(layers, "static", False):
+            if self._static_src is not src:
+                self._static_src, self._static_codes = src, crop_codes(src)
+            _ego_crop_coded(
+                pose, self._fwd, self._left, grid, self._static_codes, src.elevation,
+                float(z_robot), self.elevation_range, out,
+            )  # fmt: skip
+        else:
+            _ego_crop(
+                pose, self._fwd, self._left, grid, src, float(z_robot), self.elevation_range, out
+            )
         return out
+
+
+def crop_codes(layers: CropLayers) -> np.ndarray:
+    """``[nx, ny, 4]`` uint8 per-cell bytes of the crop's time-invariant channels:
+    occupancy, cost, whether the height is valid (0/1) and known (0/255); unknown cells
+    read 128, 128, 0, 0. The elevation channel is relative to the robot, so it is not
+    here."""
+    codes = np.empty((*layers.logodds.shape, 4), dtype=np.uint8)
+    _encode_cells(layers, codes)
+    return codes
+
+
+@numba.njit(cache=True, inline="always")
+def _occupancy_u8(logodds):
+    """Occupancy byte of a log-odds value: ``rint(255 p)``."""
+    p = 1.0 / (1.0 + np.exp(-logodds))
+    return min(255, max(0, int(np.rint(p * 255.0))))
+
+
+@numba.njit(cache=True, inline="always")
+def _cost_u8(lethal, unknown, cost):
+    """Cost byte: 255 lethal, 128 unknown, else ``rint(254 cost)`` (cost clipped to
+    [0, 1], NaN read as 0)."""
+    if lethal:
+        return 255
+    if unknown:
+        return 128
+    cost = 0.0 if cost != cost else min(max(cost, 0.0), 1.0)
+    return int(np.rint(cost * 254.0))
+
+
+@numba.njit(cache=True, inline="always")
+def _elevation_u8(elevation, z_robot, elevation_range):
+    """Elevation byte of a height (metres, world z) relative to ``z_robot``: ±
+    ``elevation_range`` m to 0..255."""
+    rel = min(max((elevation - z_robot) / elevation_range, -1.0), 1.0)
+    return int(np.rint((rel + 1.0) * 127.5))
+
+
+@numba.njit(cache=True, inline="always")
+def _source_cell(x, y, c, s, fwd, left, x0, y0, res, nx, ny):
+    """The source-grid cell ``(i, j)`` under the crop offset ``(fwd, left)`` (metres,
+    robot frame) of a robot at ``(x, y)`` with heading ``(cos, sin)``; ``(-1, -1)``
+    outside the grid."""
+    px = x + c * fwd - s * left
+    py = y + s * fwd + c * left
+    fi = np.floor((px - x0) / res)
+    fj = np.floor((py - y0) / res)
+    if fi >= 0 and fj >= 0 and fi < nx and fj < ny:
+        return int(fi), int(fj)
+    return -1, -1
+
+
+@numba.njit(cache=True, inline="always")
+def _write_unknown(out, r, k):
+    out[0, r, k] = 128
+    out[1, r, k] = 128
+    out[2, r, k] = 128
+    out[3, r, k] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _encode_cells(layers, codes):
+    """Fill ``codes`` (see :func:`crop_codes`) from :class:`CropLayers`."""
+    logodds, known_a, known_b = layers.logodds, layers.occupancy_known, layers.elevation_known
+    cost, lethal, cost_unknown = layers.cost, layers.lethal, layers.cost_unknown
+    elevation_valid = layers.elevation_valid
+    nx, ny = logodds.shape
+    for i in range(nx):
+        for j in range(ny):
+            if not (known_a[i, j] or known_b[i, j]):
+                codes[i, j, 0] = 128
+                codes[i, j, 1] = 128
+                codes[i, j, 2] = 0
+                codes[i, j, 3] = 0
+                continue
+            codes[i, j, 0] = _occupancy_u8(logodds[i, j])
+            codes[i, j, 1] = _cost_u8(lethal[i, j], cost_unknown[i, j], cost[i, j])
+            codes[i, j, 2] = 1 if elevation_valid[i, j] else 0
+            codes[i, j, 3] = 255
 
 
 @numba.njit(cache=True, nogil=True)
@@ -149,48 +242,49 @@ def _ego_crop(pose2d, fwd, left, grid, layers, z_robot, elevation_range, out):
     """
     x, y, yaw = pose2d
     x0, y0, res = grid
-    logodds = layers.logodds
-    known_a = layers.occupancy_known
-    known_b = layers.elevation_known
-    cost = layers.cost
-    lethal = layers.lethal
-    cost_unknown = layers.cost_unknown
-    elevation = layers.elevation
-    elevation_valid = layers.elevation_valid
     c = np.cos(yaw)
     s = np.sin(yaw)
+    # the arrays as locals: a tuple field read in the loop would count a reference per read
+    logodds, known_a, known_b = layers.logodds, layers.occupancy_known, layers.elevation_known
+    cost, lethal, cost_unknown = layers.cost, layers.lethal, layers.cost_unknown
+    elevation, elevation_valid = layers.elevation, layers.elevation_valid
     nx, ny = logodds.shape
     h, w = fwd.shape
     for r in range(h):
         for k in range(w):
-            px = x + c * fwd[r, k] - s * left[r, k]
-            py = y + s * fwd[r, k] + c * left[r, k]
-            fi = np.floor((px - x0) / res)
-            fj = np.floor((py - y0) / res)
-            inside = fi >= 0 and fj >= 0 and fi < nx and fj < ny
-            if inside:
-                i = int(fi)
-                j = int(fj)
-            if not inside or not (known_a[i, j] or known_b[i, j]):
-                out[0, r, k] = 128
-                out[1, r, k] = 128
-                out[2, r, k] = 128
-                out[3, r, k] = 0
+            i, j = _source_cell(x, y, c, s, fwd[r, k], left[r, k], x0, y0, res, nx, ny)
+            if i < 0 or not (known_a[i, j] or known_b[i, j]):
+                _write_unknown(out, r, k)
                 continue
-            p = 1.0 / (1.0 + np.exp(-logodds[i, j]))
-            out[0, r, k] = min(255, max(0, int(np.rint(p * 255.0))))
-            if lethal[i, j]:
-                out[1, r, k] = 255
-            elif cost_unknown[i, j]:
-                out[1, r, k] = 128
-            else:
-                cv = cost[i, j]
-                cv = 0.0 if cv != cv else min(max(cv, 0.0), 1.0)
-                out[1, r, k] = int(np.rint(cv * 254.0))
+            out[0, r, k] = _occupancy_u8(logodds[i, j])
+            out[1, r, k] = _cost_u8(lethal[i, j], cost_unknown[i, j], cost[i, j])
             if elevation_valid[i, j]:
-                rel = (elevation[i, j] - z_robot) / elevation_range
-                rel = min(max(rel, -1.0), 1.0)
-                out[2, r, k] = int(np.rint((rel + 1.0) * 127.5))
+                out[2, r, k] = _elevation_u8(elevation[i, j], z_robot, elevation_range)
+            else:
+                out[2, r, k] = 128
+            out[3, r, k] = 255
+
+
+@numba.njit(cache=True, nogil=True)
+def _ego_crop_coded(pose2d, fwd, left, grid, codes, elevation, z_robot, elevation_range, out):
+    """:func:`_ego_crop` from :func:`crop_codes` bytes (and the heights, ``[nx, ny]``
+    metres, world z); the other arguments are :func:`_ego_crop`'s."""
+    x, y, yaw = pose2d
+    x0, y0, res = grid
+    c = np.cos(yaw)
+    s = np.sin(yaw)
+    nx, ny = elevation.shape
+    h, w = fwd.shape
+    for r in range(h):
+        for k in range(w):
+            i, j = _source_cell(x, y, c, s, fwd[r, k], left[r, k], x0, y0, res, nx, ny)
+            if i < 0 or codes[i, j, 3] == 0:
+                _write_unknown(out, r, k)
+                continue
+            out[0, r, k] = codes[i, j, 0]
+            out[1, r, k] = codes[i, j, 1]
+            if codes[i, j, 2]:
+                out[2, r, k] = _elevation_u8(elevation[i, j], z_robot, elevation_range)
             else:
                 out[2, r, k] = 128
             out[3, r, k] = 255

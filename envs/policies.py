@@ -8,7 +8,8 @@ same network without unpickling a class from the file):
   64@4x4/2, 64@3x3/1, linear 512), the other keys flattened.
 - ``compact``: ``CompactGridExtractor``: a small CNN per image key (16@4x4/4, 32@3x3/2,
   linear 128: about a third of ``nature``'s multiply-adds on a 4 x 64 x 64 grid), the
-  other keys flattened, concatenated.
+  other keys flattened, concatenated. Its images go through the CNN channels-last, the
+  layout in which torch's CPU convolutions train fastest; the weights are the same.
 
 Images are scaled to [0, 1] (SB3 ``normalize_images``).
 """
@@ -72,8 +73,21 @@ def _compact_class():
                     total += int(th.tensor(space.shape).prod())
             super().__init__(observation_space, features_dim=total)
             self.nets = th.nn.ModuleDict(nets)
+            self.image_keys = frozenset(
+                k for k, n in nets.items() if isinstance(n, th.nn.Sequential)
+            )
 
         def forward(self, observations: dict) -> th.Tensor:
-            return th.cat([net(observations[key]) for key, net in self.nets.items()], dim=1)
+            # channels-last images: torch's CPU convolutions (oneDNN) run their forward and
+            # backward passes markedly faster in that layout than in NCHW
+            return th.cat(
+                [
+                    net(observations[key].contiguous(memory_format=th.channels_last))
+                    if key in self.image_keys
+                    else net(observations[key])
+                    for key, net in self.nets.items()
+                ],
+                dim=1,
+            )
 
     return CompactGridExtractor

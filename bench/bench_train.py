@@ -101,7 +101,9 @@ LEVERS |= {
     f"{name}_heap": {**LEVERS[name], "mmap_threshold_mb": 1024}
     for name in ("dummy8", "inproc8", "batched8", "threaded8")
 }
-LEVERS["inproc16_heap"] = {**LEVERS["inproc8_heap"], "n_envs": 16, "n_steps": 128}
+_SIXTEEN = {"n_envs": 16, "n_steps": 128}  # the same 2,048-step rollouts
+LEVERS["inproc16_heap"] = {**LEVERS["inproc8_heap"], **_SIXTEEN}
+LEVERS["batched16_heap"] = {**LEVERS["batched8_heap"], **_SIXTEEN}
 LEVERS |= {
     f"{name}_t1": {**LEVERS[name], "torch_threads": 1}
     for name in ("batched8_heap", "threaded8_heap")

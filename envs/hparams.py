@@ -25,8 +25,8 @@ EVAL_SEEDS = range(1_000_000, 1_100_000)
 
 class PPOHyperparams(Section):
     """One training recipe. The defaults are the fast CPU configuration measured by
-    ``bench/bench_train.py`` (a compact CNN, 8 envs, 2048-sample rollouts in 512-sample
-    minibatches, 4 epochs, 10 episodes per world).
+    ``bench/bench_train.py`` (a compact CNN, 16 envs of 128 steps: 2048-sample rollouts
+    in 512-sample minibatches, 4 epochs, 10 episodes per world, the heap setting).
 
     Attributes:
         timesteps: Env steps to train.
@@ -70,8 +70,8 @@ class PPOHyperparams(Section):
     """
 
     timesteps: int = Field(100_000, ge=1)
-    n_envs: int = Field(8, ge=1, le=64)
-    n_steps: int = Field(256, ge=2)
+    n_envs: int = Field(16, ge=1, le=64)
+    n_steps: int = Field(128, ge=2)
     batch_size: int = Field(512, ge=2)
     n_epochs: int = Field(4, ge=1)
     learning_rate: float = Field(3e-4, gt=0.0, allow_inf_nan=False)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gc
 import math
 from typing import Any
 
@@ -86,16 +85,6 @@ def default_env_mapper() -> MapperConfig:
             "traversability": config.traversability.model_copy(update={"deferred": True}),
         }
     )
-
-
-def _release_memory() -> None:
-    """Collect the previous episode's world and maps now, and hand freed heap back to the OS.
-
-    A world (MuJoCo model, Embree scene, maps) holds ~100 MB; without this, RSS of a
-    long run wanders with the allocator's high-water mark.
-    """
-    gc.collect()
-    release_free_heap()
 
 
 def ground_truth_plan(gt: GroundTruthMaps, start_xy, goal_xy, cost: np.ndarray | None = None):
@@ -331,8 +320,12 @@ class OffRoadNavEnv(gym.Env):
             self._world_episodes = 0
             if self.world is not None:
                 self.close()
+                # the last world and maps go by reference counting (they hold no
+                # reference cycles, a test checks: no gc.collect, which took 0.16 s of
+                # a 0.33 s world build), then their pages go back to the OS; a world
+                # holds ~100 MB, and without this RSS wanders with the heap's high water
                 self.world = self.maps = self._last_scan = None
-                _release_memory()
+                release_free_heap()
         if "world_config" in options:
             cfg = options["world_config"]
             cfg = cfg if isinstance(cfg, WorldConfig) else WorldConfig.model_validate(cfg)

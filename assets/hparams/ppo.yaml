@@ -6,15 +6,17 @@
 timesteps: 100000
 # stop early after this wall time, seconds (leave out: train all the timesteps)
 # time_limit_s: 1800
-# 8 envs; vec_env auto: all in this process in ground_truth mode (dummy), one worker
+# 16 envs; vec_env auto: all in this process in ground_truth mode (dummy), one worker
 # process per core stepping its share of them in the modes with a LiDAR (batched);
-# subproc: one process per env
-n_envs: 8
+# threaded: all in this process, a thread per core; subproc: one process per env
+n_envs: 16
 vec_env: auto
+# glibc's mmap threshold for the training process, MiB (null: glibc's default)
+mmap_threshold_mb: 1024
 # episodes in a row on one training world, each with a new start and goal
 episodes_per_world: 10
 # PPO (stable-baselines3 names)
-n_steps: 256
+n_steps: 128
 batch_size: 512
 n_epochs: 4
 learning_rate: 0.0003

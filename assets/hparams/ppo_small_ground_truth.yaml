@@ -8,13 +8,14 @@
 # 30 minutes of wall time on a 2-core machine (time_limit_s), evaluation included.
 timesteps: 5000000
 time_limit_s: 1800
-# 8 envs stepped in turn in the training process: one batched policy forward per step
-n_envs: 8
+# 16 envs stepped in turn in the training process: one batched policy forward per step
+# (16 rather than 8 halves the rollout's per-step overhead: bench/bench_train.py)
+n_envs: 16
 vec_env: dummy
 # 10 episodes per training world, each with a new start and goal: most world builds skipped
 episodes_per_world: 10
 max_episode_steps: 300
-n_steps: 256
+n_steps: 128
 batch_size: 512
 n_epochs: 4
 learning_rate: 0.0003
@@ -28,6 +29,6 @@ features_extractor: compact
 curriculum: true
 curriculum_start: [3.0, 6.0]
 curriculum_fraction: 0.6
-eval_every: 50000
+eval_every: 100000
 eval_episodes: 10
 checkpoint_every: 100000

@@ -218,3 +218,27 @@ def test_episodes_per_world_keeps_the_world_and_draws_passable_reachable_mission
     assert seeds == [True]
     with pytest.raises(ValueError, match="episodes_per_world must be an integer"):
         OffRoadNavEnv(episodes_per_world=0, **SMALL_KW)
+
+
+@pytest.mark.parametrize("mode", ["ground_truth", "online"])
+def test_a_new_world_frees_the_last_one_by_reference_counting(mode):
+    """Resets build worlds without a gc.collect: a reference cycle in the world, its maps
+    or the env would keep ~100 MB per world alive until Python's collector ran."""
+    import gc
+    import weakref
+
+    env = OffRoadNavEnv(observation_mode=mode, episodes_per_world=2, **SMALL_KW)
+    gc.collect()
+    gc.disable()
+    try:
+        env.reset(seed=3)
+        for _ in range(3):
+            env.step(np.array([0.6, 0.2], np.float32))
+        old = [weakref.ref(o) for o in (env.world, env.maps, env.world.lidar, env.world.model)]
+        env.reset()  # the second episode keeps the world (online mode maps it anew)
+        assert all(r() is not None for r in old[:1] + old[2:])
+        env.reset()  # a new world
+        assert [r() is None for r in old] == [True] * len(old)
+    finally:
+        gc.enable()
+        env.close()

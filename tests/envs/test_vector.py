@@ -94,6 +94,29 @@ def test_four_async_envs_through_autoresets_match_serial():
         np.testing.assert_array_equal(rewards[:, i], ref)
 
 
+def _lockstep(vec, ref, seed, actions) -> int:
+    """Seed, reset and step two vector envs alike, asserting the same observations,
+    rewards, dones and infos (terminal observations included); the episode ends seen."""
+    for v in (ref, vec):
+        v.seed(seed)
+    got, want = vec.reset(), ref.reset()
+    assert all(np.array_equal(got[k], want[k]) for k in want)
+    ends = 0
+    for a in actions:
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = vec.step(a), ref.step(a)
+        assert all(np.array_equal(o1[k], o2[k]) for k in o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for x, y in zip(i1, i2, strict=True):
+            assert x.keys() == y.keys()
+            assert all(np.array_equal(x[k], y[k]) for k in y if k != "terminal_observation")
+            if "terminal_observation" in y:
+                ends += 1
+                t1, t2 = x["terminal_observation"], y["terminal_observation"]
+                assert all(np.array_equal(t1[k], t2[k]) for k in t2)
+    return ends
+
+
 def test_batched_subproc_vec_env_matches_dummy_bit_for_bit():
     from pathlib import Path
 
@@ -110,23 +133,9 @@ def test_batched_subproc_vec_env_matches_dummy_bit_for_bit():
     ref, vec = DummyVecEnv(fns), BatchedSubprocVecEnv(fns, n_workers=2)
     blocks = [b.name for b in vec._blocks]
     assert all(Path("/dev/shm", name).exists() for name in blocks)
-    for v in (ref, vec):
-        v.seed(7)
-    got, want = vec.reset(), ref.reset()
-    assert all(np.array_equal(got[k], want[k]) for k in want)
-    ends = 0
-    for a in _actions(3, 45, seed=2):
-        (o1, r1, d1, i1), (o2, r2, d2, i2) = vec.step(a), ref.step(a)
-        assert all(np.array_equal(o1[k], o2[k]) for k in o2)
-        np.testing.assert_array_equal(r1, r2)
-        np.testing.assert_array_equal(d1, d2)
-        for x, y in zip(i1, i2, strict=True):
-            assert x.keys() == y.keys() and x["TimeLimit.truncated"] == y["TimeLimit.truncated"]
-            if "terminal_observation" in y:
-                ends += 1
-                t1, t2 = x["terminal_observation"], y["terminal_observation"]
-                assert all(np.array_equal(t1[k], t2[k]) for k in t2)
-    assert ends >= 6  # every env ended at least twice (20-step limit)
+    assert (
+        _lockstep(vec, ref, 7, _actions(3, 45, seed=2)) >= 6
+    )  # every env ended at least twice (20-step limit)
     assert vec.get_attr("episodes") == ref.get_attr("episodes")
     vec.env_method("set_goal_distance", (3.0, 6.0), indices=[1, 2])
     gd = vec.get_attr("goal_distance", indices=[0, 1, 2])
@@ -146,24 +155,9 @@ def test_in_process_vec_env_matches_dummy_bit_for_bit(n_threads):
     fns = [make_env_fn(kw, 5, i, 3) for i in range(3)]  # shares of 2 + 1 on 2 threads
     ref, vec = DummyVecEnv(fns), InProcessVecEnv(fns, n_threads=n_threads)
     assert [len(s) for s in vec.shares] == ([3] if n_threads == 1 else [2, 1])
-    for v in (ref, vec):
-        v.seed(9)
-    got, want = vec.reset(), ref.reset()
-    assert all(np.array_equal(got[k], want[k]) for k in want)
-    ends = 0
-    for a in _actions(3, 35, seed=4):
-        (o1, r1, d1, i1), (o2, r2, d2, i2) = vec.step(a), ref.step(a)
-        assert all(np.array_equal(o1[k], o2[k]) for k in o2)
-        np.testing.assert_array_equal(r1, r2)
-        np.testing.assert_array_equal(d1, d2)
-        for x, y in zip(i1, i2, strict=True):
-            assert x.keys() == y.keys()
-            assert all(np.array_equal(x[k], y[k]) for k in y if k != "terminal_observation")
-            if "terminal_observation" in y:
-                ends += 1
-                t1, t2 = x["terminal_observation"], y["terminal_observation"]
-                assert all(np.array_equal(t1[k], t2[k]) for k in t2)
-    assert ends >= 6  # every env ended at least twice (15-step limit)
+    assert (
+        _lockstep(vec, ref, 9, _actions(3, 35, seed=4)) >= 6
+    )  # every env ended at least twice (15-step limit)
     assert vec.reset_infos[0].keys() == ref.reset_infos[0].keys()
     vec.close()
     ref.close()

@@ -77,7 +77,9 @@ def compile_report(
     import numba.core.event as ev
 
     prefixes = tuple(p + "." for p in packages)
-    state = {"t0": None, "count": 0, "last": 0.0, "first": None}
+    # busy: seconds with at least one watched compile running (nested compiles of callees
+    # and compiles on other threads counted once), not the span from the first to the last
+    state = {"t0": None, "count": 0, "depth": 0, "since": 0.0, "busy": 0.0}
     lock = threading.Lock()
     started = threading.Event()
     done = threading.Event()
@@ -102,9 +104,13 @@ def compile_report(
             if not watched(event):
                 return
             with lock:
+                now = time.perf_counter()
                 first = state["t0"] is None
                 if first:
-                    state["t0"] = time.perf_counter()
+                    state["t0"] = now
+                if state["depth"] == 0:
+                    state["since"] = now
+                state["depth"] += 1
             if first:
                 begin()
 
@@ -112,7 +118,9 @@ def compile_report(
             if watched(event):
                 with lock:
                     state["count"] += 1
-                    state["last"] = time.perf_counter()
+                    state["depth"] = max(state["depth"] - 1, 0)
+                    if state["depth"] == 0:
+                        state["busy"] += time.perf_counter() - state["since"]
 
     def progress() -> None:
         while not (started.wait(0.5) or done.is_set()):
@@ -139,7 +147,7 @@ def compile_report(
         done.set()
         thread.join()
         if state["count"]:
-            took = state["last"] - state["t0"]
+            took = state["busy"]
             log(
                 f"compiled {state['count']} kernels in {max(took, 0.5):.0f} s of this run; "
                 "they load from the cache next time"

@@ -77,3 +77,23 @@ def test_a_known_cold_cache_is_announced_at_once():
         assert calls == [1]
     assert calls == [1]
     assert len(lines) == 1  # nothing compiled: no summary
+
+
+def test_the_reported_time_is_time_spent_compiling_not_the_span(tmp_path, monkeypatch):
+    import re
+    import time
+
+    pkg = tmp_path / "toylate"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "k.py").write_text(KERNELS.replace("cache=True", "cache=False"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    lines: list[str] = []
+    with compile_report(lines.append, packages=("toylate",)):
+        mod = importlib.import_module("toylate.k")
+        assert mod.twice(3) == 6
+        time.sleep(2.0)  # the run goes on; a second signature compiles much later
+        assert mod.twice(1.5) == 3.0
+    seconds = float(re.match(r"compiled 2 kernels in (\d+) s", lines[-1]).group(1))
+    assert seconds < 2.0

@@ -260,6 +260,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.steps < 512:
         parser.error(f"--steps must be >= 512 (one rollout), got {args.steps}")
+    if args.rounds < 1:
+        parser.error(f"--rounds must be >= 1, got {args.rounds}")
     if args.one:  # a child of the run below: one lever, its result as a JSON line
         print(json.dumps(measure(args.one, LEVERS[args.one], args.steps, args.mode)))
         return
@@ -270,7 +272,7 @@ def main() -> None:
         warm.step(warm.action_space.sample())
     warm.close()
     runs: dict[str, list[dict]] = {name: [] for name in args.levers}
-    for _ in range(max(args.rounds, 1)):  # interleaved: a drift of the machine hits all
+    for _ in range(args.rounds):  # interleaved: a drift of the machine hits all
         for name in args.levers:
             runs[name].append(_in_fresh_process(name, args.steps, args.mode))
     print(

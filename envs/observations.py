@@ -244,7 +244,6 @@ def _ego_crop(pose2d, fwd, left, grid, layers, z_robot, elevation_range, out):
     x0, y0, res = grid
     c = np.cos(yaw)
     s = np.sin(yaw)
-    # the arrays as locals: a tuple field read in the loop would count a reference per read
     logodds, known_a, known_b = layers.logodds, layers.occupancy_known, layers.elevation_known
     cost, lethal, cost_unknown = layers.cost, layers.lethal, layers.cost_unknown
     elevation, elevation_valid = layers.elevation, layers.elevation_valid

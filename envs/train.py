@@ -82,9 +82,10 @@ def vec_env_kind(vec_env: str, n_envs: int, observation_mode: str = "online") ->
     """``dummy``, ``threaded``, ``subproc`` or ``batched`` for a recipe's ``vec_env``.
 
     ``auto`` is ``dummy`` in ``ground_truth`` mode, where an env step (about 0.5 ms, most
-    of it physics) is too cheap to pay for a process hop and too Python-bound to gain from
-    threads, and ``batched`` in the modes that cast the LiDAR and map each step (all
-    measured by ``bench/bench_train.py``); one env is always ``dummy``.
+    of it physics) is too cheap to pay for a process hop and releases the GIL only in
+    ``mj_step`` calls of about 70 us, too short for threads to gain, and ``batched`` in
+    the modes that cast the LiDAR and map each step (all measured by
+    ``bench/bench_train.py``); one env is always ``dummy``.
     """
     if n_envs <= 1:
         return "dummy"

@@ -159,17 +159,49 @@ def orad_column_centres_world(orad_pose) -> np.ndarray:
     return np.stack([x0 + c * f - s * left, y0 + s * f + c * left], axis=-1)
 
 
-def top_labels(voxels: np.ndarray) -> np.ndarray:
-    """``[nx, ny]`` uint8: the label of the highest occupied voxel of each ORAD column
-    (0 where none), from ``[N, 4]`` rows."""
-    nx, ny, _ = ORAD_SHAPE
-    out = np.zeros((nx, ny), np.uint8)
-    if len(voxels):
-        v = voxels.astype(np.int64)
-        order = np.argsort(v[:, 2], kind="stable")  # ascending z: the last write wins
-        v = v[order]
-        out[v[:, 0], v[:, 1]] = v[:, 3]
-    return out
+@numba.njit(cache=True, nogil=True)
+def frame_voxels(grid, seen):
+    """A frame's ground truth from the dense ORAD label grid.
+
+    Args:
+        grid: ``[nx, ny, nz]`` uint8 labels, 0 empty (``GroundTruth.orad_grid``), each
+            size at most 256.
+        seen: ``[nx, ny, nz]`` bool, the voxels the frame's beams reached.
+
+    Returns:
+        ``(voxels [N, 4], visible [V, 4], top [nx, ny])`` uint8: the rows ``(ix, iy, iz,
+        label)`` of the occupied voxels in flat order, those of them ``seen``, and the
+        label of each column's highest occupied voxel (0 where none).
+    """
+    nx, ny, nz = grid.shape
+    n = 0
+    nv = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if grid[i, j, k] != 0:
+                    n += 1
+                    if seen[i, j, k]:
+                        nv += 1
+    voxels = np.empty((n, 4), np.uint8)
+    visible = np.empty((nv, 4), np.uint8)
+    top = np.zeros((nx, ny), np.uint8)
+    r = 0
+    rv = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                label = grid[i, j, k]
+                if label == 0:
+                    continue
+                top[i, j] = label
+                voxels[r, 0], voxels[r, 1], voxels[r, 2], voxels[r, 3] = i, j, k, label
+                r += 1
+                if seen[i, j, k]:
+                    visible[rv, 0], visible[rv, 1], visible[rv, 2] = i, j, k
+                    visible[rv, 3] = label
+                    rv += 1
+    return voxels, visible, top
 
 
 def _as_uint8(voxels: np.ndarray) -> np.ndarray:
@@ -202,7 +234,7 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
     intensity = remission(scan.point_labels, scan.points_world, scan.origin_world, world.terrain)
     points = np.column_stack([scan.points_sensor, intensity]).astype(np.float32)
 
-    gt = world.ground_truth.orad_voxels(orad_pose, resolution=ORAD_RESOLUTION)
+    gt = world.ground_truth.orad_grid(orad_pose, resolution=ORAD_RESOLUTION)
     ends, _ = scan.beam_endpoints_world()
     lower = (-ORAD_LATERAL_HALF, ORAD_FORWARD_MIN, ORAD_Z_MIN)
     origins = scan.beam_origins_world()  # a moving sweep: each beam from where it was fired
@@ -214,7 +246,7 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
         ORAD_RESOLUTION,
         ORAD_SHAPE,
     )
-    visible = gt[seen[gt[:, 0], gt[:, 1], gt[:, 2]]]
+    gt_voxels, visible, top = frame_voxels(gt, seen)
     frame = Frame(
         points=points,
         labels=sem | (inst << np.uint32(16)),
@@ -225,9 +257,9 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
         sensor_pose=(scan.origin_world.copy(), scan.quat_world.copy()),
         base_pose=(state.position.copy(), state.quat.copy()),
         orad_pose=orad_pose,
-        gt_voxels=_as_uint8(gt),
-        gt_visible_voxels=_as_uint8(visible),
-        gt_bev_label=top_labels(gt),
+        gt_voxels=gt_voxels,
+        gt_visible_voxels=visible,
+        gt_bev_label=top,
     )
     if online_map:
         maps = env.maps

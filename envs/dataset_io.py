@@ -207,14 +207,31 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+#: Threads that flush a sequence's files to disk at once (waiting on the disk, not on
+#: a core).
+FSYNC_THREADS = 8
+
+
+def _fsync_file(path: str) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def _fsync_tree(root: Path) -> None:
-    for folder, _, files in os.walk(root):
-        for name in files:
-            fd = os.open(os.path.join(folder, name), os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
+    """Flush every file under ``root`` to disk (on :data:`FSYNC_THREADS` threads), then
+    every folder."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    folders, files = [], []
+    for folder, _, names in os.walk(root):
+        folders.append(folder)
+        files.extend(os.path.join(folder, name) for name in names)
+    with ThreadPoolExecutor(FSYNC_THREADS, thread_name_prefix="dataset-fsync") as pool:
+        list(pool.map(_fsync_file, files))
+    for folder in folders:
         _fsync_dir(Path(folder))
 
 
@@ -234,17 +251,27 @@ def remove_partials(root: str | Path) -> int:
 def bev_png_bytes(labels: np.ndarray, scale: int = 2) -> bytes:
     """PNG of a ``[nx, ny]`` ORAD label raster, coloured by class: forward up, the
     robot's right to the right (ORAD x index grows to the right), ``scale`` pixels per
-    column."""
+    column.
+
+    The PNG is indexed, its palette the class colours (:func:`~offroad.sim.semantics.
+    color_lut`): readers show, and ``imageio`` reads, the RGB image, and a pixel's
+    index is its class id.
+    """
     from PIL import Image
 
     from offroad.sim.semantics import color_lut
 
-    rgb = color_lut()[labels]  # [ix (right), iy (forward), 3]
-    image = np.ascontiguousarray(rgb.transpose(1, 0, 2)[::-1])  # rows: forward, far first
+    lut = color_lut()
+    labels = np.asarray(labels)
+    if labels.size and int(labels.max()) >= len(lut):
+        raise ValueError(f"labels: class id {int(labels.max())} has no colour")
+    index = np.ascontiguousarray(labels.T[::-1], dtype=np.uint8)  # rows: forward, far first
     if scale > 1:
-        image = image.repeat(scale, axis=0).repeat(scale, axis=1)
+        index = index.repeat(scale, axis=0).repeat(scale, axis=1)
+    image = Image.frombytes("P", (index.shape[1], index.shape[0]), index.tobytes())
+    image.putpalette(np.ascontiguousarray(lut, dtype=np.uint8).ravel().tolist())
     buf = io.BytesIO()
-    Image.fromarray(image).save(buf, format="PNG", optimize=False, compress_level=3)
+    image.save(buf, format="PNG", optimize=False, compress_level=3)
     return buf.getvalue()
 
 

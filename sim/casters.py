@@ -115,12 +115,34 @@ def stack_meshes(meshes):
 
 
 def _planes(vertices, faces):
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    a = v[f[:, 0]]
-    n = np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    return n, np.einsum("ij,ij->i", n, a)
+    """Unit normals ``[F, 3]`` (right-handed winding) and offsets ``[F]`` of each
+    triangle's plane, ``normal . p = offset``; float64."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    n = _unit_normals(v, f)
+    return n, np.einsum("ij,ij->i", n, v[f[:, 0]])
+
+
+@numba.njit(cache=True, nogil=True)
+def _unit_normals(vertices, faces):
+    """``[F, 3]`` unit normals ``(b - a) x (c - a) / |...|`` of triangles ``faces`` ``[F,
+    3]`` (int64) of ``vertices`` ``[V, 3]`` (float64): ``numpy.cross`` and
+    ``numpy.linalg.norm``'s float operations, in their order (a zero-area face divides by
+    1e-300)."""
+    out = np.empty((faces.shape[0], 3))
+    for k in range(faces.shape[0]):
+        ia, ib, ic = faces[k, 0], faces[k, 1], faces[k, 2]
+        ax, ay, az = vertices[ia, 0], vertices[ia, 1], vertices[ia, 2]
+        ux, uy, uz = vertices[ib, 0] - ax, vertices[ib, 1] - ay, vertices[ib, 2] - az
+        wx, wy, wz = vertices[ic, 0] - ax, vertices[ic, 1] - ay, vertices[ic, 2] - az
+        nx = uy * wz - uz * wy
+        ny = uz * wx - ux * wz
+        nz = ux * wy - uy * wx
+        norm = max(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
+        out[k, 0] = nx / norm
+        out[k, 1] = ny / norm
+        out[k, 2] = nz / norm
+    return out
 
 
 class EmbreeCaster:

@@ -149,7 +149,35 @@ class GroundTruth:
         supersample: int = 5,
         surface_step: float = 0.1,
     ) -> np.ndarray:
-        """Robot-centric semantic voxel occupancy in ORAD-3D's layout.
+        """Robot-centric semantic voxel occupancy in ORAD-3D's layout: the occupied
+        voxels of :meth:`orad_grid` (same arguments) as ``[N, 4]`` int64 rows ``(ix, iy,
+        iz, label)``, sorted by flat index."""
+        grid = self.orad_grid(
+            pose,
+            resolution=resolution,
+            shape=shape,
+            lateral_min=lateral_min,
+            forward_min=forward_min,
+            z_min=z_min,
+            supersample=supersample,
+            surface_step=surface_step,
+        )
+        return occupied_rows(grid)
+
+    def orad_grid(
+        self,
+        pose: tuple[float, float, float, float],
+        *,
+        resolution: float = 0.5,
+        shape: tuple[int, int, int] = (100, 100, 16),
+        lateral_min: float = -25.0,
+        forward_min: float = 0.0,
+        z_min: float = -3.0,
+        supersample: int = 5,
+        surface_step: float = 0.1,
+    ) -> np.ndarray:
+        """Robot-centric semantic voxels in ORAD-3D's layout, dense: ``shape`` uint8
+        labels, 0 where empty.
 
         Terrain: every voxel the terrain surface passes through. The surface is sampled
         on a lattice of ``surface_step`` over each column, edges included, and every
@@ -165,7 +193,7 @@ class GroundTruth:
             surface_step: Spacing of the terrain samples, metres.
 
         Returns:
-            ``[N, 4]`` int64 rows ``(ix, iy, iz, label)``, sorted by flat index.
+            ``[nx, ny, nz]`` uint8 labels, indexed as the module table gives.
         """
         if resolution <= 0:
             raise ValueError(f"resolution must be > 0, got {resolution}")
@@ -201,8 +229,32 @@ class GroundTruth:
         )
         geom = np.array([resolution, lateral_min, forward_min, z_min, supersample], float)
         _mark_parts(grid, np.flatnonzero(near), self._packed, np.array([x0, y0, z0, c, s]), geom)
-        occ = np.argwhere(grid > 0)
-        return np.column_stack([occ, grid[occ[:, 0], occ[:, 1], occ[:, 2]]]).astype(np.int64)
+        return grid
+
+
+@numba.njit(cache=True, nogil=True)
+def occupied_rows(grid):
+    """``[N, 4]`` int64 rows ``(i, j, k, label)`` of the non-zero cells of a ``[nx, ny,
+    nz]`` uint8 label grid, in flat (C) order."""
+    nx, ny, nz = grid.shape
+    n = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if grid[i, j, k] != 0:
+                    n += 1
+    out = np.empty((n, 4), np.int64)
+    r = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if grid[i, j, k] != 0:
+                    out[r, 0] = i
+                    out[r, 1] = j
+                    out[r, 2] = k
+                    out[r, 3] = grid[i, j, k]
+                    r += 1
+    return out
 
 
 def _window_parts(
@@ -304,29 +356,63 @@ def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
     )
     hx0, hy0, hres = raster[0], raster[1], raster[2]
     nz = grid.shape[2]
+    hnx, hny = heights.shape
     m = su.shape[0]
     du = np.empty(m)  # the samples' world offsets from a column centre
     dv = np.empty(m)
+    reach_u = 0.0  # and their largest, in heightfield cells
+    reach_v = 0.0
     for q in range(m):
         du[q] = c * su[q] - s * sv[q]
         dv[q] = s * su[q] + c * sv[q]
+        reach_u = max(reach_u, abs(du[q]) / hres)
+        reach_v = max(reach_v, abs(dv[q]) / hres)
     for i in range(lat.shape[0]):
         for j in range(fwd.shape[0]):
             gx = x0 + c * fwd[j] - s * lat[i]
             gy = y0 + s * fwd[j] + c * lat[i]
+            # The surface is linear over each triangle, so every sample lies between the
+            # lowest and highest heightfield vertex of the cells the column covers. When
+            # that bound (widened far beyond rounding) maps to one voxel, so does every
+            # sample: the result is the sampling's own without sampling.
+            u = (gx - hx0) / hres
+            v = (gy - hy0) / hres
+            a0 = _vertex_below(u - reach_u - 1e-6, hnx)
+            a1 = _vertex_below(u + reach_u + 1e-6, hnx) + 1
+            b0 = _vertex_below(v - reach_v - 1e-6, hny)
+            b1 = _vertex_below(v + reach_v + 1e-6, hny) + 1
             lo = np.inf
             hi = -np.inf
-            for q in range(m):
-                h = surface_height_at(gx + du[q], gy + dv[q], hx0, hy0, hres, heights)
-                lo = min(lo, h)
-                hi = max(hi, h)
-            k_lo = max(int(np.floor((lo - z0 - z_min) / res)), 0)
-            k_hi = min(int(np.floor((hi - z0 - z_min) / res)), nz - 1)
+            for a in range(a0, a1 + 1):
+                for b in range(b0, b1 + 1):
+                    lo = min(lo, heights[a, b])
+                    hi = max(hi, heights[a, b])
+            k_lo = int(np.floor((lo - 1e-9 - z0 - z_min) / res))
+            if k_lo != int(np.floor((hi + 1e-9 - z0 - z_min) / res)):
+                lo = np.inf
+                hi = -np.inf
+                for q in range(m):
+                    h = surface_height_at(gx + du[q], gy + dv[q], hx0, hy0, hres, heights)
+                    lo = min(lo, h)
+                    hi = max(hi, h)
+                k_lo = int(np.floor((lo - z0 - z_min) / res))
+                k_hi = int(np.floor((hi - z0 - z_min) / res))
+            else:
+                k_hi = k_lo
+            k_lo = max(k_lo, 0)
+            k_hi = min(k_hi, nz - 1)
             if k_lo > k_hi:
                 continue
             label = nearest_label_at(gx, gy, hx0, hy0, hres, labels)
             for k in range(k_lo, k_hi + 1):
                 grid[i, j, k] = label
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _vertex_below(u, n):
+    """The lower vertex row of the heightfield cell :func:`surface_height_at` reads at
+    cell coordinate ``u`` (clamped to the ``n`` rows)."""
+    return min(int(min(max(u, 0.0), n - 1.0)), n - 2)
 
 
 @numba.njit(cache=True, nogil=True)

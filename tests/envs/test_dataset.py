@@ -99,6 +99,32 @@ def test_frames_are_consistent(tiny_dataset):
     assert np.array_equal(raw.reshape(-1, 4), data[1]["points"])
 
 
+def test_the_bev_png_shows_each_column_s_highest_voxel(tiny_dataset):
+    """``bev/NNNNNN.png``: per ORAD column the class colour of its highest ground-truth
+    voxel (forward up, the robot's right to the right, 2 pixels a column); its palette
+    index is the class id."""
+    import imageio.v3 as iio
+    from PIL import Image
+
+    from offroad.sim.semantics import color_lut
+
+    out, _ = tiny_dataset
+    data = OccupancyDataset(out)
+    for i in (0, 3):
+        s = data[i]
+        top = np.zeros(ORAD_SHAPE[:2], np.uint8)
+        v = s["gt_voxels"].astype(np.int64)
+        for ix, iy, iz, label in v[np.argsort(v[:, 2], kind="stable")]:
+            top[ix, iy] = label  # the highest written last
+        np.testing.assert_array_equal(s["gt_bev_label"], top)
+        seq, frame = divmod(i, 2)
+        path = out / "sequences" / f"{seq:06d}" / "bev" / f"{frame:06d}.png"
+        want = color_lut()[top.T[::-1]].repeat(2, axis=0).repeat(2, axis=1)
+        np.testing.assert_array_equal(iio.imread(path), want)
+        index = np.asarray(Image.open(path))
+        np.testing.assert_array_equal(index[::2, ::2], top.T[::-1])
+
+
 def test_a_frame_is_read_back_exactly(tmp_path):
     rng = np.random.default_rng(0)
     m = 50

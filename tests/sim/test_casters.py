@@ -115,3 +115,21 @@ def test_custom_caster_matches_the_world_on_flat_ground():
     assert np.array_equal(ours.labels, ref.labels)
     assert ours.hit.all()
     assert ours.ranges[0, 0] == pytest.approx((1.0 - ground) / math.sin(math.radians(30.0)))
+
+
+def test_compiled_face_normals_are_numpys_bit_for_bit():
+    """The caster's face planes come from a compiled loop; they are numpy's cross
+    product and norm to the last bit, so every hit distance solved against them is."""
+    from offroad.sim.casters import _planes
+
+    rng = np.random.default_rng(3)
+    vertices = rng.normal(0.0, 20.0, (600, 3))
+    faces = rng.integers(0, 600, (2000, 3))
+    faces[:20, 1] = faces[:20, 0]  # zero-area faces
+    normals, offsets = _planes(vertices, faces)
+    a = vertices[faces[:, 0]]
+    want = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+    want /= np.maximum(np.linalg.norm(want, axis=1, keepdims=True), 1e-300)
+    np.testing.assert_array_equal(normals, want)
+    np.testing.assert_array_equal(offsets, np.einsum("ij,ij->i", want, a))
+    assert np.all(normals[:20] == 0.0)

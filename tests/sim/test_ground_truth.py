@@ -138,3 +138,53 @@ def test_orad_object_voxels_match_the_brute_force(yaw):
     either = (objects > 0) | (want > 0)
     assert either.sum() > 50  # the window holds objects
     np.testing.assert_array_equal(got[either], want[either])
+
+
+def _terrain_voxels_by_sampling(terrain, pose, step=0.1, res=0.5, shape=(100, 100, 16)):
+    """The terrain's ORAD voxels by their definition, vectorised: per column, every voxel
+    between the lowest and the highest of its surface samples (``Terrain.height_at``, the
+    compiled code's float operations in its order)."""
+    x0, y0, z0, yaw = pose
+    c, s = np.cos(yaw), np.sin(yaw)
+    nx, ny, nz = shape
+    lat = -(-25.0 + (np.arange(nx) + 0.5) * res)
+    fwd = 0.0 + (np.arange(ny) + 0.5) * res
+    m = int(np.ceil(res / step)) + 1
+    sub = np.linspace(-0.5 * res, 0.5 * res, m)
+    su, sv = (a.ravel() for a in np.meshgrid(sub, sub, indexing="ij"))
+    du, dv = c * su - s * sv, s * su + c * sv
+    gx = x0 + c * fwd[None, :] - s * lat[:, None]
+    gy = y0 + s * fwd[None, :] + c * lat[:, None]
+    h = terrain.height_at((gx[..., None] + du).ravel(), (gy[..., None] + dv).ravel())
+    h = np.asarray(h).reshape(nx, ny, m * m)
+    k_lo = np.floor((h.min(axis=2) - z0 - -3.0) / res).astype(int)
+    k_hi = np.floor((h.max(axis=2) - z0 - -3.0) / res).astype(int)
+    k = np.arange(nz)
+    return (k >= k_lo[..., None]) & (k <= k_hi[..., None])
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.4, -2.3])
+def test_orad_terrain_voxels_are_the_sampling_s_exactly(yaw):
+    """The terrain voxels skip the sampling where the heights of a column's cells
+    already settle its voxel: on steep, rough ground, at any yaw, the result is still
+    the sampling's, voxel for voxel."""
+    from offroad.sim.config import WorldConfig
+
+    terrain = {
+        "size": 60.0,
+        "hills": {"amplitude": 4.0, "wavelength": 12.0},
+        "random_ramps": 4,
+        "random_steps": 3,
+        "random_rough": 6,
+        "random_ditches": 2,
+    }
+    objects = {"rocks": {"count": 0}, "bushes": {"count": 0}, "trees": {"count": 0}}
+    world = World(WorldConfig(seed=11, terrain=terrain, objects=objects))
+    pose = (-12.0, 3.0, float(world.terrain.height_at(-12.0, 3.0)), yaw)
+    got = world.ground_truth.orad_grid(pose) > 0
+    want = _terrain_voxels_by_sampling(world.terrain, pose)
+    # both paths ran: columns whose surface stays in one voxel, and columns it crosses
+    assert (want.sum(axis=2) == 1).sum() > 1000 and (want.sum(axis=2) >= 2).sum() > 100
+    np.testing.assert_array_equal(got, want)
+    rows = world.ground_truth.orad_voxels(pose)
+    np.testing.assert_array_equal(rows[:, :3], np.argwhere(got))

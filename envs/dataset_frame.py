@@ -139,12 +139,23 @@ def _remission(labels, points, origin, reflectivity, surface, raster, heights):
 def world_to_orad_metric(points_world: np.ndarray, orad_pose) -> np.ndarray:
     """World points in the ORAD window's metric axes ``(lateral right, forward, up)``,
     relative to the pose ``(x, y, z, yaw)``: ``[K, 3]`` float64 metres."""
-    x0, y0, z0, yaw = orad_pose
-    c, s = np.cos(yaw), np.sin(yaw)
-    d = np.asarray(points_world, dtype=np.float64).reshape(-1, 3) - [x0, y0, z0]
-    forward = c * d[:, 0] + s * d[:, 1]
-    left = -s * d[:, 0] + c * d[:, 1]
-    return np.column_stack([-left, forward, d[:, 2]])
+    x0, y0, z0, yaw = (float(v) for v in orad_pose)
+    points = np.ascontiguousarray(points_world, dtype=np.float64).reshape(-1, 3)
+    return _to_orad_metric(points, x0, y0, z0, np.cos(yaw), np.sin(yaw))
+
+
+@numba.njit(cache=True, nogil=True)
+def _to_orad_metric(points, x0, y0, z0, c, s):
+    """:func:`world_to_orad_metric` of ``[K, 3]`` points, the pose given by its position
+    (metres) and its yaw's cosine and sine."""
+    out = np.empty((points.shape[0], 3))
+    for k in range(points.shape[0]):
+        dx = points[k, 0] - x0
+        dy = points[k, 1] - y0
+        out[k, 0] = -(-s * dx + c * dy)
+        out[k, 1] = c * dx + s * dy
+        out[k, 2] = points[k, 2] - z0
+    return out
 
 
 def orad_column_centres_world(orad_pose) -> np.ndarray:
@@ -288,16 +299,54 @@ def map_bev(mapper, grid, orad_pose) -> tuple[np.ndarray, np.ndarray, np.ndarray
     half = ORAD_SHAPE[1] * ORAD_RESOLUTION / 2 + ORAD_FORWARD_MIN
     centre = (x0 + np.cos(yaw) * half, y0 + np.sin(yaw) * half)
     tr = mapper.traversability_near(centre, yaw, _WINDOW_HALF_DIAGONAL)
-    idx, ok = grid.world_to_index(orad_column_centres_world(orad_pose))
-    i, j = np.where(ok, idx[..., 0], 0), np.where(ok, idx[..., 1], 0)
-    occ = mapper.occupancy2d
-    seen = ok & (occ.observed_flags[i, j] != 0)
-    p = 1.0 / (1.0 + np.exp(-occ.logodds[i, j].astype(np.float64)))
-    occupancy = np.where(seen, np.rint(p * 254), 255).astype(np.uint8)
-    cost = np.rint(np.clip(tr.cost[i, j], 0.0, 1.0) * 253)
-    cost = np.where(tr.lethal[i, j], 254, cost)
-    cost = np.where(~ok | tr.unknown[i, j], 255, cost).astype(np.uint8)
-    elev = mapper.elevation
-    valid = ok & elev.valid[i, j]
-    elevation = np.where(valid, elev.mean[i, j], np.nan).astype(np.float32)
-    return occupancy, cost, elevation
+    occ, elev = mapper.occupancy2d, mapper.elevation
+    return _bev_sample(
+        orad_column_centres_world(orad_pose),
+        np.asarray(grid.lower, np.float64),
+        float(grid.resolution),
+        occ.observed_flags,
+        occ.logodds,
+        tr.cost,
+        tr.lethal,
+        tr.unknown,
+        elev.mean,
+        elev.count,
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _bev_sample(centres, lower, res, observed, logodds, cost, lethal, unknown, mean, count):
+    """:func:`map_bev`'s layers at world points ``centres`` ``[nx, ny, 2]`` (metres) on a
+    2D map of cells ``res`` metres from ``lower`` (``GridSpec.world_to_index``'s cells;
+    a point off the map is unobserved, unknown and without elevation)."""
+    nx, ny = centres.shape[0], centres.shape[1]
+    gx, gy = observed.shape
+    occupancy = np.empty((nx, ny), np.uint8)
+    graded = np.empty((nx, ny), np.uint8)
+    elevation = np.empty((nx, ny), np.float32)
+    for a in range(nx):
+        for b in range(ny):
+            u = (centres[a, b, 0] - lower[0]) / res
+            v = (centres[a, b, 1] - lower[1]) / res
+            on = np.isfinite(u) and np.isfinite(v)
+            i = int(np.floor(u)) if on else -1
+            j = int(np.floor(v)) if on else -1
+            if not (0 <= i < gx and 0 <= j < gy):
+                occupancy[a, b] = 255
+                graded[a, b] = 255
+                elevation[a, b] = np.nan
+                continue
+            if observed[i, j] != 0:
+                p = 1.0 / (1.0 + np.exp(-np.float64(logodds[i, j])))
+                occupancy[a, b] = np.uint8(np.rint(p * 254))
+            else:
+                occupancy[a, b] = 255
+            if unknown[i, j]:
+                graded[a, b] = 255
+            elif lethal[i, j]:
+                graded[a, b] = 254
+            else:
+                c = min(max(cost[i, j], cost.dtype.type(0.0)), cost.dtype.type(1.0))
+                graded[a, b] = np.uint8(np.rint(c * cost.dtype.type(253.0)))  # in cost's dtype
+            elevation[a, b] = np.float32(mean[i, j]) if count[i, j] > 0 else np.float32(np.nan)
+    return occupancy, graded, elevation

@@ -420,9 +420,13 @@ def _mark_parts(grid, parts, packed, frame, geom):
     """:func:`_mark_inside` for each part in ``parts`` (indices into ``packed``, a
     :class:`_PackedParts`, in order: a later part overwrites an earlier one), each moved
     into the robot's yaw-only frame ``frame = (x0, y0, z0, cos yaw, sin yaw)`` (world
-    metres) and searched over its vertices' voxel box, widened by one voxel."""
+    metres) and searched over the voxels whose sub-samples reach its vertices' box,
+    widened by 1 mm. A sub-sample inside every face plane (to their 1e-9 m tolerance)
+    lies within the part's vertices' box, widened by far less than that."""
     x0, y0, z0, c, s = frame[0], frame[1], frame[2], frame[3], frame[4]
     res, lateral_min, forward_min, z_min = geom[0], geom[1], geom[2], geom[3]
+    n = geom[4]
+    first, last = 0.5 / n, (n - 0.5) / n  # the outermost sub-samples, in voxel edges
     nx, ny, nz = grid.shape
     lo = np.empty(3, np.int64)
     hi = np.empty(3, np.int64)
@@ -442,8 +446,8 @@ def _mark_parts(grid, parts, packed, frame, geom):
         mins = (lateral_min, forward_min, z_min)
         dims = (nx, ny, nz)
         for a in range(3):
-            lo[a] = max(int(np.floor((fmin[a] - mins[a]) / res)) - 1, 0)
-            hi[a] = min(int(np.floor((fmax[a] - mins[a]) / res)) + 1, dims[a] - 1)
+            lo[a] = max(int(np.ceil((fmin[a] - 1e-3 - mins[a]) / res - last)), 0)
+            hi[a] = min(int(np.floor((fmax[a] + 1e-3 - mins[a]) / res - first)), dims[a] - 1)
         if lo[0] > hi[0] or lo[1] > hi[1] or lo[2] > hi[2]:
             continue
         p0, p1 = packed.plane_start[k], packed.plane_start[k + 1]
@@ -477,6 +481,11 @@ def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
     f = normals.shape[0]
     first, last = 0.5 / n, (n - 0.5) / n  # the outermost sub-samples, in voxel edges
     half = 0.5 * (last - first) * res  # half the sub-samples' span, metres
+    reach = np.empty(f)  # each plane's reach over the sub-samples' box, metres
+    for q in range(f):
+        reach[q] = half * (abs(normals[q, 0]) + abs(normals[q, 1]) + abs(normals[q, 2]))
+    cut = np.empty(f, np.int64)  # the planes that cross a voxel's sub-samples' box
+    partial = np.empty(f)  # n . (x, y, 0) of a row of sub-samples, per such plane
     for i in range(lo[0], hi[0] + 1):
         yc = -(lateral_min + (i + 0.5) * res)
         for j in range(lo[1], hi[1] + 1):
@@ -486,19 +495,20 @@ def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
                 # The sub-samples' box against each plane: wholly outside one plane, no
                 # sub-sample is inside; inside every plane, all are. The 1e-7 m margins
                 # dwarf rounding, so the answer is the sub-sample test's own.
+                # Only the planes that cross the box can reject a sub-sample.
                 outside = False
-                inside_all = True
+                m = 0
                 for q in range(f):
                     d = normals[q, 0] * xc + normals[q, 1] * yc + normals[q, 2] * zc - offsets[q]
-                    r = half * (abs(normals[q, 0]) + abs(normals[q, 1]) + abs(normals[q, 2]))
-                    if d - r > 1e-9 + 1e-7:
+                    if d - reach[q] > 1e-9 + 1e-7:
                         outside = True
                         break
-                    if d + r > 1e-9 - 1e-7:
-                        inside_all = False
+                    if d + reach[q] > 1e-9 - 1e-7:
+                        cut[m] = q
+                        m += 1
                 if outside:
                     continue
-                if inside_all:
+                if m == 0:
                     grid[i, j, k] = label
                     continue
                 found = False
@@ -506,12 +516,17 @@ def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
                     y = -(lateral_min + (i + (a + 0.5) / n) * res)
                     for b in range(n):
                         x = forward_min + (j + (b + 0.5) / n) * res
+                        # n . p sums left to right, so the row's x and y terms are
+                        # shared by its z sub-samples with the same bits
+                        for e in range(m):
+                            q = cut[e]
+                            partial[e] = normals[q, 0] * x + normals[q, 1] * y
                         for cc in range(n):
                             z = z_min + (k + (cc + 0.5) / n) * res
                             inside = True
-                            for q in range(f):
-                                d = normals[q, 0] * x + normals[q, 1] * y + normals[q, 2] * z
-                                if d - offsets[q] > 1e-9:
+                            for e in range(m):
+                                q = cut[e]
+                                if partial[e] + normals[q, 2] * z - offsets[q] > 1e-9:
                                     inside = False
                                     break
                             if inside:

@@ -64,7 +64,7 @@ def _npz(path: Path) -> dict[str, np.ndarray]:
     _read(path)  # the size and kind checks
     try:
         with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+            return {k: np.ascontiguousarray(z[k]) for k in z.files}  # C order, as any file
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
         raise ValueError(f"{path}: not a readable .npz ({exc})") from None
 

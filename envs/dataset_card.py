@@ -123,7 +123,8 @@ def card_text(config: DatasetConfig, rows: list[dict]) -> str:
         "",
         "`maps/NNNNNN.npz` (ORAD rows `(ix, iy, iz, label)` uint8; `ix` lateral, growing "
         "to the robot's right, `iy` forward, `iz` up; the window sits at the robot's base "
-        "position, turned by its yaw only):",
+        "position, turned by its yaw only; the `[N, 4]` rows are stored column-major, "
+        "which `numpy.load` reads as the same array):",
         "",
         "| array | content |",
         "|---|---|",

@@ -17,7 +17,7 @@
         points/NNNNNN.npz       ring, column (uint16), time (float32, s): per point;
                                 xyz_undistorted (float32 [M, 3]) with motion distortion
         maps/NNNNNN.npz         ORAD voxels and BEV layers (see offroad.envs.dataset_frame)
-        bev/NNNNNN.png          ground truth's top label per ORAD column, coloured
+        bev/NNNNNN.png          ground truth's top label per ORAD column, coloured (indexed)
 
 A sequence is written into ``sequences/.SSSSSS.partial/``, its files flushed to disk,
 and renamed to its final name in one step when complete: a crash never leaves a frame,
@@ -57,6 +57,10 @@ MAP_ARRAYS = (
     "map_bev_cost",
     "map_bev_elevation",
 )
+#: The ``[N, 4]`` voxel rows are stored column-major (``numpy.load`` gives the same
+#: array): sorted rows make each index column long runs, which deflate about 4x smaller
+#: and 4x faster than the interleaved rows.
+COLUMN_MAJOR = ("gt_voxels", "gt_visible_voxels", "map_voxels")
 FRAME_COLUMNS = (
     "frame",
     "time_s",
@@ -153,7 +157,11 @@ class SequenceWriter:
                 ),
             ),
         )
-        arrays = {k: getattr(frame, k) for k in MAP_ARRAYS if getattr(frame, k) is not None}
+        arrays = {
+            k: np.asfortranarray(a) if k in COLUMN_MAJOR else a
+            for k in MAP_ARRAYS
+            if (a := getattr(frame, k)) is not None
+        }
         self._write("maps", f"{n}.npz", _npz(**arrays))
         if self.bev_png:
             self._write("bev", f"{n}.png", bev_png_bytes(frame.gt_bev_label))

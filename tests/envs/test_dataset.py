@@ -160,6 +160,10 @@ def test_a_frame_is_read_back_exactly(tmp_path):
     assert np.array_equal(s["map_bev_elevation"], frame.map_bev_elevation)
     for k in ("gt_voxels", "gt_visible_voxels", "map_voxels"):
         assert np.array_equal(s[k], getattr(frame, k).astype(np.int64)), k
+    # the file holds the voxel rows column-major, numpy's same [N, 4] uint8 array
+    with np.load(tmp_path / "sequences" / "000000" / "maps" / "000000.npz") as z:
+        assert z["gt_voxels"].flags.f_contiguous and z["gt_voxels"].dtype == np.uint8
+        assert np.array_equal(z["gt_voxels"], vox) and z["gt_voxels"].shape == (30, 4)
     assert np.allclose(s["pose"][:3, 3], [1, 2, 3])
     yaw = np.arctan2(s["pose"][1, 0], s["pose"][0, 0])
     assert yaw == pytest.approx(0.4)

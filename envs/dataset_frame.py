@@ -215,6 +215,44 @@ def frame_voxels(grid, seen):
     return voxels, visible, top
 
 
+@numba.njit(cache=True, nogil=True)
+def _point_arrays(hit, h, parts, point_labels, instances, points_sensor, intensity):
+    """The per-return arrays of a scan of ``h`` columns, in beam order.
+
+    Args:
+        hit: ``[C * H]`` bool, which beams returned (beam ``ring * h + column``).
+        h: Columns.
+        parts: ``[C * H]`` int64 object part hit per beam (-1: none).
+        point_labels: ``[M]`` uint8 semantic label per return.
+        instances: ``[P]`` int64 instance id per part.
+        points_sensor: ``[M, 3]`` float32 returns, metres, sensor frame.
+        intensity: ``[M]`` float32 per return.
+
+    Returns:
+        ``(ring [M] uint16, column [M] uint16, labels [M] uint32 (semantic | instance <<
+        16), points [M, 4] float32 (x, y, z, intensity))``.
+    """
+    m = points_sensor.shape[0]
+    ring = np.empty(m, np.uint16)
+    column = np.empty(m, np.uint16)
+    labels = np.empty(m, np.uint32)
+    points = np.empty((m, 4), np.float32)
+    r = 0
+    for b in range(hit.shape[0]):
+        if not hit[b]:
+            continue
+        ring[r] = b // h
+        column[r] = b % h
+        instance = instances[parts[b]] if parts[b] >= 0 else 0
+        labels[r] = np.uint32(point_labels[r]) | (np.uint32(instance) << np.uint32(16))
+        points[r, 0] = points_sensor[r, 0]
+        points[r, 1] = points_sensor[r, 1]
+        points[r, 2] = points_sensor[r, 2]
+        points[r, 3] = intensity[r]
+        r += 1
+    return ring, column, labels, points
+
+
 def _as_uint8(voxels: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(voxels, dtype=np.uint8).reshape(-1, 4)
 
@@ -234,16 +272,17 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
     x, y, z = (float(v) for v in state.position)
     orad_pose = (x, y, z, float(state.rpy[2]))
 
-    hit = scan.hit.ravel()
-    beams = np.flatnonzero(hit)
     h = scan.ranges.shape[1]
-    ring = (beams // h).astype(np.uint16)
-    column = (beams % h).astype(np.uint16)
-    sem = scan.point_labels.astype(np.uint32)
-    part = scan.parts.ravel()[beams]
-    inst = np.where(part >= 0, instances[np.maximum(part, 0)], 0).astype(np.uint32)
     intensity = remission(scan.point_labels, scan.points_world, scan.origin_world, world.terrain)
-    points = np.column_stack([scan.points_sensor, intensity]).astype(np.float32)
+    ring, column, labels, points = _point_arrays(
+        scan.hit.ravel(),
+        h,
+        scan.parts.ravel(),
+        np.ascontiguousarray(scan.point_labels),
+        np.ascontiguousarray(instances, dtype=np.int64),
+        np.ascontiguousarray(scan.points_sensor, dtype=np.float32),
+        intensity,
+    )
 
     gt = world.ground_truth.orad_grid(orad_pose, resolution=ORAD_RESOLUTION)
     ends, _ = scan.beam_endpoints_world()
@@ -260,7 +299,7 @@ def capture_frame(env, instances: np.ndarray, online_map: bool = True) -> Frame:
     gt_voxels, visible, top = frame_voxels(gt, seen)
     frame = Frame(
         points=points,
-        labels=sem | (inst << np.uint32(16)),
+        labels=labels,
         ring=ring,
         column=column,
         time=(column.astype(np.float32) * np.float32(world.config.lidar.sweep_period / h)),

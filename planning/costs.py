@@ -54,7 +54,18 @@ def nav2_to_cost(
     if inscribed_is_lethal:
         lut[INSCRIBED_INFLATED_OBSTACLE] = np.inf
     lut[NO_INFORMATION] = np.inf if unknown_cost is None else unknown_cost
-    return lut[arr]
+    return _gather(np.ascontiguousarray(arr), lut)
+
+
+@njit(cache=True, nogil=True)
+def _gather(costmap, lut):
+    """``lut[costmap]`` of a ``[nx, ny]`` uint8 costmap, ``[nx, ny]`` float64: one pass,
+    without numpy's fancy-indexing set-up."""
+    out = np.empty(costmap.shape)
+    for i in range(costmap.shape[0]):
+        for j in range(costmap.shape[1]):
+            out[i, j] = lut[costmap[i, j]]
+    return out
 
 
 @njit(cache=True)

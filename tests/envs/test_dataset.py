@@ -114,7 +114,7 @@ def test_the_bev_png_shows_each_column_s_highest_voxel(tiny_dataset):
         s = data[i]
         top = np.zeros(ORAD_SHAPE[:2], np.uint8)
         v = s["gt_voxels"].astype(np.int64)
-        for ix, iy, iz, label in v[np.argsort(v[:, 2], kind="stable")]:
+        for ix, iy, _iz, label in v[np.argsort(v[:, 2], kind="stable")]:
             top[ix, iy] = label  # the highest written last
         np.testing.assert_array_equal(s["gt_bev_label"], top)
         seq, frame = divmod(i, 2)

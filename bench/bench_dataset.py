@@ -135,7 +135,10 @@ for i in range(n):
         wall += time.perf_counter() - t
         cpu += time.process_time() - c
         frames += m["frames"]
-print(json.dumps({"cpu_ms": 1e3 * cpu / frames, "wall_ms": 1e3 * wall / frames}))
+if frames:
+    import offroad
+    print(json.dumps({"cpu_ms": 1e3 * cpu / frames, "wall_ms": 1e3 * wall / frames,
+                      "package": offroad.__path__[0]}))
 """
 
 
@@ -148,10 +151,15 @@ def pipeline_against(rev: str, sequences: int, rounds: int) -> list[dict]:
         archive = subprocess.run(
             ["git", "-C", str(here), "archive", rev], capture_output=True, check=True
         ).stdout
-        (tmp / "offroad").mkdir()
-        subprocess.run(["tar", "-x", "-C", str(tmp / "offroad")], input=archive, check=True)
+        (tmp / "anchor" / "offroad").mkdir(parents=True)
+        subprocess.run(
+            ["tar", "-x", "-C", str(tmp / "anchor" / "offroad")], input=archive, check=True
+        )
+        # both run in ``tmp``, where ``offroad`` is not importable from the working
+        # folder: this tree's process imports the installed package, REV's its copy
         env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-        anchor_env = {**env, "PYTHONPATH": str(tmp)}
+        env.pop("PYTHONPATH", None)
+        anchor_env = {**env, "PYTHONPATH": str(tmp / "anchor")}
         cmd = [sys.executable, "-c", _PIPELINE_CHILD]
         # compile the revision's kernels into its own cache first
         subprocess.run([*cmd, "1"], env=anchor_env, cwd=tmp, check=True, capture_output=True)
@@ -171,6 +179,8 @@ def pipeline_against(rev: str, sequences: int, rounds: int) -> list[dict]:
                 if proc.returncode != 0:
                     raise RuntimeError(f"the {name} process failed ({proc.returncode})")
                 row[name] = json.loads(out.decode().strip().splitlines()[-1])
+            if row["this"]["package"] == row[rev]["package"]:
+                raise RuntimeError(f"both processes imported {row[rev]['package']}")
             results.append(row)
         return results
     finally:

@@ -40,6 +40,7 @@ from offroad.mapping.semantic import (
     ORAD_Z_MIN,
 )
 from offroad.mapping.visibility import beam_voxels
+from offroad.sim.ground_truth import occupied_rows
 from offroad.sim.semantics import NUM_CLASSES, SemanticClass
 from offroad.sim.terrain import surface_gradient_at
 
@@ -184,35 +185,17 @@ def frame_voxels(grid, seen):
         label)`` of the occupied voxels in flat order, those of them ``seen``, and the
         label of each column's highest occupied voxel (0 where none).
     """
-    nx, ny, nz = grid.shape
-    n = 0
-    nv = 0
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                if grid[i, j, k] != 0:
-                    n += 1
-                    if seen[i, j, k]:
-                        nv += 1
+    rows = occupied_rows(grid)  # flat order: up each column, so the top comes last
+    n = rows.shape[0]
     voxels = np.empty((n, 4), np.uint8)
-    visible = np.empty((nv, 4), np.uint8)
-    top = np.zeros((nx, ny), np.uint8)
-    r = 0
-    rv = 0
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                label = grid[i, j, k]
-                if label == 0:
-                    continue
-                top[i, j] = label
-                voxels[r, 0], voxels[r, 1], voxels[r, 2], voxels[r, 3] = i, j, k, label
-                r += 1
-                if seen[i, j, k]:
-                    visible[rv, 0], visible[rv, 1], visible[rv, 2] = i, j, k
-                    visible[rv, 3] = label
-                    rv += 1
-    return voxels, visible, top
+    keep = np.empty(n, np.bool_)
+    top = np.zeros((grid.shape[0], grid.shape[1]), np.uint8)
+    for r in range(n):
+        i, j, k, label = rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3]
+        voxels[r, 0], voxels[r, 1], voxels[r, 2], voxels[r, 3] = i, j, k, label
+        keep[r] = seen[i, j, k]
+        top[i, j] = label
+    return voxels, voxels[keep], top
 
 
 @numba.njit(cache=True, nogil=True)

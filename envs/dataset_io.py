@@ -200,14 +200,15 @@ class SequenceWriter:
             shutil.rmtree(old)
         else:
             os.replace(self.partial, self.final)
-        _fsync_dir(self.final.parent)
+        _fsync(self.final.parent)
         return self.final
 
     def abandon(self) -> None:
         shutil.rmtree(self.partial, ignore_errors=True)
 
 
-def _fsync_dir(path: Path) -> None:
+def _fsync(path: str | Path) -> None:
+    """Flush a file or a folder to disk."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -220,14 +221,6 @@ def _fsync_dir(path: Path) -> None:
 FSYNC_THREADS = 8
 
 
-def _fsync_file(path: str) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _fsync_tree(root: Path) -> None:
     """Flush every file under ``root`` to disk (on :data:`FSYNC_THREADS` threads), then
     every folder."""
@@ -238,9 +231,9 @@ def _fsync_tree(root: Path) -> None:
         folders.append(folder)
         files.extend(os.path.join(folder, name) for name in names)
     with ThreadPoolExecutor(FSYNC_THREADS, thread_name_prefix="dataset-fsync") as pool:
-        list(pool.map(_fsync_file, files))
+        list(pool.map(_fsync, files))
     for folder in folders:
-        _fsync_dir(Path(folder))
+        _fsync(folder)
 
 
 def remove_partials(root: str | Path) -> int:

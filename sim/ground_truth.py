@@ -137,32 +137,11 @@ class GroundTruth:
         return z.reshape(grid.shape[:2])
 
     # ------------------------------------------------------------------ ORAD voxels
-    def orad_voxels(
-        self,
-        pose: tuple[float, float, float, float],
-        *,
-        resolution: float = 0.5,
-        shape: tuple[int, int, int] = (100, 100, 16),
-        lateral_min: float = -25.0,
-        forward_min: float = 0.0,
-        z_min: float = -3.0,
-        supersample: int = 5,
-        surface_step: float = 0.1,
-    ) -> np.ndarray:
+    def orad_voxels(self, pose: tuple[float, float, float, float], **window) -> np.ndarray:
         """Robot-centric semantic voxel occupancy in ORAD-3D's layout: the occupied
-        voxels of :meth:`orad_grid` (same arguments) as ``[N, 4]`` int64 rows ``(ix, iy,
-        iz, label)``, sorted by flat index."""
-        grid = self.orad_grid(
-            pose,
-            resolution=resolution,
-            shape=shape,
-            lateral_min=lateral_min,
-            forward_min=forward_min,
-            z_min=z_min,
-            supersample=supersample,
-            surface_step=surface_step,
-        )
-        return occupied_rows(grid)
+        voxels of :meth:`orad_grid` (``window``: its keyword arguments) as ``[N, 4]``
+        int64 rows ``(ix, iy, iz, label)``, sorted by flat index."""
+        return occupied_rows(self.orad_grid(pose, **window))
 
     def orad_grid(
         self,

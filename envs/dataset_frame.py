@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from offroad.envs.observations import source_cell
 from offroad.mapping.semantic import (
     ORAD_FORWARD_MIN,
     ORAD_LATERAL_HALF,
@@ -40,7 +41,7 @@ from offroad.mapping.semantic import (
     ORAD_Z_MIN,
 )
 from offroad.mapping.visibility import beam_voxels
-from offroad.sim.ground_truth import occupied_rows
+from offroad.sim.ground_truth import occupied_rows, orad_axes
 from offroad.sim.semantics import NUM_CLASSES, SemanticClass
 from offroad.sim.terrain import surface_gradient_at
 
@@ -151,24 +152,10 @@ def _to_orad_metric(points, x0, y0, z0, c, s):
     (metres) and its yaw's cosine and sine."""
     out = np.empty((points.shape[0], 3))
     for k in range(points.shape[0]):
-        dx = points[k, 0] - x0
-        dy = points[k, 1] - y0
-        out[k, 0] = -(-s * dx + c * dy)
-        out[k, 1] = c * dx + s * dy
-        out[k, 2] = points[k, 2] - z0
+        out[k, 0], out[k, 1], out[k, 2] = orad_axes(
+            points[k, 0] - x0, points[k, 1] - y0, points[k, 2] - z0, c, s
+        )
     return out
-
-
-def orad_column_centres_world(orad_pose) -> np.ndarray:
-    """``[nx, ny, 2]`` world ``(x, y)`` of the ORAD columns' centres, metres."""
-    x0, y0, _, yaw = orad_pose
-    c, s = np.cos(yaw), np.sin(yaw)
-    nx, ny, _ = ORAD_SHAPE
-    lateral = -ORAD_LATERAL_HALF + (np.arange(nx) + 0.5) * ORAD_RESOLUTION
-    forward = ORAD_FORWARD_MIN + (np.arange(ny) + 0.5) * ORAD_RESOLUTION
-    f, lat = np.meshgrid(forward, lateral, indexing="xy")  # [nx, ny]
-    left = -lat
-    return np.stack([x0 + c * f - s * left, y0 + s * f + c * left], axis=-1)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -322,10 +309,14 @@ def map_bev(mapper, grid, orad_pose) -> tuple[np.ndarray, np.ndarray, np.ndarray
     centre = (x0 + np.cos(yaw) * half, y0 + np.sin(yaw) * half)
     tr = mapper.traversability_near(centre, yaw, _WINDOW_HALF_DIAGONAL)
     occ, elev = mapper.occupancy2d, mapper.elevation
+    nx, ny, _ = ORAD_SHAPE
+    lateral = -ORAD_LATERAL_HALF + (np.arange(nx) + 0.5) * ORAD_RESOLUTION
+    forward = ORAD_FORWARD_MIN + (np.arange(ny) + 0.5) * ORAD_RESOLUTION
     return _bev_sample(
-        orad_column_centres_world(orad_pose),
-        np.asarray(grid.lower, np.float64),
-        float(grid.resolution),
+        (float(x0), float(y0), float(np.cos(yaw)), float(np.sin(yaw))),
+        forward,
+        -lateral,  # FLU left of each ORAD column
+        (float(grid.origin[0]), float(grid.origin[1]), float(grid.resolution)),
         occ.observed_flags,
         occ.logodds,
         tr.cost,
@@ -337,23 +328,23 @@ def map_bev(mapper, grid, orad_pose) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 @numba.njit(cache=True, nogil=True)
-def _bev_sample(centres, lower, res, observed, logodds, cost, lethal, unknown, mean, count):
-    """:func:`map_bev`'s layers at world points ``centres`` ``[nx, ny, 2]`` (metres) on a
-    2D map of cells ``res`` metres from ``lower`` (``GridSpec.world_to_index``'s cells;
-    a point off the map is unobserved, unknown and without elevation)."""
-    nx, ny = centres.shape[0], centres.shape[1]
+def _bev_sample(pose, forward, left, grid, observed, logodds, cost, lethal, unknown, mean, count):
+    """:func:`map_bev`'s layers at the ORAD column centres ``(forward[b], left[a])``
+    (metres, the robot's yaw frame at ``pose = (x, y, cos yaw, sin yaw)``) on a 2D map
+    of cells ``grid = (x0, y0, resolution)`` (:func:`~offroad.envs.observations.
+    source_cell`'s cells; a centre off the map is unobserved, unknown and without
+    elevation)."""
+    x, y, c, s = pose
+    x0, y0, res = grid
+    nx, ny = left.shape[0], forward.shape[0]
     gx, gy = observed.shape
     occupancy = np.empty((nx, ny), np.uint8)
     graded = np.empty((nx, ny), np.uint8)
     elevation = np.empty((nx, ny), np.float32)
     for a in range(nx):
         for b in range(ny):
-            u = (centres[a, b, 0] - lower[0]) / res
-            v = (centres[a, b, 1] - lower[1]) / res
-            on = np.isfinite(u) and np.isfinite(v)
-            i = int(np.floor(u)) if on else -1
-            j = int(np.floor(v)) if on else -1
-            if not (0 <= i < gx and 0 <= j < gy):
+            i, j = source_cell(x, y, c, s, forward[b], left[a], x0, y0, res, gx, gy)
+            if i < 0:
                 occupancy[a, b] = 255
                 graded[a, b] = 255
                 elevation[a, b] = np.nan
@@ -368,7 +359,7 @@ def _bev_sample(centres, lower, res, observed, logodds, cost, lethal, unknown, m
             elif lethal[i, j]:
                 graded[a, b] = 254
             else:
-                c = min(max(cost[i, j], cost.dtype.type(0.0)), cost.dtype.type(1.0))
-                graded[a, b] = np.uint8(np.rint(c * cost.dtype.type(253.0)))  # in cost's dtype
+                clipped = min(max(cost[i, j], cost.dtype.type(0.0)), cost.dtype.type(1.0))
+                graded[a, b] = np.uint8(np.rint(clipped * cost.dtype.type(253.0)))  # cost's dtype
             elevation[a, b] = np.float32(mean[i, j]) if count[i, j] > 0 else np.float32(np.nan)
     return occupancy, graded, elevation

@@ -185,7 +185,7 @@ def _elevation_u8(elevation, z_robot, elevation_range):
 
 
 @numba.njit(cache=True, inline="always")
-def _source_cell(x, y, c, s, fwd, left, x0, y0, res, nx, ny):
+def source_cell(x, y, c, s, fwd, left, x0, y0, res, nx, ny):
     """The source-grid cell ``(i, j)`` under the crop offset ``(fwd, left)`` (metres,
     robot frame) of a robot at ``(x, y)`` with heading ``(cos, sin)``; ``(-1, -1)``
     outside the grid."""
@@ -251,7 +251,7 @@ def _ego_crop(pose2d, fwd, left, grid, layers, z_robot, elevation_range, out):
     h, w = fwd.shape
     for r in range(h):
         for k in range(w):
-            i, j = _source_cell(x, y, c, s, fwd[r, k], left[r, k], x0, y0, res, nx, ny)
+            i, j = source_cell(x, y, c, s, fwd[r, k], left[r, k], x0, y0, res, nx, ny)
             if i < 0 or not (known_a[i, j] or known_b[i, j]):
                 _write_unknown(out, r, k)
                 continue
@@ -276,7 +276,7 @@ def _ego_crop_coded(pose2d, fwd, left, grid, codes, elevation, z_robot, elevatio
     h, w = fwd.shape
     for r in range(h):
         for k in range(w):
-            i, j = _source_cell(x, y, c, s, fwd[r, k], left[r, k], x0, y0, res, nx, ny)
+            i, j = source_cell(x, y, c, s, fwd[r, k], left[r, k], x0, y0, res, nx, ny)
             if i < 0 or codes[i, j, 3] == 0:
                 _write_unknown(out, r, k)
                 continue

@@ -388,6 +388,14 @@ def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def orad_axes(dx, dy, dz, c, s):
+    """ORAD-3D's metric axes ``(lateral right, forward, up)`` of a world offset ``(dx,
+    dy, dz)`` from the window's pose (metres), the pose's yaw given by its cosine and
+    sine: lateral-right is ``-y_flu``, forward ``x_flu`` (see the module table)."""
+    return -(-s * dx + c * dy), c * dx + s * dy, dz
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _vertex_below(u, n):
     """The lower vertex row of the heightfield cell :func:`surface_height_at` reads at
     cell coordinate ``u`` (clamped to the ``n`` rows)."""
@@ -417,8 +425,7 @@ def _mark_parts(grid, parts, packed, frame, geom):
             dx = packed.vertices[v, 0] - x0
             dy = packed.vertices[v, 1] - y0
             dz = packed.vertices[v, 2] - z0
-            # ORAD axes: lateral-right = -y_flu, forward = x_flu, up = z
-            q = (-(-s * dx + c * dy), c * dx + s * dy, dz)
+            q = orad_axes(dx, dy, dz, c, s)
             for a in range(3):
                 fmin[a] = min(fmin[a], q[a])
                 fmax[a] = max(fmax[a], q[a])

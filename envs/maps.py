@@ -139,8 +139,7 @@ class GroundTruthMaps(_Costmaps):
     def __init__(self, world, resolution: float = 0.2, config: MapperConfig | None = None):
         self.grid = world_grid(world, resolution)
         gt = world.ground_truth
-        labels = gt.semantic_bev(self.grid)
-        self._elevation = gt.elevation(self.grid)
+        labels, self._elevation = gt.surface_rasters(self.grid)
         occupied = np.isin(labels, LIDAR_OCCUPIED)
         self._occupancy = occupied.astype(np.float32)
         # Log-odds at the clamps of the default sensor model: occupied 0.97, free 0.12.

@@ -131,18 +131,22 @@ def _unit_normals(vertices, faces):
     1e-300)."""
     out = np.empty((faces.shape[0], 3))
     for k in range(faces.shape[0]):
-        ia, ib, ic = faces[k, 0], faces[k, 1], faces[k, 2]
-        ax, ay, az = vertices[ia, 0], vertices[ia, 1], vertices[ia, 2]
-        ux, uy, uz = vertices[ib, 0] - ax, vertices[ib, 1] - ay, vertices[ib, 2] - az
-        wx, wy, wz = vertices[ic, 0] - ax, vertices[ic, 1] - ay, vertices[ic, 2] - az
-        nx = uy * wz - uz * wy
-        ny = uz * wx - ux * wz
-        nz = ux * wy - uy * wx
+        nx, ny, nz = triangle_cross(vertices, faces[k, 0], faces[k, 1], faces[k, 2])
         norm = max(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)
         out[k, 0] = nx / norm
         out[k, 1] = ny / norm
         out[k, 2] = nz / norm
     return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def triangle_cross(vertices, ia, ib, ic):
+    """``(b - a) x (c - a)`` of the triangle of vertices ``ia, ib, ic`` of ``vertices``
+    ``[V, 3]`` float64: ``numpy.cross``'s float operations, in their order."""
+    ax, ay, az = vertices[ia, 0], vertices[ia, 1], vertices[ia, 2]
+    ux, uy, uz = vertices[ib, 0] - ax, vertices[ib, 1] - ay, vertices[ib, 2] - az
+    wx, wy, wz = vertices[ic, 0] - ax, vertices[ic, 1] - ay, vertices[ic, 2] - az
+    return uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
 
 
 class EmbreeCaster:

@@ -79,15 +79,18 @@ class GroundTruth:
         self.z_top = self.caster.z_top + 1.0
 
     # ------------------------------------------------------------------ rasters
-    def _cast_down(self, xy: np.ndarray, skip: tuple[int, ...]):
+    def _cast_down(self, xy: np.ndarray, *skips: tuple[int, ...]):
         """Top surface under vertical rays from above: the terrain's exact height, or the
         first object surface above it (robust casts against the objects alone); surfaces
-        with a label in ``skip`` are passed through."""
+        with a label in a skip set are passed through.
+
+        Each skip set holds the one before it; the rays go on from where the last set
+        stopped them, so that each result is a cast with its own set alone. Returns
+        ``[(z [N] float64, labels [N] uint8), ...]``, one per set.
+        """
         n = len(xy)
         z_ground = np.asarray(self.terrain.height_at(xy[:, 0], xy[:, 1]), dtype=np.float64)
         z0 = self.z_top
-        z = np.full(n, -np.inf)
-        labels = np.zeros(n, np.uint8)
         objects = self.caster.objects
         if objects is not None:
             origins = np.column_stack([xy, np.full(n, z0)]).astype(np.float32)
@@ -95,22 +98,43 @@ class GroundTruth:
             depth = (z0 - z_ground + 1.0).astype(np.float32)  # to just below the ground
             dist, labels, _ = objects.cast(origins, dirs, depth)
             total = dist.copy()
-            for _ in range(16):
-                again = np.isfinite(dist) & np.isin(labels, skip) & (z0 - total > z_ground)
-                idx = np.flatnonzero(again)
-                if len(idx) == 0:
-                    break
-                o2 = origins[idx].copy()
-                o2[:, 2] = z0 - (total[idx] + 1e-3)
-                d2, l2, _ = objects.cast(o2, dirs[idx], depth[idx])
-                total[idx] = total[idx] + 1e-3 + d2
-                dist[idx], labels[idx] = d2, l2
-            z = z0 - total
-        ground = ~(z > z_ground)
-        z = np.where(ground, z_ground, z)
-        labels = np.where(ground, np.uint8(SemanticClass.TERRAIN), labels).astype(np.uint8)
-        labels = relabel_surface(labels, np.column_stack([xy, z]), self.terrain.label_at)
-        return z, labels
+            passes = np.zeros(n, np.int64)  # each ray is cast again at most 16 times
+        out = []
+        for skip in skips:
+            if objects is None:
+                z, labels = np.full(n, -np.inf), np.zeros(n, np.uint8)
+            else:
+                while True:
+                    again = np.isfinite(dist) & np.isin(labels, skip) & (z0 - total > z_ground)
+                    idx = np.flatnonzero(again & (passes < 16))
+                    if len(idx) == 0:
+                        break
+                    passes[idx] += 1
+                    o2 = origins[idx].copy()
+                    o2[:, 2] = z0 - (total[idx] + 1e-3)
+                    d2, l2, _ = objects.cast(o2, dirs[idx], depth[idx])
+                    total[idx] = total[idx] + 1e-3 + d2
+                    dist[idx], labels[idx] = d2, l2
+                z = z0 - total
+            ground = ~(z > z_ground)
+            top = np.where(ground, np.uint8(SemanticClass.TERRAIN), labels).astype(np.uint8)
+            out.append((np.where(ground, z_ground, z), top))
+        return out
+
+    def surface_rasters(self, grid: GridSpec) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`semantic_bev` and :meth:`elevation` of ``grid`` (their defaults) at
+        once, casting each cell's ray once: ``(labels [nx, ny] uint8, elevation [nx, ny]
+        float64)``."""
+        xy = self._cell_centers(grid)
+        (z_top, labels), (z_solid, _) = self._cast_down(
+            xy, (SemanticClass.TREE_CANOPY,), (SemanticClass.BUSH, SemanticClass.TREE_CANOPY)
+        )
+        labels = self._relabel(labels, xy, z_top)
+        return labels.reshape(grid.shape[:2]), z_solid.reshape(grid.shape[:2])
+
+    def _relabel(self, labels: np.ndarray, xy: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Terrain labels of the top surfaces relabelled by the ground's patches."""
+        return relabel_surface(labels, np.column_stack([xy, z]), self.terrain.label_at)
 
     def _cell_centers(self, grid: GridSpec) -> np.ndarray:
         g = grid.to_2d()
@@ -123,8 +147,9 @@ class GroundTruth:
         Canopies are passed through unless ``include_canopy`` (the robot drives beneath).
         """
         skip = () if include_canopy else (SemanticClass.TREE_CANOPY,)
-        _, labels = self._cast_down(self._cell_centers(grid), skip)
-        return labels.reshape(grid.shape[:2])
+        xy = self._cell_centers(grid)
+        ((z, labels),) = self._cast_down(xy, skip)
+        return self._relabel(labels, xy, z).reshape(grid.shape[:2])
 
     def elevation(self, grid: GridSpec, solid_only: bool = True) -> np.ndarray:
         """Top surface height per cell, ``[nx, ny]`` float64 metres, at cell centres.
@@ -133,7 +158,7 @@ class GroundTruth:
         canopies (which the robot drives through or under) are ignored.
         """
         skip = (SemanticClass.BUSH, SemanticClass.TREE_CANOPY) if solid_only else ()
-        z, _ = self._cast_down(self._cell_centers(grid), skip)
+        ((z, _),) = self._cast_down(self._cell_centers(grid), skip)
         return z.reshape(grid.shape[:2])
 
     # ------------------------------------------------------------------ ORAD voxels
@@ -192,8 +217,18 @@ class GroundTruth:
         terrain = self.terrain
         frame = np.array([x0, y0, z0, c, s, resolution, z_min])
         raster = np.array([terrain.origin[0], terrain.origin[1], terrain.resolution])
+        corners = np.array([0, m - 1, m * (m - 1), m * m - 1], np.int64)
         _mark_terrain(
-            grid, lat, fwd, su, sv, frame, raster, terrain.heights, terrain.surface_labels
+            grid,
+            lat,
+            fwd,
+            su,
+            sv,
+            corners,
+            frame,
+            raster,
+            terrain.heights,
+            terrain.surface_labels,
         )
         # objects: every voxel holding a sub-sample inside a convex part
         near = _window_parts(
@@ -309,7 +344,7 @@ def _starts(counts: list[int]) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
+def _mark_terrain(grid, lat, fwd, su, sv, probe, frame, raster, heights, labels):
     """Label every ORAD voxel the terrain surface passes through: per column, the voxels
     from the lowest to the highest surface sample, with the surface label at the column
     centre.
@@ -318,6 +353,7 @@ def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
         grid: ``[nx, ny, nz]`` uint8 labels, written in place.
         lat, fwd: ``[nx]``, ``[ny]`` FLU ``y`` and ``x`` of the column centres, metres.
         su, sv: ``[m]`` FLU ``x``, ``y`` offsets of the samples from a column centre.
+        probe: int64 indices of the samples tried first (the lattice's corners).
         frame: ``(x0, y0, z0, cos yaw, sin yaw, resolution, z_min)``: the robot's
             yaw-only frame in the world (metres, the yaw's cosine and sine) and the
             grid's voxel edge and lower z bound (metres, FLU).
@@ -337,6 +373,7 @@ def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
     nz = grid.shape[2]
     hnx, hny = heights.shape
     m = su.shape[0]
+    every = np.arange(m)
     du = np.empty(m)  # the samples' world offsets from a column centre
     dv = np.empty(m)
     reach_u = 0.0  # and their largest, in heightfield cells
@@ -367,17 +404,19 @@ def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
                     lo = min(lo, heights[a, b])
                     hi = max(hi, heights[a, b])
             k_lo = int(np.floor((lo - 1e-9 - z0 - z_min) / res))
-            if k_lo != int(np.floor((hi + 1e-9 - z0 - z_min) / res)):
-                lo = np.inf
-                hi = -np.inf
-                for q in range(m):
-                    h = surface_height_at(gx + du[q], gy + dv[q], hx0, hy0, hres, heights)
-                    lo = min(lo, h)
-                    hi = max(hi, h)
-                k_lo = int(np.floor((lo - z0 - z_min) / res))
-                k_hi = int(np.floor((hi - z0 - z_min) / res))
-            else:
-                k_hi = k_lo
+            k_hi = int(np.floor((hi + 1e-9 - z0 - z_min) / res))
+            if k_lo != k_hi:
+                # The lowest sample lies between the vertex bound and the lowest of a few
+                # samples (the lattice's corners, where a near-planar patch has its
+                # extremes); when both map to one voxel, that is the lowest sample's
+                # voxel. The same for the highest; otherwise every sample decides.
+                lo, hi = _sample_range(gx, gy, du, dv, probe, raster, heights)
+                probe_lo = int(np.floor((lo - z0 - z_min) / res))
+                probe_hi = int(np.floor((hi - z0 - z_min) / res))
+                if probe_lo != k_lo or probe_hi != k_hi:
+                    lo, hi = _sample_range(gx, gy, du, dv, every, raster, heights)
+                    k_lo = int(np.floor((lo - z0 - z_min) / res))
+                    k_hi = int(np.floor((hi - z0 - z_min) / res))
             k_lo = max(k_lo, 0)
             k_hi = min(k_hi, nz - 1)
             if k_lo > k_hi:
@@ -385,6 +424,21 @@ def _mark_terrain(grid, lat, fwd, su, sv, frame, raster, heights, labels):
             label = nearest_label_at(gx, gy, hx0, hy0, hres, labels)
             for k in range(k_lo, k_hi + 1):
                 grid[i, j, k] = label
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sample_range(gx, gy, du, dv, samples, raster, heights):
+    """``(lowest, highest)`` surface height of the samples ``samples`` (indices into the
+    offsets ``du``, ``dv``) around world ``(gx, gy)``, metres; ``raster`` as in
+    :func:`_mark_terrain`."""
+    lo = np.inf
+    hi = -np.inf
+    for e in range(samples.shape[0]):
+        q = samples[e]
+        h = surface_height_at(gx + du[q], gy + dv[q], raster[0], raster[1], raster[2], heights)
+        lo = min(lo, h)
+        hi = max(hi, h)
+    return lo, hi
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -421,6 +475,7 @@ def _mark_parts(grid, parts, packed, frame, geom):
         v0, v1 = packed.vertex_start[k], packed.vertex_start[k + 1]
         fmin = np.full(3, np.inf)
         fmax = np.full(3, -np.inf)
+        centre = np.zeros(3)
         for v in range(v0, v1):
             dx = packed.vertices[v, 0] - x0
             dy = packed.vertices[v, 1] - y0
@@ -429,6 +484,7 @@ def _mark_parts(grid, parts, packed, frame, geom):
             for a in range(3):
                 fmin[a] = min(fmin[a], q[a])
                 fmax[a] = max(fmax[a], q[a])
+                centre[a] += q[a] / (v1 - v0)
         mins = (lateral_min, forward_min, z_min)
         dims = (nx, ny, nz)
         for a in range(3):
@@ -445,14 +501,15 @@ def _mark_parts(grid, parts, packed, frame, geom):
             normals[f - p0, 1] = -n0 * s + n1 * c
             normals[f - p0, 2] = n2
             offsets[f - p0] = packed.offsets[f] - (n0 * x0 + n1 * y0 + n2 * z0)
-        _mark_inside(grid, packed.labels[k], normals, offsets, lo, hi, geom)
+        _mark_inside(grid, packed.labels[k], normals, offsets, lo, hi, geom, centre)
 
 
 @numba.njit(cache=True, nogil=True)
-def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
+def _mark_inside(grid, label, normals, offsets, lo, hi, geom, centre):
     """Set ``grid[i, j, k] = label`` for each ORAD voxel in ``lo..hi`` that holds one of
     its ``n^3`` sub-samples inside the convex part (the planes ``normals . p <= offsets +
-    1e-9``, FLU); a voxel stops at its first sub-sample inside.
+    1e-9``, FLU); a voxel stops at its first sub-sample inside, and tries first the one
+    nearest ``centre`` (the part's inside lies towards it).
 
     Args:
         grid: ``[nx, ny, nz]`` uint8 labels, written in place.
@@ -461,10 +518,18 @@ def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
         lo, hi: ``[3]`` int64 inclusive voxel bounds of the part's box, inside the grid.
         geom: ``(resolution, lateral_min, forward_min, z_min, n)``: the ORAD grid
             (metres) and the sub-samples per voxel edge.
+        centre: ``[3]`` the part's vertex centroid, ORAD metric axes (lateral right,
+            forward, up), metres.
     """
     res, lateral_min, forward_min, z_min = geom[0], geom[1], geom[2], geom[3]
     n = int(geom[4])
     f = normals.shape[0]
+    # the centre in sub-samples from the grid's corner (lateral, forward, up)
+    cs = (
+        (centre[0] - lateral_min) / res * n,
+        (centre[1] - forward_min) / res * n,
+        (centre[2] - z_min) / res * n,
+    )
     first, last = 0.5 / n, (n - 0.5) / n  # the outermost sub-samples, in voxel edges
     half = 0.5 * (last - first) * res  # half the sub-samples' span, metres
     reach = np.empty(f)  # each plane's reach over the sub-samples' box, metres
@@ -495,6 +560,23 @@ def _mark_inside(grid, label, normals, offsets, lo, hi, geom):
                 if outside:
                     continue
                 if m == 0:
+                    grid[i, j, k] = label
+                    continue
+                a = min(max(int(np.floor(cs[0] - i * n)), 0), n - 1)
+                b = min(max(int(np.floor(cs[1] - j * n)), 0), n - 1)
+                cc = min(max(int(np.floor(cs[2] - k * n)), 0), n - 1)
+                y = -(lateral_min + (i + (a + 0.5) / n) * res)
+                x = forward_min + (j + (b + 0.5) / n) * res
+                z = z_min + (k + (cc + 0.5) / n) * res
+                inside = True
+                for e in range(m):
+                    q = cut[e]
+                    # the loops' own float operations, in their order
+                    d = normals[q, 0] * x + normals[q, 1] * y + normals[q, 2] * z - offsets[q]
+                    if d > 1e-9:
+                        inside = False
+                        break
+                if inside:
                     grid[i, j, k] = label
                     continue
                 found = False

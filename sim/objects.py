@@ -22,10 +22,12 @@ import math
 from dataclasses import dataclass, field
 
 import mujoco
+import numba
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
+from offroad.sim.casters import triangle_cross
 from offroad.sim.config import ObjectsConfig, PlacedObject
 from offroad.sim.semantics import CLASS_TABLE, SemanticClass
 from offroad.sim.terrain import Terrain
@@ -89,10 +91,10 @@ def _convex(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     The mesh is the one ``trimesh.convex.convex_hull`` gives (the same qhull options, the
     same re-indexing and the same flip of the faces whose normal points to the centroid),
-    without building a ``Trimesh``: about 5x faster, which a world with hundreds of rocks
-    and bushes feels at every reset. A hull that is not a closed, consistently wound,
-    outward surface after the flip (qhull precision, degenerate input) takes trimesh's
-    own repairing path.
+    without building a ``Trimesh`` and with the clean-up after qhull compiled
+    (:func:`_outward_faces`), which a world with hundreds of rocks and bushes feels at
+    every reset. A hull that is not a closed, consistently wound, outward surface after
+    the flip (qhull precision, degenerate input) takes trimesh's own repairing path.
     """
     pts = np.asarray(points, dtype=np.float64)
     try:
@@ -102,40 +104,93 @@ def _convex(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     vid = np.sort(hull.vertices)
     index = np.zeros(len(pts), dtype=np.int64)
     index[vid] = np.arange(len(vid))
-    faces = index[hull.simplices]
     vertices = pts[vid]
-    tri = vertices[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.linalg.norm(cross, axis=1)
-    # trimesh drops the faces too small to give a unit normal
-    valid = norm > trimesh.util.TOL_ZERO
-    faces, cross, tri, norm = faces[valid], cross[valid], tri[valid], norm[valid]
-    centre = tri.mean(axis=1)
-    centroid = (centre * norm[:, None]).sum(axis=0) / max(float(norm.sum()), 1e-300)
-    backwards = np.einsum("ij,ij->i", cross, centre - centroid) < 0.0
-    faces[backwards] = faces[backwards][:, ::-1]
-    if not _closed_outward(vertices, faces):
+    faces, closed = _outward_faces(vertices, index[hull.simplices], float(trimesh.util.TOL_ZERO))
+    if not closed:
         return _convex_trimesh(pts)
     return vertices, faces
 
 
-def _closed_outward(vertices: np.ndarray, faces: np.ndarray) -> bool:
-    """Whether ``faces`` form a closed, consistently wound surface (every directed edge
-    once, its reverse once) enclosing a positive volume."""
-    n = len(vertices)
-    if len(faces) < 4:
+@numba.njit(cache=True, nogil=True)
+def _outward_faces(vertices, faces, tol):
+    """trimesh's clean-up of a qhull hull, compiled: the faces ``[F, 3]`` int64 (indices
+    into ``vertices [V, 3]``) whose normal is longer than ``tol``, each wound so that its
+    normal points away from the faces' area-weighted centroid; and whether they then
+    form a closed, consistently wound surface (every directed edge once, its reverse
+    once) of positive volume."""
+    nf = faces.shape[0]
+    cross = np.empty((nf, 3))
+    centre = np.empty((nf, 3))
+    norm = np.empty(nf)
+    keep = np.empty(nf, np.int64)
+    m = 0
+    for k in range(nf):
+        a, b, c = faces[k, 0], faces[k, 1], faces[k, 2]
+        cx, cy, cz = triangle_cross(vertices, a, b, c)
+        n = np.sqrt(cx * cx + cy * cy + cz * cz)
+        if not n > tol:  # too small for a unit normal: trimesh drops it
+            continue
+        keep[m] = k
+        cross[m, 0], cross[m, 1], cross[m, 2] = cx, cy, cz
+        for d in range(3):
+            centre[m, d] = (vertices[a, d] + vertices[b, d] + vertices[c, d]) / 3.0
+        norm[m] = n
+        m += 1
+    total = 0.0
+    centroid = np.zeros(3)
+    for k in range(m):
+        total += norm[k]
+        for d in range(3):
+            centroid[d] += centre[k, d] * norm[k]
+    for d in range(3):
+        centroid[d] /= max(total, 1e-300)
+    out = np.empty((m, 3), np.int64)
+    for k in range(m):
+        f = keep[k]
+        facing = 0.0
+        for d in range(3):
+            facing += cross[k, d] * (centre[k, d] - centroid[d])
+        if facing < 0.0:
+            out[k, 0], out[k, 1], out[k, 2] = faces[f, 2], faces[f, 1], faces[f, 0]
+        else:
+            out[k, 0], out[k, 1], out[k, 2] = faces[f, 0], faces[f, 1], faces[f, 2]
+    return out, _closed_outward(vertices, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def _closed_outward(vertices, faces):
+    """Whether ``faces`` ``[F, 3]`` int64 form a closed, consistently wound surface
+    (every directed edge once, its reverse once) enclosing a positive volume."""
+    n = vertices.shape[0]
+    nf = faces.shape[0]
+    if nf < 4:
         return False
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    key = np.sort(edges[:, 0] * n + edges[:, 1])
-    if np.any(key[1:] == key[:-1]):
-        return False
-    reverse = edges[:, 1] * n + edges[:, 0]
-    at = np.minimum(np.searchsorted(key, reverse), len(key) - 1)
-    if not np.array_equal(key[at], reverse):
-        return False
-    tri = vertices[faces]
-    volume = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()
-    return bool(volume > 0.0)
+    key = np.empty(3 * nf, np.int64)
+    reverse = np.empty(3 * nf, np.int64)
+    for k in range(nf):
+        for e in range(3):
+            a, b = faces[k, e], faces[k, (e + 1) % 3]
+            key[3 * k + e] = a * n + b
+            reverse[3 * k + e] = b * n + a
+    key = np.sort(key)
+    for i in range(1, key.shape[0]):
+        if key[i] == key[i - 1]:
+            return False
+    at = np.searchsorted(key, reverse)
+    for i in range(reverse.shape[0]):
+        if at[i] >= key.shape[0] or key[at[i]] != reverse[i]:
+            return False
+    volume = 0.0
+    for k in range(nf):
+        a, b, c = faces[k, 0], faces[k, 1], faces[k, 2]
+        x0, x1, x2 = vertices[b, 0], vertices[b, 1], vertices[b, 2]
+        y0, y1, y2 = vertices[c, 0], vertices[c, 1], vertices[c, 2]
+        volume += (
+            vertices[a, 0] * (x1 * y2 - x2 * y1)
+            + vertices[a, 1] * (x2 * y0 - x0 * y2)
+            + vertices[a, 2] * (x0 * y1 - x1 * y0)
+        )
+    return volume > 0.0
 
 
 def _convex_trimesh(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -138,8 +138,13 @@ class Terrain:
         nx, ny = self.shape
         u = (np.asarray(x, dtype=float) - self.origin[0]) / self.resolution
         v = (np.asarray(y, dtype=float) - self.origin[1]) / self.resolution
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
-            raise ValueError("height_at: x and y must be finite")
+        bad = ~(np.isfinite(u) & np.isfinite(v))
+        if np.any(bad):
+            k = np.flatnonzero(np.ravel(bad))[0]
+            xk, yk = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+            raise ValueError(
+                f"normal_at: x and y must be finite, got ({xk.ravel()[k]}, {yk.ravel()[k]})"
+            )
         u = np.clip(u, 0.0, nx - 1.0)
         v = np.clip(v, 0.0, ny - 1.0)
         i = np.minimum(np.floor(u).astype(np.int64), nx - 2)
@@ -152,14 +157,19 @@ class Terrain:
         Each cell is split along the diagonal from sample ``(i, j)`` to ``(i+1, j+1)``;
         points outside the field are clamped to its edge.
         """
-        i, j, fu, fv = self._cell_coords(x, y)
-        h = self.heights
-        h00, h10, h01, h11 = h[i, j], h[i + 1, j], h[i, j + 1], h[i + 1, j + 1]
-        lower = fu >= fv  # triangle (0,0)-(1,0)-(1,1)
-        z_lower = h00 + fu * (h10 - h00) + fv * (h11 - h10)
-        z_upper = h00 + fv * (h01 - h00) + fu * (h11 - h01)
-        out = np.where(lower, z_lower, z_upper)
-        return out if out.ndim else float(out)
+        xb, yb = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        xf, yf = np.ascontiguousarray(xb).ravel(), np.ascontiguousarray(yb).ravel()
+        out, bad = _heights_at(
+            xf,
+            yf,
+            float(self.origin[0]),
+            float(self.origin[1]),
+            float(self.resolution),
+            self.heights,
+        )
+        if bad >= 0:
+            raise ValueError(f"height_at: x and y must be finite, got ({xf[bad]}, {yf[bad]})")
+        return out.reshape(xb.shape) if xb.ndim else float(out[0])
 
     def normal_at(self, x, y) -> np.ndarray:
         """Unit surface normal(s) ``[..., 3]`` at world ``(x, y)`` (of the MuJoCo triangle)."""
@@ -364,6 +374,18 @@ def surface_height_at(x, y, x0, y0, res, heights):
             h00 + fu * (heights[i + 1, j] - h00) + fv * (heights[i + 1, j + 1] - heights[i + 1, j])
         )
     return h00 + fv * (heights[i, j + 1] - h00) + fu * (heights[i + 1, j + 1] - heights[i, j + 1])
+
+
+@numba.njit(cache=True, nogil=True)
+def _heights_at(x, y, x0, y0, res, heights):
+    """:func:`surface_height_at` of each world point ``(x[k], y[k])``: ``([N] float64
+    heights, index of the first point off the finite grid coordinates or -1)``."""
+    out = np.empty(x.shape[0])
+    for k in range(x.shape[0]):
+        if not (np.isfinite((x[k] - x0) / res) and np.isfinite((y[k] - y0) / res)):
+            return out, k
+        out[k] = surface_height_at(x[k], y[k], x0, y0, res, heights)
+    return out, -1
 
 
 # ---------------------------------------------------------------------- features

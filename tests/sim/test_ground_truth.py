@@ -30,6 +30,28 @@ def test_semantic_bev_and_elevation_rasters(rock_world):
     assert (rock_world.ground_truth.semantic_bev(fine) == SemanticClass.ROCK).any()
 
 
+def test_surface_rasters_cast_once_for_both_rasters():
+    """``surface_rasters`` goes on through bushes from where the labels' cast stopped;
+    both rasters are still those of their own casts, on rocks under canopies, bushes
+    and trees overlapping each other."""
+    from offroad.sim.config import WorldConfig
+
+    objects = {"rocks": {"count": 60}, "bushes": {"count": 60}, "trees": {"count": 40}}
+    world = World(WorldConfig(seed=3, terrain={"size": 50.0}, objects=objects))
+    gt = world.ground_truth
+    grid = GridSpec((-20.0, -20.0), 0.1, (400, 400))
+    labels, elevation = gt.surface_rasters(grid)
+    want = gt.semantic_bev(grid)
+    assert (want == SemanticClass.BUSH).sum() > 1000 and (want == SemanticClass.ROCK).sum() > 100
+    np.testing.assert_array_equal(labels, want)
+    np.testing.assert_array_equal(elevation, gt.elevation(grid))
+    # the rays did go on: under a bush, the solid surface is the ground (or a rock)
+    gx, gy = np.meshgrid(grid.axis_centers(0), grid.axis_centers(1), indexing="ij")
+    bush = want == SemanticClass.BUSH
+    ground = world.terrain.height_at(gx[bush], gy[bush])
+    assert np.mean(elevation[bush] == ground) > 0.9
+
+
 def test_orad_voxels_layout_and_axis_mapping(rock_world):
     ground = rock_world.terrain.height_at(0.0, 0.0)
     pose = (0.0, 0.0, ground, 0.0)  # robot at the origin facing +x
@@ -165,9 +187,9 @@ def _terrain_voxels_by_sampling(terrain, pose, step=0.1, res=0.5, shape=(100, 10
 
 @pytest.mark.parametrize("yaw", [0.0, 0.4, -2.3])
 def test_orad_terrain_voxels_are_the_sampling_s_exactly(yaw):
-    """The terrain voxels skip the sampling where the heights of a column's cells
-    already settle its voxel: on steep, rough ground, at any yaw, the result is still
-    the sampling's, voxel for voxel."""
+    """The terrain voxels skip the sampling where the heights of a column's cells, or
+    those and the lattice's corners, already settle its voxels: on steep, rough ground,
+    at any yaw, the result is still the sampling's, voxel for voxel."""
     from offroad.sim.config import WorldConfig
 
     terrain = {

@@ -1,4 +1,5 @@
 import math
+import re
 
 import mujoco
 import numpy as np
@@ -151,25 +152,52 @@ def test_bad_config_names_field_and_value(tmp_path, section, value, field):
     assert str(value) in msg
 
 
+def _height_by_formula(t, x, y):
+    """MuJoCo's triangulation of the heightfield, vectorised with numpy: the float
+    operations ``surface_height_at`` documents, in their order."""
+    nx, ny = t.shape
+    u = np.clip((np.asarray(x, float) - t.origin[0]) / t.resolution, 0.0, nx - 1.0)
+    v = np.clip((np.asarray(y, float) - t.origin[1]) / t.resolution, 0.0, ny - 1.0)
+    i = np.minimum(np.floor(u).astype(np.int64), nx - 2)
+    j = np.minimum(np.floor(v).astype(np.int64), ny - 2)
+    fu, fv = u - i, v - j
+    h = t.heights
+    h00, h10, h01, h11 = h[i, j], h[i + 1, j], h[i, j + 1], h[i + 1, j + 1]
+    lower = h00 + fu * (h10 - h00) + fv * (h11 - h10)
+    upper = h00 + fv * (h01 - h00) + fu * (h11 - h01)
+    return np.where(fu >= fv, lower, upper)
+
+
 def test_compiled_height_and_label_lookups_equal_the_terrain_methods():
-    """``surface_height_at`` and ``nearest_label_at`` (used inside compiled kernels such
-    as the ground-truth voxeliser) give the terrain's own values bit for bit, inside the
-    field and clamped outside it."""
+    """``height_at`` (compiled) is the triangulation's formula bit for bit, inside the
+    field, on its sample lines and clamped outside it, for scalars, arrays and
+    broadcast pairs; ``nearest_label_at`` (used inside compiled kernels such as the
+    ground-truth voxeliser) gives ``label_at``'s labels."""
     from offroad.sim.config import WorldConfig
-    from offroad.sim.terrain import Terrain, nearest_label_at, surface_height_at
+    from offroad.sim.terrain import Terrain, nearest_label_at
 
     t = Terrain.from_config(WorldConfig(seed=4).terrain, np.random.default_rng(4))
     rng = np.random.default_rng(0)
     x = rng.uniform(-60, 60, 5000)
     y = rng.uniform(-60, 60, 5000)
     x[:50] = np.round(x[:50] / t.resolution) * t.resolution  # on sample lines
-    h = np.array(
-        [
-            surface_height_at(a, b, *t.origin, t.resolution, t.heights)
-            for a, b in zip(x, y, strict=True)
-        ]
-    )
-    assert np.array_equal(h, t.height_at(x, y))
+    assert np.array_equal(t.height_at(x, y), _height_by_formula(t, x, y))
+    grid = t.height_at(x[:60].reshape(6, 10), y[:60].reshape(6, 10))
+    assert grid.shape == (6, 10) and np.array_equal(grid.ravel(), _height_by_formula(t, x, y)[:60])
+    assert np.array_equal(t.height_at(1.5, y[:7]), _height_by_formula(t, np.full(7, 1.5), y[:7]))
+    z = t.height_at(float(x[0]), float(y[0]))
+    assert isinstance(z, float) and z == _height_by_formula(t, x[0], y[0])
+    for bad in (np.nan, np.inf, -np.inf, 1e308):
+        with pytest.raises(
+            ValueError,
+            match=rf"^height_at: x and y must be finite, got \(0\.0, {re.escape(str(bad))}\)$",
+        ):
+            t.height_at(np.array([0.0, 0.0]), np.array([0.0, bad]))
+        with pytest.raises(
+            ValueError,
+            match=rf"^normal_at: x and y must be finite, got \({re.escape(str(bad))}, 0\.0\)$",
+        ):
+            t.normal_at(np.array([0.0, bad]), 0.0)
     labels = np.array(
         [
             nearest_label_at(a, b, *t.origin, t.resolution, t.surface_labels)

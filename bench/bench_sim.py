@@ -112,6 +112,54 @@ def build_rows(rev: str, seeds: list[int], rounds: int) -> list[str]:
     return rows
 
 
+def scene_rows(repeat: int) -> list[str]:
+    """The default world's whole scene (terrain and objects, fast traversal) put into
+    Embree on shared buffers (:class:`offroad.sim.embree.TriangleScene`) and by
+    embreex's element-by-element copy (the anchor), alternating: the build until the
+    first cast can run (the BVH build included), then first hits of a full VLP-16 scan
+    from the robot's start; Markdown rows, medians (min-max)."""
+    from offroad.sim.embree import EmbreexScene, TriangleScene
+    from offroad.sim.world_caster import scene_mesh
+
+    world = World(WorldConfig())
+    vertices, faces, _, _ = scene_mesh(*world.ground_truth.caster._mesh)
+    pattern = make_pattern("vlp16")
+    pos, quat = world.sensor_pose()
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    dirs = (pattern.directions_sensor() @ rot.reshape(3, 3).T).astype(np.float32)
+    origins = np.tile(pos.astype(np.float32), (len(dirs), 1))
+    tmax = np.full(len(dirs), pattern.max_range, np.float32)
+    kinds = {"shared buffers (TriangleScene)": TriangleScene, "embreex copy (anchor)": EmbreexScene}
+    times = {name: ([], []) for name in kinds}
+    hits = {}
+    for r in range(repeat):
+        for name in list(kinds) if r % 2 == 0 else list(kinds)[::-1]:
+            t = time.perf_counter()
+            scene = kinds[name](vertices, faces, robust=False)
+            scene.first_hits(origins[:1], dirs[:1], tmax[:1])  # embreex builds its BVH here
+            t1 = time.perf_counter()
+            hits[name] = scene.first_hits(origins, dirs, tmax)
+            t2 = time.perf_counter()
+            times[name][0].append(t1 - t)
+            times[name][1].append(t2 - t1)
+            del scene
+    same = all(np.array_equal(h, next(iter(hits.values()))) for h in hits.values())
+    rows = [
+        f"## Embree scene of the default world ({len(faces):,} triangles, fast traversal; "
+        f"{repeat} alternating rounds; first hits identical: {same})\n",
+        "| scene | build until the first cast [ms] | VLP-16 scan first hits [ms] |",
+        "|---|---|---|",
+    ]
+    for name, (build, cast) in times.items():
+        cells = [
+            f"{statistics.median(v) * 1e3:.1f} ({min(v) * 1e3:.1f}-{max(v) * 1e3:.1f})"
+            for v in (build, cast)
+        ]
+        rows.append(f"| {name} | {' | '.join(cells)} |")
+    return rows
+
+
 def _best(fn, repeat):
     times = []
     for _ in range(repeat):
@@ -161,7 +209,7 @@ def lidar_rows(preset: str, subset: int, repeat: int) -> list[tuple[str, int, fl
     rows.insert(
         1,
         (
-            "embreex first hit only (fast traversal; no guard, noise, labels, porosity)",
+            "Embree first hit only (fast traversal; no guard, noise, labels, porosity)",
             n,
             n / _best(lambda: scene.first_hits(origins, all_dirs, tmax), repeat),
         ),
@@ -249,6 +297,8 @@ def main() -> None:
     if args.build_against:
         seeds = list(range(1, 1 + args.build_seeds))
         print("\n".join(build_rows(args.build_against, seeds, args.build_rounds)) + "\n")
+
+    print("\n".join(scene_rows(max(4, args.repeat // 2))) + "\n")
 
     for preset in ("vlp16", "os1_64"):
         rows = lidar_rows(preset, args.subset, args.repeat)

@@ -5,7 +5,8 @@ world's static geometry, and what does it hit there. :class:`~offroad.sim.lidar.
 (the sensor model: pattern, porosity, dropout, noise) calls nothing else, so a new backend
 is one class with :meth:`Caster.cast_parts` and :attr:`Caster.surface_label_fn`.
 
-* :class:`EmbreeCaster`: Intel Embree through ``embreex`` on one static triangle mesh.
+* :class:`EmbreeCaster`: Intel Embree (:mod:`offroad.sim.embree`, the library that
+  ``embreex`` ships) on one static triangle mesh.
   :class:`offroad.sim.world_caster.WorldCaster`, the world's default (``"embree"``), is
   Embree's fast traversal of the terrain and every object with an exact check for the
   rays it lets through an edge. Fast: millions of rays per second on one core.
@@ -26,6 +27,7 @@ import mujoco
 import numba
 import numpy as np
 
+from offroad.sim.embree import triangle_scene
 from offroad.sim.terrain import SurfaceLabelMap
 
 
@@ -169,14 +171,7 @@ class EmbreeCaster:
     def __init__(
         self, vertices, faces, face_labels, surface_label_fn=None, face_part=None, robust=True
     ) -> None:
-        from embreex import mesh_construction, rtcore_scene
-
-        self._scene = rtcore_scene.EmbreeScene(robust=bool(robust))
-        self._mesh = mesh_construction.TriangleMesh(
-            self._scene,
-            np.ascontiguousarray(vertices, dtype=np.float32),
-            np.ascontiguousarray(faces, dtype=np.int32),
-        )
+        self._scene = triangle_scene(vertices, faces, robust=bool(robust))
         self.face_labels = np.asarray(face_labels, dtype=np.uint8)
         self.surface_label_fn = surface_label_fn
         self.normals, self.offsets = _planes(vertices, faces)
@@ -208,9 +203,7 @@ class EmbreeCaster:
     def first_hits(self, origins: np.ndarray, dirs: np.ndarray, tmax: np.ndarray) -> np.ndarray:
         """Index of the triangle each ray hits first, ``[N]`` int32 (-1: none); float32
         ``[N, 3]`` origins and directions, ``[N]`` largest distances."""
-        return self._scene.run(
-            origins, dirs, dists=np.ascontiguousarray(tmax, dtype=np.float32), query="INTERSECT"
-        )
+        return self._scene.first_hits(origins, dirs, tmax)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -18,11 +18,11 @@ Frames are the caller's (the casters pass the world frame, ENU); distances in me
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import functools
 import glob
 import os
+import weakref
 from dataclasses import dataclass
 
 import numba
@@ -188,6 +188,11 @@ class TriangleScene:
         self._faces = np.ascontiguousarray(f, dtype=np.uint32)
         self._device = lib.rtcNewDevice(None)
         self._scene = lib.rtcNewScene(self._device) if self._device else None
+        # released with the object, or at exit while the library is still loaded; the
+        # finaliser holds the shared buffers, so they outlive the scene that reads them
+        self._finalizer = weakref.finalize(
+            self, _release, lib, self._scene, self._device, self._vertices, self._faces
+        )
         if self._scene:
             lib.rtcSetSceneFlags(self._scene, SCENE_FLAG_ROBUST if robust else 0)
             geometry = lib.rtcNewGeometry(self._device, _GEOMETRY_TYPE_TRIANGLE)
@@ -235,19 +240,19 @@ class TriangleScene:
         return _first_hits(self._library.intersect1, self._scene, *_rays(origins, dirs, tmax))
 
     def close(self) -> None:
-        """Release the scene and its device (also on garbage collection)."""
-        lib = self._library.lib if self._library is not None else None
-        scene, device = getattr(self, "_scene", None), getattr(self, "_device", None)
+        """Release the scene and its device now (otherwise done when the object is
+        collected, or at exit)."""
         self._scene = self._device = None
-        if lib is not None and scene:
-            lib.rtcReleaseScene(scene)
-        if lib is not None and device:
-            lib.rtcReleaseDevice(device)
+        self._finalizer()
 
-    def __del__(self) -> None:
-        # at interpreter shutdown the library may already be gone
-        with contextlib.suppress(Exception):
-            self.close()
+
+def _release(lib, scene, device, *buffers) -> None:
+    """Release an Embree scene and its device; ``buffers`` (the scene's shared arrays)
+    are only held until then."""
+    if scene:
+        lib.rtcReleaseScene(scene)
+    if device:
+        lib.rtcReleaseDevice(device)
 
 
 class EmbreexScene:

@@ -131,3 +131,23 @@ def test_without_the_library_scenes_fall_back_to_embreex(monkeypatch):
     assert scene.first_hits(o, d, np.ones(1) * 5).tolist() == [0]
     with pytest.raises(RuntimeError, match="no Embree 4 library"):
         TriangleScene(vertices, faces)
+
+
+def test_a_scene_left_open_at_exit_is_released_quietly():
+    """Scenes still alive when the interpreter exits (module globals, cycles) are
+    released while the library is still loaded: nothing is printed."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from offroad.sim.embree import TriangleScene\n"
+        "a = TriangleScene(np.eye(3), np.array([[0, 1, 2]]))\n"
+        "b = TriangleScene(np.eye(3), np.array([[0, 1, 2]]))\n"
+        "b.cycle = b\n"
+        "print(a.first_hits(np.array([[0.2, 0.2, 1.0]]), np.array([[0, 0, -1.0]]), np.ones(1)))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[0]"
+    assert done.stderr == ""

@@ -186,6 +186,7 @@ class TriangleScene:
         self._vertices = np.zeros(3 * len(v) + 1, np.float32)
         self._vertices[: 3 * len(v)] = v.ravel()
         self._faces = np.ascontiguousarray(f, dtype=np.uint32)
+        self._robust = bool(robust)
         self._device = lib.rtcNewDevice(None)
         self._scene = lib.rtcNewScene(self._device) if self._device else None
         # released with the object, or at exit while the library is still loaded; the
@@ -245,6 +246,12 @@ class TriangleScene:
         self._scene = self._device = None
         self._finalizer()
 
+    def __reduce__(self):
+        """Copies and pickles are scenes built again from the same mesh (an Embree scene
+        is a handle into this process)."""
+        mesh = (self._vertices[:-1].reshape(-1, 3), self._faces.astype(np.int64))
+        return (type(self), (*mesh, self._robust))
+
 
 def _release(lib, scene, device, *buffers) -> None:
     """Release an Embree scene and its device; ``buffers`` (the scene's shared arrays)
@@ -263,6 +270,7 @@ class EmbreexScene:
         from embreex import mesh_construction, rtcore_scene
 
         v, f = _checked_mesh(vertices, faces)
+        self._args = (v, f, bool(robust))
         self._scene = rtcore_scene.EmbreeScene(robust=bool(robust))
         self._mesh = mesh_construction.TriangleMesh(
             self._scene, np.ascontiguousarray(v), np.ascontiguousarray(f, dtype=np.int32)
@@ -275,6 +283,10 @@ class EmbreexScene:
 
     def close(self) -> None:
         """Nothing to release by hand (embreex releases on garbage collection)."""
+
+    def __reduce__(self):
+        """As :meth:`TriangleScene.__reduce__`."""
+        return (type(self), self._args)
 
 
 def triangle_scene(vertices, faces, robust: bool = True) -> TriangleScene | EmbreexScene:

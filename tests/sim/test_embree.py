@@ -151,3 +151,21 @@ def test_a_scene_left_open_at_exit_is_released_quietly():
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[0]"
     assert done.stderr == ""
+
+
+@pytest.mark.parametrize("kind", [TriangleScene, EmbreexScene])
+def test_copies_and_pickles_are_scenes_of_their_own(kind):
+    """A copy (shallow or deep) or an unpickled scene is built again from the mesh: it
+    hits what the original hits, and closing one leaves the other working."""
+    import copy
+    import pickle
+
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    scene = kind(vertices, np.array([[0, 1, 2], [0, 2, 3]]), robust=False)
+    o = np.array([[0.8, 0.2, 1.0], [0.2, 0.8, 1.0]])
+    d = np.array([[0, 0, -1.0], [0, 0, -1.0]])
+    for other in (copy.copy(scene), copy.deepcopy(scene), pickle.loads(pickle.dumps(scene))):
+        assert other is not scene
+        assert other.first_hits(o, d, np.ones(2) * 2).tolist() == [0, 1]
+        other.close()
+        assert scene.first_hits(o, d, np.ones(2) * 2).tolist() == [0, 1]

@@ -112,6 +112,20 @@ def build_rows(rev: str, seeds: list[int], rounds: int) -> list[str]:
     return rows
 
 
+def scan_rays(world, pattern):
+    """The beams of a full scan of ``pattern`` from the world's sensor pose now:
+    ``(origins [N, 3], dirs [N, 3], tmax [N])`` float32, world frame, and the pose
+    itself, ``(position [3], rotation [3, 3] world from sensor)`` float64."""
+    pos, quat = world.sensor_pose()
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    rot = rot.reshape(3, 3)
+    dirs = (pattern.directions_sensor() @ rot.T).astype(np.float32)
+    origins = np.tile(pos.astype(np.float32), (len(dirs), 1))
+    tmax = np.full(len(dirs), pattern.max_range, np.float32)
+    return origins, dirs, tmax, (pos, rot)
+
+
 def scene_rows(repeat: int) -> list[str]:
     """The default world's whole scene (terrain and objects, fast traversal) put into
     Embree on shared buffers (:class:`offroad.sim.embree.TriangleScene`) and by
@@ -123,13 +137,7 @@ def scene_rows(repeat: int) -> list[str]:
 
     world = World(WorldConfig())
     vertices, faces, _, _ = scene_mesh(*world.ground_truth.caster._mesh)
-    pattern = make_pattern("vlp16")
-    pos, quat = world.sensor_pose()
-    rot = np.empty(9)
-    mujoco.mju_quat2Mat(rot, quat)
-    dirs = (pattern.directions_sensor() @ rot.reshape(3, 3).T).astype(np.float32)
-    origins = np.tile(pos.astype(np.float32), (len(dirs), 1))
-    tmax = np.full(len(dirs), pattern.max_range, np.float32)
+    origins, dirs, tmax, _ = scan_rays(world, make_pattern("vlp16"))
     kinds = {"shared buffers (TriangleScene)": TriangleScene, "embreex copy (anchor)": EmbreexScene}
     times = {name: ([], []) for name in kinds}
     hits = {}
@@ -176,10 +184,7 @@ def lidar_rows(preset: str, subset: int, repeat: int) -> list[tuple[str, int, fl
     n = pattern.num_rays
     rows = [("offroad embree, full scan", n, n / _best(world.scan, repeat))]
 
-    pos, quat = world.sensor_pose()
-    rot = np.empty(9)
-    mujoco.mju_quat2Mat(rot, quat)
-    rot = rot.reshape(3, 3)
+    origins, all_dirs, tmax, (pos, rot) = scan_rays(world, pattern)
     pick = np.linspace(0, n - 1, subset).astype(int)
     dirs = pattern.directions_sensor()[pick] @ rot.T
     geomid = np.zeros(subset, np.int32)
@@ -202,9 +207,6 @@ def lidar_rows(preset: str, subset: int, repeat: int) -> list[tuple[str, int, fl
         )
 
     rows.append(("raw mj_multiRay", subset, subset / _best(multiray, 2)))
-    all_dirs = (pattern.directions_sensor() @ rot.T).astype(np.float32)
-    origins = np.tile(pos.astype(np.float32), (n, 1))
-    tmax = np.full(n, pattern.max_range, np.float32)
     scene = world.ground_truth.caster.scene
     rows.insert(
         1,

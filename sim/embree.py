@@ -145,8 +145,9 @@ def _declare(lib: ctypes.CDLL) -> None:
 
 
 def _checked_mesh(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
-    """``(vertices [V, 3] float32, faces [F, 3] int64)``, checked: finite vertices and
-    face indices inside ``[0, V)`` (Embree reads what the indices point at)."""
+    """``(vertices [V, 3] float32, faces [F, 3] integers as given)``, checked: finite
+    vertices and face indices inside ``[0, V)`` (Embree reads what the indices point
+    at)."""
     v = np.asarray(vertices, dtype=np.float32)
     f = np.asarray(faces)
     if v.ndim != 2 or v.shape[1] != 3:

@@ -140,11 +140,7 @@ class Terrain:
         v = (np.asarray(y, dtype=float) - self.origin[1]) / self.resolution
         bad = ~(np.isfinite(u) & np.isfinite(v))
         if np.any(bad):
-            k = np.flatnonzero(np.ravel(bad))[0]
-            xk, yk = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-            raise ValueError(
-                f"normal_at: x and y must be finite, got ({xk.ravel()[k]}, {yk.ravel()[k]})"
-            )
+            raise _not_finite("normal_at", x, y, np.flatnonzero(np.ravel(bad))[0])
         u = np.clip(u, 0.0, nx - 1.0)
         v = np.clip(v, 0.0, ny - 1.0)
         i = np.minimum(np.floor(u).astype(np.int64), nx - 2)
@@ -168,7 +164,7 @@ class Terrain:
             self.heights,
         )
         if bad >= 0:
-            raise ValueError(f"height_at: x and y must be finite, got ({xf[bad]}, {yf[bad]})")
+            raise _not_finite("height_at", xf, yf, bad)
         return out.reshape(xb.shape) if xb.ndim else float(out[0])
 
     def normal_at(self, x, y) -> np.ndarray:
@@ -374,6 +370,13 @@ def surface_height_at(x, y, x0, y0, res, heights):
             h00 + fu * (heights[i + 1, j] - h00) + fv * (heights[i + 1, j + 1] - heights[i + 1, j])
         )
     return h00 + fv * (heights[i, j + 1] - h00) + fu * (heights[i + 1, j + 1] - heights[i, j + 1])
+
+
+def _not_finite(name: str, x, y, k: int) -> ValueError:
+    """The one-line error of ``name`` for the ``k``-th point (flat, after broadcasting)
+    of world ``x``, ``y``, which is not finite in grid coordinates."""
+    xs, ys = (a.ravel() for a in np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float)))
+    return ValueError(f"{name}: x and y must be finite, got ({xs[k]}, {ys[k]})")
 
 
 @numba.njit(cache=True, nogil=True)
